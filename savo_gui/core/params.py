@@ -1,0 +1,235 @@
+"""The one parameter model of SAVO, with the paper's defaults and units in the names.
+
+Every engine parameter lives in :class:`Params`. The GUI form, the command-line flags and
+TOML files all fill the same object, and every run saves it (``params.toml``).
+
+Defaults are the paper's "Table of parameters" and "Table of move weights" (Keelan, Chung &
+Hague, *Development of a globally optimised model of the cerebral arteries*). Choices the paper
+leaves open are parameters too; ``docs/choices.md`` gives the reason for each default.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+import tomllib
+from dataclasses import dataclass, field, fields
+from pathlib import Path
+
+__all__ = ["Params", "ParamError", "PRESETS", "preset"]
+
+
+class ParamError(ValueError):
+    """A parameter value is invalid; the message names the parameter and the fix."""
+
+
+def _f(default, doc, unit="", lo=None, hi=None, lo_open=False, choices=None):
+    return field(
+        default=default,
+        metadata={
+            "doc": doc,
+            "unit": unit,
+            "lo": lo,
+            "hi": hi,
+            "lo_open": lo_open,
+            "choices": choices,
+        },
+    )
+
+
+@dataclass
+class Params:
+    """SAVO parameters, SI units inside (names carry the unit).
+
+    Attributes are grouped as the paper's tables; see ``Params.describe(name)`` for each one's
+    meaning and source.
+    """
+
+    # --- physiology (Table of parameters) ---
+    gamma: float = _f(3.2, "Bifurcation (branching) exponent: f = eps r^gamma (paper: 3.2, MRI)",
+                      lo=1.0, hi=6.0)
+    r_root_m: float = _f(1.5e-3, "Root radius r_root (paper: 1.5 mm)", "m", lo=0.0, lo_open=True,
+                         hi=0.05)
+    mu_pa_s: float = _f(3.6e-3, "Blood viscosity mu in Poiseuille's law (paper: 3.6e-3 Pa s)",
+                        "Pa s", lo=0.0, lo_open=True, hi=1.0)
+    m_b_w_per_m3: float = _f(648.0, "Metabolic cost of blood volume m_b (paper: 648 J/s/m^3)",
+                             "W/m^3", lo=0.0, hi=1e7)
+    q_grey_per_s: float = _f(10.9e-3, "Flow requirement of grey matter q_req,grey "
+                             "(paper: 10.9e-3 (m^3/s)/m^3, SPECT)", "1/s", lo=0.0,
+                             lo_open=True, hi=10.0)
+    q_white_per_s: float = _f(3.57e-3, "Flow requirement of white matter q_req,white "
+                              "(paper: 3.57e-3 (m^3/s)/m^3, SPECT)", "1/s", lo=0.0,
+                              lo_open=True, hi=10.0)
+    r_ex_m: float = _f(150e-6, "Exclusion radius R_ex: vessels wider than this pay C_o inside "
+                       "tissue (paper: 150 um)", "m", lo=0.0, hi=0.05)
+    n_end: int = _f(4096, "Number of terminal nodes N_end (paper: 4096)", lo=2, hi=1 << 22)
+
+    # --- annealing (Table of parameters) ---
+    steps: int = _f(10**10, "SA steps S (paper: 1e10)", lo=0)
+    t_init: float = _f(1e12, "Initial SA temperature T_init (paper: 1e12)", lo=0.0,
+                       lo_open=True)
+    t_final: float = _f(1e-10, "Final SA temperature T_final (paper: 1e-10)", lo=0.0,
+                        lo_open=True)
+    a_wv: float = _f(1e4, "Weight A_wv of pumping + volume cost (paper: 1e4)", lo=0.0)
+    a_o: float = _f(1e15, "Weight A_o of the exclusion penalty C_o (paper: 1e15)", lo=0.0)
+    a_s: float = _f(1e30, "Weight A_s of the supply penalty C_s (paper: 1e30)", lo=0.0)
+
+    # --- moves (Table of move weights) ---
+    d_small_m: float = _f(1e-3, "Small maximum displacement d_move (paper: 1 mm)", "m", lo=0.0,
+                          lo_open=True, hi=1.0)
+    d_large_m: float = _f(1e-2, "Large maximum displacement d_move (paper: 1 cm)", "m", lo=0.0,
+                          lo_open=True, hi=1.0)
+    w_bif_small: float = _f(0.675, "Weight: move a bifurcation by up to d_small (paper: 0.675)",
+                            lo=0.0)
+    w_bif_large: float = _f(0.075, "Weight: move a bifurcation by up to d_large (paper: 0.075)",
+                            lo=0.0)
+    w_term_small: float = _f(0.045, "Weight: move a terminal by up to d_small (paper: 0.045)",
+                             lo=0.0)
+    w_term_large: float = _f(0.005, "Weight: move a terminal by up to d_large (paper: 0.005)",
+                             lo=0.0)
+    w_swap: float = _f(0.2, "Weight: swap the parents of two nodes (paper: 0.2)", lo=0.0)
+
+    # --- initialisation (Outline of the algorithm) ---
+    init_swaps_per_node: float = _f(1000.0, "Random swaps per node when randomising the initial "
+                                    "topology (paper: 1000 x N)", lo=0.0)
+
+    # --- engine bookkeeping (not in the paper; do not change results) ---
+    checkpoint_every_steps: int = _f(10_000_000, "Steps between checkpoints; the running cost "
+                                     "sums are resynchronised from a full recomputation at "
+                                     "each", lo=1)
+
+    # ------------------------------------------------------------------
+    def __post_init__(self):
+        self.validate()
+
+    @classmethod
+    def names(cls) -> list[str]:
+        return [f.name for f in fields(cls)]
+
+    @classmethod
+    def describe(cls, name: str) -> dict:
+        for f in fields(cls):
+            if f.name == name:
+                return dict(f.metadata, default=f.default, type=f.type)
+        raise KeyError(name)
+
+    def problems(self) -> dict[str, str]:
+        """Every invalid field with the reason (empty when valid)."""
+        out: dict[str, str] = {}
+        for f in fields(self):
+            v = getattr(self, f.name)
+            md = f.metadata
+            want_int = f.type in (int, "int")
+            if isinstance(v, bool) or not isinstance(v, int | float):
+                out[f.name] = f"must be a number, got {v!r}"
+                continue
+            if want_int and float(v) != int(v):
+                out[f.name] = f"must be a whole number, got {v!r}"
+                continue
+            if not math.isfinite(v):
+                out[f.name] = f"must be finite, got {v!r}"
+                continue
+            lo, hi = md.get("lo"), md.get("hi")
+            unit = f" {md['unit']}" if md.get("unit") else ""
+            if lo is not None and (v < lo or (md.get("lo_open") and v == lo)):
+                rel = "greater than" if md.get("lo_open") else "at least"
+                out[f.name] = f"must be {rel} {lo:g}{unit}, got {v:g}"
+            elif hi is not None and v > hi:
+                out[f.name] = f"must be at most {hi:g}{unit}, got {v:g}"
+        if not out:
+            if self.t_final > self.t_init:
+                out["t_final"] = (f"must not exceed t_init ({self.t_init:g}), got "
+                                  f"{self.t_final:g}")
+            wsum = (self.w_bif_small + self.w_bif_large + self.w_term_small
+                    + self.w_term_large + self.w_swap)
+            if wsum <= 0:
+                out["w_swap"] = "the move weights must not all be zero"
+            if self.a_wv == 0 and self.a_o == 0 and self.a_s == 0:
+                out["a_wv"] = "the cost weights must not all be zero"
+        return out
+
+    def validate(self) -> Params:
+        probs = self.problems()
+        if probs:
+            lines = "; ".join(f"{k} {v}" for k, v in probs.items())
+            raise ParamError(f"invalid parameters: {lines}")
+        self.n_end = int(self.n_end)
+        self.steps = int(self.steps)
+        self.checkpoint_every_steps = int(self.checkpoint_every_steps)
+        return self
+
+    # --- derived quantities ---
+    @property
+    def move_weights(self) -> tuple[float, float, float, float, float]:
+        return (self.w_bif_small, self.w_bif_large, self.w_term_small, self.w_term_large,
+                self.w_swap)
+
+    @property
+    def alpha(self) -> float:
+        """Cooling factor: alpha = exp((ln T_init - ln T_final) / S), T_{n+1} = T_n / alpha.
+
+        The paper writes T_{n+1} = alpha T_n with alpha = exp((ln T_init - ln T_final)/S),
+        which would heat; we apply the evident intent, T falling from T_init to T_final in S
+        steps, i.e. T_{n+1} = T_n * exp(-(ln T_init - ln T_final)/S). See docs/choices.md.
+        """
+        if self.steps <= 0:
+            return 1.0
+        return math.exp(-(math.log(self.t_init) - math.log(self.t_final)) / self.steps)
+
+    # --- (de)serialisation ---
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, d: dict, base: Params | None = None) -> Params:
+        known = set(cls.names())
+        unknown = sorted(set(d) - known)
+        if unknown:
+            raise ParamError(
+                f"unknown parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(known))}"
+            )
+        vals = (base or cls()).to_dict()
+        vals.update(d)
+        p = cls.__new__(cls)
+        for k, v in vals.items():
+            setattr(p, k, v)
+        p.validate()
+        return p
+
+    def replace(self, **kw) -> Params:
+        return Params.from_dict(kw, base=self)
+
+    @classmethod
+    def from_toml(cls, path: str | Path, base: Params | None = None) -> Params:
+        path = Path(path)
+        try:
+            with open(path, "rb") as fh:
+                doc = tomllib.load(fh)
+        except FileNotFoundError as e:
+            raise ParamError(f"{path}: no such parameter file") from e
+        except tomllib.TOMLDecodeError as e:
+            raise ParamError(f"{path}: not valid TOML ({e})") from e
+        table = doc.get("params", doc)
+        table = {k: v for k, v in table.items() if not isinstance(v, dict)}
+        try:
+            return cls.from_dict(table, base=base)
+        except ParamError as e:
+            raise ParamError(f"{path}: {e}") from e
+
+    def to_toml_table(self) -> dict:
+        return self.to_dict()
+
+
+# Presets offered by the GUI and CLI. "paper" is the paper's method exactly.
+PRESETS: dict[str, dict] = {
+    "paper": {},
+    "quick-preview": {"n_end": 256, "steps": 2_000_000, "checkpoint_every_steps": 1_000_000},
+}
+
+
+def preset(name: str) -> Params:
+    try:
+        overrides = PRESETS[name]
+    except KeyError as e:
+        raise ParamError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}") from e
+    return Params.from_dict(overrides)
