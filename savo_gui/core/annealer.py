@@ -1,0 +1,471 @@
+"""The SAVO annealer, driven chunk by chunk by the CLI, the GUI and ensemble workers.
+
+>>> ann = Annealer(tissue, root_mm=(-14, 3, -21), params=Params(n_end=256, steps=10**6), seed=1)
+>>> while not ann.done:
+...     report = ann.run(100_000)      # numba, GIL released
+>>> tree = ann.best_tree()
+
+Determinism: the same tissue, root, parameters and seed give a bit-identical tree, however the
+run is cut into chunks and whether or not it was stopped and resumed from a checkpoint: the
+RNG state, temperature and every array are saved, and the running cost sums are
+resynchronised from a full recomputation only at fixed steps (multiples of
+``checkpoint_every_steps``), never at arbitrary stop points.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import os
+import tempfile
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from . import kernels as K
+from .params import Params
+from .rng import new_state
+from .state import (
+    CacheArrays,
+    TreeArrays,
+    make_grid,
+    make_physics,
+    maximally_asymmetric_tree,
+    new_cache,
+)
+from .tissue import Tissue
+
+__all__ = [
+    "Annealer",
+    "ChunkReport",
+    "Costs",
+    "TreeSnapshot",
+    "CheckpointError",
+    "RootError",
+    "MOVE_NAMES",
+]
+
+MOVE_NAMES = ("bif_small", "bif_large", "term_small", "term_large", "swap")
+CHECKPOINT_FORMAT = 1
+
+
+class CheckpointError(RuntimeError):
+    """A checkpoint cannot be used; the message names the file and what is wrong."""
+
+
+class RootError(ValueError):
+    """The root position cannot be used."""
+
+
+@dataclass(frozen=True)
+class Costs:
+    """The four cost terms (SI) and their weighted total, with the weights used."""
+
+    c_w: float
+    c_v: float
+    c_o: float
+    c_s: int
+    a_wv: float
+    a_o: float
+    a_s: float
+
+    @property
+    def total(self) -> float:
+        return self.a_wv * (self.c_w + self.c_v) + self.a_o * self.c_o + self.a_s * self.c_s
+
+    def weighted(self) -> dict[str, float]:
+        return {
+            "A_wv(C_w+C_v)": self.a_wv * (self.c_w + self.c_v),
+            "A_o C_o": self.a_o * self.c_o,
+            "A_s C_s": self.a_s * self.c_s,
+        }
+
+    def as_dict(self) -> dict:
+        return {
+            "C_w": self.c_w,
+            "C_v": self.c_v,
+            "C_s": int(self.c_s),
+            "C_o": self.c_o,
+            "total": self.total,
+            "A_wv": self.a_wv,
+            "A_o": self.a_o,
+            "A_s": self.a_s,
+        }
+
+
+@dataclass
+class ChunkReport:
+    step: int
+    steps_total: int
+    temperature: float
+    current: Costs
+    best: Costs
+    best_step: int
+    proposed: dict[str, int]
+    accepted: dict[str, int]
+    seconds: float
+    steps_per_second: float
+    done: bool
+
+    @property
+    def acceptance(self) -> dict[str, float | None]:
+        return {
+            k: (self.accepted[k] / self.proposed[k] if self.proposed[k] else None)
+            for k in MOVE_NAMES
+        }
+
+
+@dataclass
+class TreeSnapshot:
+    """A copy of a tree in edge units (mm, ml/min), for views and files."""
+
+    parent: np.ndarray
+    pos_mm: np.ndarray
+    radius_mm: np.ndarray
+    flow_ml_per_min: np.ndarray
+    n_terminals: np.ndarray
+    extra: dict = field(default_factory=dict)
+
+    @property
+    def is_terminal(self) -> np.ndarray:
+        has_child = np.zeros(len(self.parent), bool)
+        has_child[self.parent[self.parent >= 0]] = True
+        return ~has_child
+
+    @property
+    def n_nodes(self) -> int:
+        return len(self.parent)
+
+
+class Annealer:
+    """Simulated Annealing Vascular Optimisation of one tree in one tissue.
+
+    Parameters
+    ----------
+    tissue : Tissue
+    root_mm : (3,) world RAS position of the fixed inlet, mm
+    params : Params
+    seed : int
+        Seeds everything random (initial tree and anneal).
+    """
+
+    def __init__(self, tissue: Tissue, root_mm, params: Params, seed: int = 0, *,
+                 _state: dict | None = None):
+        self.tissue = tissue
+        self.params = params.validate()
+        self.seed = int(seed)
+        self.root_mm = np.asarray(root_mm, dtype=np.float64).reshape(3)
+        self.grid = make_grid(tissue)
+        self.phys = make_physics(tissue, params)
+        self.n_end = params.n_end
+        self._check_root()
+        if _state is not None:
+            self._restore(_state)
+        else:
+            self._initialise()
+        self._last_wall = None
+
+    # ------------------------------------------------------------------ setup
+    def _check_root(self):
+        ijk = self.tissue.world_mm_to_voxel(self.root_mm)
+        if not self.tissue.contains_index(ijk):
+            lo, hi = self.tissue.bounds_mm
+            raise RootError(
+                f"root ({', '.join(f'{v:g}' for v in self.root_mm)}) mm lies outside the "
+                f"tissue volume, which spans x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}.."
+                f"{hi[1]:.1f}, z {lo[2]:.1f}..{hi[2]:.1f} mm; pick a point inside it"
+            )
+
+    def _initialise(self):
+        p = self.params
+        n_end = self.n_end
+        rng = new_state(np.random.SeedSequence([self.seed, 0x5A70]))
+        gen = np.random.default_rng(np.random.SeedSequence([self.seed, 0x1417]))
+        tree = maximally_asymmetric_tree(n_end)
+        n = tree.parent.size
+        tree.pos[0] = self.root_mm * 1e-3
+        # (2) bifurcations at random places in the tissue's bounding box (world axes)
+        tis = np.argwhere(self.tissue.labels > 0).astype(np.float64)
+        centres = self.tissue.voxel_to_world_mm(tis)
+        lo = centres.min(axis=0) * 1e-3
+        hi = centres.max(axis=0) * 1e-3
+        nb = n_end - 1
+        pts = np.empty((0, 3))
+        while len(pts) < nb:  # rejection keeps them inside the grid for oblique grids
+            cand = lo + (hi - lo) * gen.random((2 * (nb - len(pts)) + 8, 3))
+            idx = self.tissue.world_mm_to_voxel(cand * 1e3)
+            ok = np.all(idx >= -0.5, axis=1) & np.all(idx <= np.asarray(self.tissue.shape)
+                                                      - 0.5, axis=1)
+            pts = np.vstack([pts, cand[ok]])
+        tree.pos[1:n_end] = pts[:nb]
+        # (3) terminals uniformly inside tissue: a random tissue voxel, a random point in it
+        pick = gen.integers(0, len(tis), size=n_end)
+        jitter = gen.random((n_end, 3)) - 0.5
+        tree.pos[n_end:] = self.tissue.voxel_to_world_mm(tis[pick] + jitter * 0.999999) * 1e-3
+        # (4) randomise the topology
+        n_swaps = int(round(p.init_swaps_per_node * (n - 1)))
+        t0 = time.perf_counter()
+        K.random_swaps(tree, rng, n_swaps)
+        self.init_seconds = time.perf_counter() - t0
+        self.tree = tree
+        self.cache = new_cache(n, self.tissue.shape)
+        self.best = tree.copy()
+        self.rng = rng
+        self.fs = np.zeros(K.N_FS)
+        self.xs = np.zeros(K.N_XS, np.int64)
+        self.fs[K.F_T] = p.t_init
+        self.fs[K.F_ALPHA] = p.alpha
+        self.xs[K.X_STEPS_TOTAL] = p.steps
+        self._resync()
+        self.xs[K.X_ATBEST] = 1
+        self.fs[K.F_BCW : K.F_BCO + 1] = self.fs[K.F_CW : K.F_CO + 1]
+        self.xs[K.X_BCS] = self.xs[K.X_CS]
+        self.xs[K.X_BSTEP] = 0
+
+    def _resync(self):
+        """Recompute every cache and running sum from scratch (also re-derives nterm)."""
+        ok = K.recount_nterm(self.tree.parent, self.tree.child, self.tree.nterm)
+        if not ok:
+            raise RuntimeError("tree is not connected: internal error")
+        cw, cv, co, cs = K.rebuild_cache(self.tree, self.grid, self.cache, self.phys.tables,
+                                         self.phys.ps, self.n_end)
+        at_best = bool(self.xs[K.X_ATBEST])
+        self.fs[K.F_CW] = cw
+        self.fs[K.F_CV] = cv
+        self.fs[K.F_CO] = co
+        self.xs[K.X_CS] = cs
+        if at_best:
+            self.fs[K.F_BCW : K.F_BCO + 1] = self.fs[K.F_CW : K.F_CO + 1]
+            self.xs[K.X_BCS] = cs
+
+    # ------------------------------------------------------------------ running
+    @property
+    def step(self) -> int:
+        return int(self.xs[K.X_STEP])
+
+    @property
+    def steps_total(self) -> int:
+        return int(self.xs[K.X_STEPS_TOTAL])
+
+    @property
+    def done(self) -> bool:
+        return self.step >= self.steps_total
+
+    @property
+    def temperature(self) -> float:
+        return float(self.fs[K.F_T])
+
+    def run(self, n_steps: int) -> ChunkReport:
+        """Advance by up to ``n_steps`` (stopping at the schedule's end); report the chunk."""
+        t0 = time.perf_counter()
+        prop0 = self.xs[K.X_PROP : K.X_PROP + 5].copy()
+        acc0 = self.xs[K.X_ACC : K.X_ACC + 5].copy()
+        remaining = min(int(n_steps), self.steps_total - self.step)
+        every = self.params.checkpoint_every_steps
+        while remaining > 0:
+            to_sync = every - (self.step % every)
+            take = min(remaining, to_sync)
+            K.anneal(self.tree, self.grid, self.cache, self.phys.tables, self.phys.ps,
+                     self.fs, self.xs, self.best, self.rng, take, self.n_end)
+            remaining -= take
+            if self.step % every == 0:
+                self._resync()
+        K.snapshot_best(self.tree, self.best, self.xs)
+        dt = time.perf_counter() - t0
+        prop = self.xs[K.X_PROP : K.X_PROP + 5] - prop0
+        acc = self.xs[K.X_ACC : K.X_ACC + 5] - acc0
+        steps = int(prop.sum())
+        return ChunkReport(
+            step=self.step,
+            steps_total=self.steps_total,
+            temperature=self.temperature,
+            current=self.current_costs(),
+            best=self.best_costs(),
+            best_step=int(self.xs[K.X_BSTEP]),
+            proposed=dict(zip(MOVE_NAMES, (int(x) for x in prop))),
+            accepted=dict(zip(MOVE_NAMES, (int(x) for x in acc))),
+            seconds=dt,
+            steps_per_second=steps / dt if dt > 0 else 0.0,
+            done=self.done,
+        )
+
+    def current_costs(self) -> Costs:
+        return self._costs(self.fs[K.F_CW], self.fs[K.F_CV], self.fs[K.F_CO], self.xs[K.X_CS])
+
+    def best_costs(self) -> Costs:
+        return self._costs(self.fs[K.F_BCW], self.fs[K.F_BCV], self.fs[K.F_BCO],
+                           self.xs[K.X_BCS])
+
+    def _costs(self, cw, cv, co, cs) -> Costs:
+        p = self.params
+        return Costs(float(cw), float(cv), float(co), int(cs), p.a_wv, p.a_o, p.a_s)
+
+    # ------------------------------------------------------------------ trees out
+    def _snapshot(self, t: TreeArrays) -> TreeSnapshot:
+        nterm = t.nterm.astype(np.int64).copy()
+        f = nterm * self.phys.f_term
+        r = (f / self.phys.eps) ** (1.0 / self.params.gamma)
+        return TreeSnapshot(
+            parent=t.parent.astype(np.int64).copy(),
+            pos_mm=t.pos * 1e3,
+            radius_mm=r * 1e3,
+            flow_ml_per_min=f * 6e7,
+            n_terminals=nterm,
+        )
+
+    def best_tree(self) -> TreeSnapshot:
+        K.snapshot_best(self.tree, self.best, self.xs)
+        return self._snapshot(self.best)
+
+    def current_tree(self) -> TreeSnapshot:
+        return self._snapshot(self.tree)
+
+    def best_arrays(self) -> TreeArrays:
+        K.snapshot_best(self.tree, self.best, self.xs)
+        return self.best.copy()
+
+    # ------------------------------------------------------------------ checkpoints
+    def state_dict(self) -> dict:
+        K.snapshot_best(self.tree, self.best, self.xs)
+        d = {
+            "format": np.int64(CHECKPOINT_FORMAT),
+            "seed": np.int64(self.seed),
+            "n_end": np.int64(self.n_end),
+            "root_mm": self.root_mm,
+            "rng": self.rng,
+            "fs": self.fs,
+            "xs": self.xs,
+            "tissue_shape": np.asarray(self.tissue.shape, np.int64),
+            "tissue_affine": self.tissue.affine,
+            "tissue_digest": np.frombuffer(_digest(self.tissue.labels), np.uint8),
+        }
+        for name, arr in zip(TreeArrays._fields, self.tree):
+            d["tree_" + name] = arr
+        for name, arr in zip(TreeArrays._fields, self.best):
+            d["best_" + name] = arr
+        for name, arr in zip(CacheArrays._fields, self.cache):
+            if name != "bcount":  # recomputed exactly (integers) on load
+                d["cache_" + name] = arr
+        return d
+
+    def _restore(self, d: dict):
+        self.tree = TreeArrays(*(np.ascontiguousarray(d["tree_" + f]) for f in
+                                 TreeArrays._fields))
+        self.best = TreeArrays(*(np.ascontiguousarray(d["best_" + f]) for f in
+                                 TreeArrays._fields))
+        self.rng = np.ascontiguousarray(d["rng"]).astype(np.uint64)
+        self.fs = np.ascontiguousarray(d["fs"]).astype(np.float64)
+        self.xs = np.ascontiguousarray(d["xs"]).astype(np.int64)
+        n = self.tree.parent.size
+        self.cache = new_cache(n, self.tissue.shape)
+        self.cache.seg_len[:] = d["cache_seg_len"]
+        self.cache.seg_d6[:] = d["cache_seg_d6"]
+        self.cache.term_r[:] = d["cache_term_r"]
+        # sphere counts are integers: rebuild them exactly from the terminal spheres
+        for v in range(self.n_end, n):
+            x, y, z = self.tree.pos[v]
+            K.sphere_add(self.grid, self.cache.bcount, x, y, z, self.cache.term_r[v], 1)
+        self.init_seconds = 0.0
+
+    def save_checkpoint(self, path) -> Path:
+        """Write the whole state atomically (temp file + rename); keep the previous one."""
+        path = Path(path)
+        buf = io.BytesIO()
+        d = self.state_dict()
+        np.savez(buf, **d)
+        payload = buf.getvalue()
+        digest = hashlib.sha256(payload).hexdigest().encode()
+        blob = b"SAVOCKPT1\n" + digest + b"\n" + payload
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
+        try:
+            with os.fdopen(fd, "wb") as fh:
+                fh.write(blob)
+                fh.flush()
+                os.fsync(fh.fileno())
+            if path.exists():
+                os.replace(path, path.with_name(path.stem + ".prev" + path.suffix))
+            os.replace(tmp, path)
+        except BaseException:
+            if os.path.exists(tmp):
+                os.unlink(tmp)
+            raise
+        return path
+
+    @staticmethod
+    def read_checkpoint(path) -> dict:
+        path = Path(path)
+        try:
+            blob = path.read_bytes()
+        except OSError as e:
+            raise CheckpointError(f"{path}: cannot read checkpoint ({e.strerror})") from e
+        head, _, rest = blob.partition(b"\n")
+        digest, _, payload = rest.partition(b"\n")
+        if head != b"SAVOCKPT1":
+            raise CheckpointError(f"{path}: not a SAVO checkpoint (bad header)")
+        if hashlib.sha256(payload).hexdigest().encode() != digest:
+            raise CheckpointError(
+                f"{path}: checkpoint is corrupt (checksum mismatch; truncated or altered); "
+                "it was not used: resume from the previous checkpoint "
+                f"({path.stem}.prev{path.suffix}) or start again"
+            )
+        try:
+            with np.load(io.BytesIO(payload)) as z:
+                return {k: z[k] for k in z.files}
+        except Exception as e:  # noqa: BLE001 - any decoding failure means corrupt
+            raise CheckpointError(f"{path}: checkpoint cannot be decoded ({e})") from e
+
+    @classmethod
+    def from_checkpoint(cls, path, tissue: Tissue, params: Params) -> Annealer:
+        d = cls.read_checkpoint(path)
+        if int(d["format"]) != CHECKPOINT_FORMAT:
+            raise CheckpointError(f"{path}: checkpoint format {int(d['format'])} is not "
+                                  f"supported (expected {CHECKPOINT_FORMAT})")
+        if (tuple(d["tissue_shape"]) != tissue.shape
+                or not np.array_equal(d["tissue_affine"], tissue.affine)
+                or bytes(d["tissue_digest"]) != _digest(tissue.labels)):
+            raise CheckpointError(f"{path}: checkpoint belongs to a different tissue")
+        if int(d["n_end"]) != params.n_end:
+            raise CheckpointError(
+                f"{path}: checkpoint has n_end {int(d['n_end'])}, parameters say {params.n_end}"
+            )
+        return cls(tissue, d["root_mm"], params, int(d["seed"]), _state=d)
+
+    # ------------------------------------------------------------------ checks
+    def check_invariants(self, t: TreeArrays | None = None) -> None:
+        """Raise AssertionError unless the tree is a valid SAVO tree (binary, connected,
+        terminal counts and flows consistent)."""
+        t = t or self.tree
+        check_tree_invariants(t.parent, t.child, t.nterm, self.n_end)
+
+
+def check_tree_invariants(parent, child, nterm, n_end) -> None:
+    n = len(parent)
+    assert n == 2 * n_end, "node count must be 2 N_end"
+    assert parent[0] == -1 and child[0, 1] == -1 and child[0, 0] >= 1, "inlet has one child"
+    for v in range(1, n):
+        p = parent[v]
+        assert 0 <= p < n, f"node {v} has no valid parent"
+        assert child[p, 0] == v or child[p, 1] == v, f"parent of {v} does not list it"
+    bif = np.arange(1, n_end)
+    term = np.arange(n_end, n)
+    assert np.all(child[bif] >= 0), "every bifurcation has two children"
+    assert np.all(child[term] == -1), "terminals have no children"
+    cnt = np.zeros(n, np.int64)
+    for v in term:  # walk up; also proves acyclicity (bounded walk)
+        x = v
+        steps = 0
+        while x >= 0:
+            cnt[x] += 1
+            x = parent[x]
+            steps += 1
+            assert steps <= n, "cycle in the tree"
+    assert np.array_equal(cnt, nterm), "terminal counts (flows) inconsistent"
+    ch = child[bif]
+    assert np.array_equal(nterm[bif], nterm[ch[:, 0]] + nterm[ch[:, 1]]), "flow conservation"
+
+
+def _digest(labels: np.ndarray) -> bytes:
+    return hashlib.sha256(np.ascontiguousarray(labels).tobytes()).digest()
