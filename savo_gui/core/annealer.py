@@ -212,6 +212,7 @@ class Annealer:
         self.tree = tree
         self.cache = new_cache(n, self.tissue.shape)
         self.best = tree.copy()
+        self.dirty = np.zeros(2 * n, np.int32)
         self.rng = rng
         self.fs = np.zeros(K.N_FS)
         self.xs = np.zeros(K.N_XS, np.int64)
@@ -268,11 +269,11 @@ class Annealer:
             to_sync = every - (self.step % every)
             take = min(remaining, to_sync)
             K.anneal(self.tree, self.grid, self.cache, self.phys.tables, self.phys.ps,
-                     self.fs, self.xs, self.best, self.rng, take, self.n_end)
+                     self.fs, self.xs, self.best, self.dirty, self.rng, take, self.n_end)
             remaining -= take
             if self.step % every == 0:
                 self._resync()
-        K.snapshot_best(self.tree, self.best, self.xs)
+        self._sync_best()
         dt = time.perf_counter() - t0
         prop = self.xs[K.X_PROP : K.X_PROP + 5] - prop0
         acc = self.xs[K.X_ACC : K.X_ACC + 5] - acc0
@@ -315,20 +316,25 @@ class Annealer:
             n_terminals=nterm,
         )
 
+    def _sync_best(self):
+        """Bring the lazily kept best tree up to date (no effect on the trajectory)."""
+        K.snapshot_best(self.tree, self.best, self.dirty, self.xs)
+        K.recount_nterm(self.best.parent, self.best.child, self.best.nterm)
+
     def best_tree(self) -> TreeSnapshot:
-        K.snapshot_best(self.tree, self.best, self.xs)
+        self._sync_best()
         return self._snapshot(self.best)
 
     def current_tree(self) -> TreeSnapshot:
         return self._snapshot(self.tree)
 
     def best_arrays(self) -> TreeArrays:
-        K.snapshot_best(self.tree, self.best, self.xs)
+        self._sync_best()
         return self.best.copy()
 
     # ------------------------------------------------------------------ checkpoints
     def state_dict(self) -> dict:
-        K.snapshot_best(self.tree, self.best, self.xs)
+        self._sync_best()
         d = {
             "format": np.int64(CHECKPOINT_FORMAT),
             "seed": np.int64(self.seed),
@@ -337,6 +343,7 @@ class Annealer:
             "rng": self.rng,
             "fs": self.fs,
             "xs": self.xs,
+            "dirty": self.dirty,
             "tissue_shape": np.asarray(self.tissue.shape, np.int64),
             "tissue_affine": self.tissue.affine,
             "tissue_digest": np.frombuffer(_digest(self.tissue.labels), np.uint8),
@@ -358,6 +365,7 @@ class Annealer:
         self.rng = np.ascontiguousarray(d["rng"]).astype(np.uint64)
         self.fs = np.ascontiguousarray(d["fs"]).astype(np.float64)
         self.xs = np.ascontiguousarray(d["xs"]).astype(np.int64)
+        self.dirty = np.ascontiguousarray(d["dirty"]).astype(np.int32)
         n = self.tree.parent.size
         self.cache = new_cache(n, self.tissue.shape)
         self.cache.seg_len[:] = d["cache_seg_len"]

@@ -40,7 +40,8 @@ N_FS = 8
 X_STEP, X_CS, X_BCS, X_BSTEP, X_ATBEST, X_STEPS_TOTAL = range(6)
 X_PROP = 6  # 5 proposal counters follow
 X_ACC = 11  # 5 acceptance counters follow
-N_XS = 16
+X_NDIRTY = 16  # nodes changed since the best snapshot was last brought up to date
+N_XS = 17
 # physical scalars (array ``ps``)
 P_AWV, P_AO, P_AS, P_DSMALL, P_DLARGE, P_RGREY, P_RWHITE = range(7)
 P_CUMW = 7  # 5 cumulative move weights follow
@@ -82,22 +83,33 @@ def label_at(grid, x, y, z):
 
 
 @njit_helper
-def seg_length(p, q):
-    dx = p[0] - q[0]
-    dy = p[1] - q[1]
-    dz = p[2] - q[2]
+def seg_length(px, py, pz, qx, qy, qz):
+    dx = px - qx
+    dy = py - qy
+    dz = pz - qz
     return math.sqrt(dx * dx + dy * dy + dz * dz)
 
 
+@njit_helper
+def node_len(pos, u, v):
+    return seg_length(pos[u, 0], pos[u, 1], pos[u, 2], pos[v, 0], pos[v, 1], pos[v, 2])
+
+
+@njit_helper
+def node_d6(grid, pos, u, v):
+    """D^6 sum of the segment from node u to node v."""
+    return line_d6(grid, pos[u, 0], pos[u, 1], pos[u, 2], pos[v, 0], pos[v, 1], pos[v, 2])
+
+
 @njit_kernel
-def line_d6(grid, p, q):
+def line_d6(grid, px, py, pz, qx, qy, qz):
     """Sum of D^6 over the voxels a straight segment p -> q (world m) passes through.
 
     Amanatides & Woo (1987) traversal in index space, where voxel i spans [i - 1/2, i + 1/2].
     Voxels outside the grid contribute nothing.
     """
-    a0, a1, a2 = to_index(grid, p[0], p[1], p[2])
-    b0, b1, b2 = to_index(grid, q[0], q[1], q[2])
+    a0, a1, a2 = to_index(grid, px, py, pz)
+    b0, b1, b2 = to_index(grid, qx, qy, qz)
     s0, s1, s2 = grid.labels.shape
     # shift so that voxel i spans [i, i + 1)
     a0 += 0.5
@@ -311,10 +323,11 @@ def rebuild_cache(tree, grid, cache, phys, ps, n_end):
     co = 0.0
     for i in range(1, n):
         p = tree.parent[i]
-        ln = seg_length(tree.pos[i], tree.pos[p])
-        cache.seg_len[i] = ln
-        d6 = line_d6(grid, tree.pos[p], tree.pos[i])
-        cache.seg_d6[i] = d6
+        cache.seg_len[i] = node_len(tree.pos, p, i)
+        if phys.over_of_n[tree.nterm[i]]:
+            cache.seg_d6[i] = node_d6(grid, tree.pos, p, i)
+        else:
+            cache.seg_d6[i] = np.nan  # computed lazily if the segment ever widens
     # sums in node order (pairwise-free, but identical wherever recomputed this way)
     for i in range(1, n):
         nt = tree.nterm[i]
@@ -400,16 +413,25 @@ def apply_swap_topology(tree, a, b):
     pb = parent[b]
     if pa == pb:
         return
-    top = lca(parent, nterm, pa, pb)
     dn = nterm[b] - nterm[a]
+    # climb to the lowest common ancestor, updating counts on the way (one pass; each
+    # node is compared before it is changed)
     x = pa
-    while x != top:
-        nterm[x] += dn
-        x = parent[x]
-    x = pb
-    while x != top:
-        nterm[x] -= dn
-        x = parent[x]
+    y = pb
+    while x != y:
+        nx = nterm[x]
+        ny = nterm[y]
+        if nx < ny:
+            nterm[x] = nx + dn
+            x = parent[x]
+        elif ny < nx:
+            nterm[y] = ny - dn
+            y = parent[y]
+        else:
+            nterm[x] = nx + dn
+            nterm[y] = ny - dn
+            x = parent[x]
+            y = parent[y]
     relink(tree, a, b)
 
 
@@ -432,22 +454,22 @@ def random_swaps(tree, rng, n_swaps):
 @njit_kernel
 def eval_node_move(tree, grid, cache, phys, v, nx, ny, nz, out):
     """Cost changes if node v moved to (nx, ny, nz): out = [dCw, dCv, dCo, l_own, d6_own,
-    l_c0, d6_c0, l_c1, d6_c1] (the new segment values, for the commit)."""
-    newp = np.empty(3)
-    newp[0] = nx
-    newp[1] = ny
-    newp[2] = nz
+    l_c0, d6_c0, l_c1, d6_c1] (the new segment values, for the commit). A segment's D^6 sum
+    is only computed while the segment is wider than R_ex (NaN otherwise)."""
+    pos = tree.pos
     dcw = 0.0
     dcv = 0.0
     dco = 0.0
     p = tree.parent[v]
     nt = tree.nterm[v]
-    ln = seg_length(newp, tree.pos[p])
-    d6 = line_d6(grid, tree.pos[p], newp)
+    px, py, pz = pos[p, 0], pos[p, 1], pos[p, 2]
+    ln = seg_length(nx, ny, nz, px, py, pz)
+    d6 = np.nan
     dl = ln - cache.seg_len[v]
     dcw += dl * phys.w_of_n[nt]
     dcv += dl * phys.v_of_n[nt]
     if phys.over_of_n[nt]:
+        d6 = line_d6(grid, px, py, pz, nx, ny, nz)
         dco += d6 - cache.seg_d6[v]
     out[3] = ln
     out[4] = d6
@@ -456,12 +478,14 @@ def eval_node_move(tree, grid, cache, phys, v, nx, ny, nz, out):
         if w < 0:
             continue
         nt = tree.nterm[w]
-        ln = seg_length(tree.pos[w], newp)
-        d6 = line_d6(grid, newp, tree.pos[w])
+        wx, wy, wz = pos[w, 0], pos[w, 1], pos[w, 2]
+        ln = seg_length(wx, wy, wz, nx, ny, nz)
+        d6 = np.nan
         dl = ln - cache.seg_len[w]
         dcw += dl * phys.w_of_n[nt]
         dcv += dl * phys.v_of_n[nt]
         if phys.over_of_n[nt]:
+            d6 = line_d6(grid, nx, ny, nz, wx, wy, wz)
             dco += d6 - cache.seg_d6[w]
         out[5 + 2 * c] = ln
         out[6 + 2 * c] = d6
@@ -516,6 +540,9 @@ def eval_swap(tree, grid, cache, phys, a, b, out):
             o0 = phys.over_of_n[n0]
             o1 = phys.over_of_n[n1]
             if o1 and not o0:
+                if math.isnan(cache.seg_d6[x]):
+                    # geometry of x does not change in a swap: cache its value now
+                    cache.seg_d6[x] = node_d6(grid, tree.pos, parent[x], x)
                 dco += cache.seg_d6[x]
             elif o0 and not o1:
                 dco -= cache.seg_d6[x]
@@ -525,12 +552,13 @@ def eval_swap(tree, grid, cache, phys, a, b, out):
         v = a if side == 0 else b
         newp = pb if side == 0 else pa
         nt = nterm[v]
-        ln = seg_length(tree.pos[v], tree.pos[newp])
-        d6 = line_d6(grid, tree.pos[newp], tree.pos[v])
+        ln = node_len(tree.pos, newp, v)
+        d6 = np.nan
         dl = ln - cache.seg_len[v]
         dcw += dl * phys.w_of_n[nt]
         dcv += dl * phys.v_of_n[nt]
         if phys.over_of_n[nt]:
+            d6 = node_d6(grid, tree.pos, newp, v)
             dco += d6 - cache.seg_d6[v]
         out[3 + 2 * side] = ln
         out[4 + 2 * side] = d6
@@ -554,22 +582,43 @@ def commit_swap(tree, cache, a, b, out):
 # the annealing loop
 # ---------------------------------------------------------------------------------------------
 @njit_helper
-def _snapshot(tree, best):
-    best.parent[:] = tree.parent
-    best.child[:] = tree.child
-    best.pos[:] = tree.pos
-    best.nterm[:] = tree.nterm
+def _mark(dirty, xs, v):
+    """Note that node v's parent, children or position changed (see _snapshot)."""
+    if dirty[v] == 0:
+        dirty[v] = 1
+        dirty[dirty.shape[0] // 2 + xs[X_NDIRTY]] = v
+        xs[X_NDIRTY] += 1
 
 
 @njit_kernel
-def snapshot_best(tree, best, xs):
+def _snapshot(tree, best, dirty, xs):
+    """Bring ``best`` up to date with the current tree, copying only the changed nodes.
+
+    ``dirty`` is int32[2N]: flags in the first half, the list of flagged nodes in the second.
+    ``best.nterm`` is not maintained here (recount it from the topology when reading).
+    """
+    half = dirty.shape[0] // 2
+    for ii in range(xs[X_NDIRTY]):
+        v = dirty[half + ii]
+        best.parent[v] = tree.parent[v]
+        best.child[v, 0] = tree.child[v, 0]
+        best.child[v, 1] = tree.child[v, 1]
+        best.pos[v, 0] = tree.pos[v, 0]
+        best.pos[v, 1] = tree.pos[v, 1]
+        best.pos[v, 2] = tree.pos[v, 2]
+        dirty[v] = 0
+    xs[X_NDIRTY] = 0
+
+
+@njit_kernel
+def snapshot_best(tree, best, dirty, xs):
     """If the current state is the best (lazily recorded), copy it into ``best``."""
     if xs[X_ATBEST]:
-        _snapshot(tree, best)
+        _snapshot(tree, best, dirty, xs)
 
 
 @njit_kernel
-def anneal(tree, grid, cache, phys, ps, fs, xs, best, rng, n_steps, n_end):
+def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, n_steps, n_end):
     """Run up to n_steps Metropolis steps (paper, Outline of the algorithm, steps 1-6).
 
     The state (tree, caches, running per-term sums ``fs``, counters ``xs``, RNG) is updated in
@@ -639,11 +688,16 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, best, rng, n_steps, n_end):
                 accepted = uniform(rng) < math.exp(-dcost / temp)
             if accepted:
                 if dcost > 0.0 and xs[X_ATBEST]:
-                    _snapshot(tree, best)
+                    _snapshot(tree, best, dirty, xs)
                     xs[X_ATBEST] = 0
                 if kind == SWAP:
+                    _mark(dirty, xs, a)
+                    _mark(dirty, xs, b)
+                    _mark(dirty, xs, tree.parent[a])
+                    _mark(dirty, xs, tree.parent[b])
                     commit_swap(tree, cache, a, b, out)
                 else:
+                    _mark(dirty, xs, a)
                     if kind == TERM_SMALL or kind == TERM_LARGE:
                         v = a
                         sphere_add(grid, cache.bcount, tree.pos[v, 0], tree.pos[v, 1],
