@@ -1,0 +1,425 @@
+"""POV-Ray scenes of a tree, as the paper's figures were made ("rendered with POV-ray").
+
+:func:`write_povray_scene` writes a complete scene (``.pov``) and its render settings
+(``.ini``): every compartment as a cylinder (a cone inside an unbranched chain where the radius
+changes), a sphere at every point to round the joints, territory or radius colours, a
+perspective camera and two lights framing the tree. Options: radius doubling (the paper doubles
+radii "to improve visibility") and mirroring about the mid-sagittal plane (the paper's
+symmetrised pictures; the mirrored territories take a second palette, as the paper's figure
+shows the MCA in yellow and blue).
+
+:func:`render_povray` runs the real POV-Ray (Debian package ``povray``) on the scene.
+:class:`Camera` holds the exact camera written to the scene and projects world points to pixel
+coordinates with the same ray model (``direction + x right + y up``, x and y in [-1/2, 1/2]),
+so a picture can be checked against the tree.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+import subprocess
+import time
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from savo_gui.analysis.tree import VascularTree
+
+__all__ = [
+    "Camera",
+    "VIEWS",
+    "frame_camera",
+    "TERRITORY_COLOURS",
+    "MIRROR_COLOURS",
+    "TRUNK_COLOUR",
+    "territory_colours",
+    "radius_colours",
+    "PovScene",
+    "write_povray_scene",
+    "render_povray",
+    "PovRayError",
+]
+
+# view name -> (viewing direction, up), world RAS mm (x right, y anterior, z superior)
+VIEWS = {
+    "left": ((1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),  # seen from the left side
+    "right": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "anterior": ((0.0, -1.0, 0.0), (0.0, 0.0, 1.0)),  # seen from the front
+    "posterior": ((0.0, 1.0, 0.0), (0.0, 0.0, 1.0)),
+    "superior": ((0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),  # from above, anterior up
+    "inferior": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),  # from below (the paper's bottom view)
+}
+
+# the paper's territory colours: MCA yellow / blue, ACA green / cyan, PCA purple / red
+TERRITORY_COLOURS = np.array(
+    [
+        [1.00, 0.85, 0.00],  # 1: yellow
+        [0.00, 0.70, 0.00],  # 2: green
+        [0.55, 0.00, 0.80],  # 3: purple
+        [1.00, 0.45, 0.00],  # 4: orange
+        [0.60, 0.30, 0.10],  # 5: brown
+        [1.00, 0.40, 0.70],  # 6: pink
+    ]
+)
+MIRROR_COLOURS = np.array(
+    [
+        [0.00, 0.25, 1.00],  # 1: blue
+        [0.00, 0.85, 0.85],  # 2: cyan
+        [0.90, 0.00, 0.00],  # 3: red
+        [0.45, 0.45, 0.00],  # 4: olive
+        [0.30, 0.30, 0.60],  # 5: slate
+        [0.00, 0.45, 0.35],  # 6: teal
+    ]
+)
+TRUNK_COLOUR = np.array([0.55, 0.55, 0.55])
+
+
+class PovRayError(RuntimeError):
+    """POV-Ray is missing or failed; the message carries its last output lines."""
+
+
+def _unit(v) -> np.ndarray:
+    v = np.asarray(v, dtype=np.float64)
+    n = np.linalg.norm(v)
+    if not n > 0:
+        raise ValueError(f"vector must be non-zero, got {v}")
+    return v / n
+
+
+@dataclass
+class Camera:
+    """A perspective camera given by explicit vectors, as written to the scene.
+
+    A ray leaves ``location`` along ``direction + x right + y up`` with x, y in [-1/2, 1/2]
+    (x to the image's right, y up); ``direction`` is a unit vector and ``|right| / |up|`` is
+    ``width / height`` so pixels are square.
+    """
+
+    location: np.ndarray
+    direction: np.ndarray
+    right: np.ndarray
+    up: np.ndarray
+    width: int
+    height: int
+
+    def project(self, points_mm) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """Pixel column, row (continuous, 0 at the image's top-left corner) and depth."""
+        p = np.atleast_2d(np.asarray(points_mm, dtype=np.float64)) - self.location
+        t = p @ self.direction
+        rn = np.linalg.norm(self.right)
+        un = np.linalg.norm(self.up)
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x = (p @ (self.right / rn)) / (t * rn)
+            y = (p @ (self.up / un)) / (t * un)
+        return (x + 0.5) * self.width, (0.5 - y) * self.height, t
+
+    def pixel_scale(self, depth) -> np.ndarray:
+        """Pixels per mm at ``depth`` mm in front of the camera (across the view)."""
+        return self.width / (np.linalg.norm(self.right) * np.asarray(depth, dtype=np.float64))
+
+    def pov(self) -> str:
+        return (
+            "camera {\n  perspective\n"
+            f"  location {_vec(self.location)}\n  direction {_vec(self.direction)}\n"
+            f"  right {_vec(self.right)}\n  up {_vec(self.up)}\n}}\n"
+        )
+
+
+def frame_camera(
+    points_mm,
+    pad_mm: float = 0.0,
+    *,
+    view: str = "left",
+    view_dir=None,
+    up=None,
+    width: int = 1600,
+    height: int = 1200,
+    fov_deg: float = 30.0,
+    margin: float = 1.05,
+) -> Camera:
+    """A camera looking along ``view_dir`` that frames every point (plus ``pad_mm``).
+
+    Parameters
+    ----------
+    points_mm : (n, 3) array
+        What must be in view.
+    pad_mm : float
+        Extra room around the points (the largest drawn radius).
+    view : str
+        One of :data:`VIEWS` (RAS world axes), used unless ``view_dir`` is given.
+    view_dir, up : 3-vectors, optional
+        Custom viewing direction and up vector (up is made orthogonal to view_dir).
+    width, height : int
+        Image size in pixels.
+    fov_deg : float
+        Field of view across the shorter image side.
+    margin : float
+        Bounding-sphere radius is multiplied by this.
+    """
+    if view_dir is None:
+        if view not in VIEWS:
+            raise ValueError(f"view must be one of {sorted(VIEWS)}, got {view!r}")
+        view_dir, dflt_up = VIEWS[view]
+        up = dflt_up if up is None else up
+    d = _unit(view_dir)
+    u = np.asarray((0.0, 0.0, 1.0) if up is None else up, dtype=np.float64)
+    u = u - (u @ d) * d
+    if np.linalg.norm(u) < 1e-9:
+        raise ValueError("up must not be parallel to the viewing direction")
+    u = _unit(u)
+    r = np.cross(d, u)  # looking along d with u up, the image's right (right-handed world)
+    pts = np.atleast_2d(np.asarray(points_mm, dtype=np.float64))
+    lo, hi = pts.min(axis=0), pts.max(axis=0)
+    centre = 0.5 * (lo + hi)
+    rad = float(np.sqrt(((pts - centre) ** 2).sum(axis=1)).max()) + pad_mm
+    rad = max(rad, 1e-3) * margin
+    half = np.radians(fov_deg) / 2.0
+    dist = rad / np.sin(half)
+    aspect = width / height
+    if aspect >= 1:
+        uh, rh = np.tan(half), np.tan(half) * aspect
+    else:
+        rh, uh = np.tan(half), np.tan(half) / aspect
+    return Camera(
+        location=centre - dist * d,
+        direction=d,
+        right=r * 2 * rh,
+        up=u * 2 * uh,
+        width=int(width),
+        height=int(height),
+    )
+
+
+def territory_colours(labels, k: int) -> np.ndarray:
+    """RGB in [0, 1] per label: 0 grey (trunk), 1..k the palette, k+1..2k the mirror palette."""
+    labels = np.asarray(labels, dtype=np.int64)
+    out = np.tile(TRUNK_COLOUR, (labels.size, 1))
+    own = (labels >= 1) & (labels <= k)
+    mir = labels > k
+    out[own] = TERRITORY_COLOURS[(labels[own] - 1) % len(TERRITORY_COLOURS)]
+    out[mir] = MIRROR_COLOURS[(labels[mir] - k - 1) % len(MIRROR_COLOURS)]
+    return out
+
+
+def radius_colours(radius_mm, cmap: str = "viridis", levels: int = 64) -> np.ndarray:
+    """RGB per radius on a log scale between the smallest and largest non-zero radius,
+    quantised to ``levels`` colours (matplotlib colormap ``cmap``)."""
+    from matplotlib import colormaps
+
+    r = np.asarray(radius_mm, dtype=np.float64)
+    pos = r > 0
+    out = np.zeros((r.size, 3))
+    if not np.any(pos):
+        return out
+    lr = np.log(r[pos])
+    span = lr.max() - lr.min()
+    t = (lr - lr.min()) / span if span > 0 else np.full(lr.size, 0.5)
+    q = np.round(t * (levels - 1)) / (levels - 1)
+    out[pos] = colormaps[cmap](q)[:, :3]
+    return out
+
+
+def _vec(v) -> str:
+    return "<{:.6f},{:.6f},{:.6f}>".format(*(float(c) for c in v))
+
+
+@dataclass
+class PovScene:
+    """A written scene: the ``.pov`` and ``.ini`` files, where the picture will go, and the
+    camera used."""
+
+    pov_path: Path
+    ini_path: Path
+    png_path: Path
+    camera: Camera
+    n_objects: int
+
+
+def _geometry(tree: VascularTree, rgb: np.ndarray, scale: float, sign_x: float, plane: float):
+    """(kind, a, ra, b, rb, colour index) per primitive; rgb is per node."""
+    xyz = tree.xyz_mm.copy()
+    if sign_x < 0:
+        xyz[:, 0] = 2 * plane - xyz[:, 0]
+    r = tree.radius_mm * scale
+    par = tree.parent
+    prims = []
+    in_chain = np.zeros(tree.n_nodes, dtype=bool)
+    in_chain[1:] = (par[1:] > 0) & (tree.n_children[np.maximum(par[1:], 0)] == 1)
+    length = tree.compartment_length_mm
+    for i in range(1, tree.n_nodes):
+        if r[i] <= 0:
+            continue
+        p = par[i]
+        if length[i] > 1e-9:
+            if in_chain[i] and r[p] > 0 and abs(r[p] - r[i]) > 1e-9:
+                prims.append(("cone", xyz[p], r[p], xyz[i], r[i], i))
+            else:
+                prims.append(("cylinder", xyz[p], r[i], xyz[i], r[i], i))
+        prims.append(("sphere", xyz[i], r[i], None, None, i))
+    return prims, xyz
+
+
+def write_povray_scene(
+    path: str | os.PathLike,
+    tree: VascularTree,
+    *,
+    node_label: np.ndarray | None = None,
+    k: int | None = None,
+    colour_by: str = "territory",
+    node_rgb: np.ndarray | None = None,
+    radius_scale: float = 1.0,
+    mirror_plane_x_mm: float | None = None,
+    view: str = "left",
+    view_dir=None,
+    up=None,
+    width: int = 1600,
+    height: int = 1200,
+    fov_deg: float = 30.0,
+    background=(1.0, 1.0, 1.0),
+    antialias: bool = True,
+) -> PovScene:
+    """Write ``<path>.pov`` and ``<path>.ini`` (``path`` without or with a ``.pov`` suffix).
+
+    Parameters
+    ----------
+    tree : VascularTree
+        The tree (positions and compartment radii in mm).
+    node_label, k :
+        Territory of each node's compartment (0 trunk, 1..k) and the number of territories,
+        for ``colour_by="territory"`` (without labels every vessel is drawn in the trunk
+        colour).
+    colour_by : {"territory", "radius"}
+        Territory palettes, or a log-radius colormap (viridis).
+    node_rgb : (n, 3) array, optional
+        Explicit colours per node (overrides ``colour_by``); the mirror copy uses them too.
+    radius_scale : float
+        Multiply every radius (the paper's figures double them: 2.0).
+    mirror_plane_x_mm : float, optional
+        Also draw the tree reflected about x = this value (MNI mid-sagittal plane: 0).
+    view, view_dir, up, width, height, fov_deg :
+        Camera (see :func:`frame_camera`); it frames everything drawn.
+    background : RGB
+        Background colour (default white).
+    antialias : bool
+        Ask POV-Ray for anti-aliasing in the ``.ini``.
+    """
+    path = Path(path)
+    stem = path.with_suffix("") if path.suffix == ".pov" else path
+    pov_path, ini_path, png_path = (stem.with_suffix(s) for s in (".pov", ".ini", ".png"))
+    n = tree.n_nodes
+    if node_rgb is not None:
+        rgb = np.asarray(node_rgb, dtype=np.float64)
+        if rgb.shape != (n, 3):
+            raise ValueError(f"node_rgb must have shape ({n}, 3)")
+        rgb_m = rgb
+    elif colour_by == "radius":
+        rgb = rgb_m = radius_colours(tree.radius_mm)
+    elif colour_by == "territory":
+        lab = np.zeros(n, dtype=np.int64) if node_label is None else np.asarray(node_label)
+        kk = int(lab.max()) if k is None else int(k)
+        rgb = territory_colours(lab, kk)
+        rgb_m = territory_colours(np.where(lab > 0, lab + kk, 0), kk)
+    else:
+        raise ValueError(f"colour_by must be 'territory' or 'radius', got {colour_by!r}")
+    copies = [(rgb, 1.0)]
+    if mirror_plane_x_mm is not None:
+        copies.append((rgb_m, -1.0))
+    plane = 0.0 if mirror_plane_x_mm is None else float(mirror_plane_x_mm)
+    all_prims, all_pts = [], []
+    palette: dict[tuple, int] = {}
+    for cols, sign in copies:
+        prims, xyz = _geometry(tree, cols, radius_scale, sign, plane)
+        all_pts.append(xyz)
+        for pr in prims:
+            key = tuple(np.round(cols[pr[5]], 4))
+            ci = palette.setdefault(key, len(palette))
+            all_prims.append((*pr[:5], ci))
+    pts = np.vstack(all_pts)
+    cam = frame_camera(
+        pts,
+        float(tree.radius_mm.max() * radius_scale),
+        view=view,
+        view_dir=view_dir,
+        up=up,
+        width=width,
+        height=height,
+        fov_deg=fov_deg,
+    )
+    centre = pts.mean(axis=0)
+    cam_dist = float(np.linalg.norm(cam.location - centre))
+    upv = cam.up / np.linalg.norm(cam.up)
+    rightv = cam.right / np.linalg.norm(cam.right)
+    key_light = cam.location + cam_dist * (0.5 * upv - 0.3 * rightv)
+    fill_light = cam.location + cam_dist * (-0.4 * upv + 0.5 * rightv)
+    out = [
+        f"// SAVO Studio: {tree.name}, {tree.n_nodes} points",
+        f"// radius x{radius_scale:g}"
+        + ("" if mirror_plane_x_mm is None else f", mirrored about x = {plane:g} mm"),
+        "// world coordinates in mm (the tree's frame); camera vectors given explicitly",
+        "#version 3.7;",
+        "global_settings { assumed_gamma 1.0 ambient_light rgb <1,1,1> }",
+        f"background {{ rgb {_vec(background)} }}",
+        cam.pov(),
+        f"light_source {{ {_vec(key_light)} color rgb <0.85,0.85,0.85> shadowless }}",
+        f"light_source {{ {_vec(fill_light)} color rgb <0.35,0.35,0.35> shadowless }}",
+        "#declare F_VESSEL = finish { ambient 0.3 diffuse 0.7 specular 0.1 roughness 0.05 }",
+    ]
+    for key, ci in palette.items():
+        out.append(
+            f"#declare T{ci} = texture {{ pigment {{ rgb {_vec(key)} }} finish {{ F_VESSEL }} }}"
+        )
+    out.append("union {")
+    for kind, a, ra, b, rb, ci in all_prims:
+        if kind == "sphere":
+            out.append(f"  sphere {{ {_vec(a)}, {ra:.6f} texture {{ T{ci} }} }}")
+        elif kind == "cylinder":
+            out.append(f"  cylinder {{ {_vec(a)}, {_vec(b)}, {ra:.6f} texture {{ T{ci} }} }}")
+        else:
+            out.append(f"  cone {{ {_vec(a)}, {ra:.6f}, {_vec(b)}, {rb:.6f} texture {{ T{ci} }} }}")
+    out.append("}")
+    pov_path.write_text("\n".join(out) + "\n", encoding="ascii")
+    ini = [
+        f"Input_File_Name={pov_path.name}",
+        f"Output_File_Name={png_path.name}",
+        "Output_File_Type=N",
+        f"Width={int(width)}",
+        f"Height={int(height)}",
+        f"Antialias={'On' if antialias else 'Off'}",
+        "Antialias_Threshold=0.3",
+        "Display=Off",
+        "Verbose=Off",
+    ]
+    ini_path.write_text("\n".join(ini) + "\n", encoding="ascii")
+    return PovScene(pov_path, ini_path, png_path, cam, len(all_prims))
+
+
+def render_povray(
+    scene: PovScene, *, executable: str = "povray", timeout_s: float | None = None
+) -> tuple[Path, float]:
+    """Render ``scene`` with POV-Ray; returns the picture's path and the wall time in s.
+
+    POV-Ray runs in the scene's folder (its default file-access policy allows writing
+    there). Raises :class:`PovRayError` if POV-Ray is not installed or fails.
+    """
+    exe = shutil.which(executable)
+    if exe is None:
+        raise PovRayError(
+            f"{executable!r} not found: install POV-Ray (Debian/Ubuntu: apt-get install povray)"
+        )
+    scene.png_path.unlink(missing_ok=True)  # never report a stale picture as this render
+    t0 = time.perf_counter()
+    proc = subprocess.run(
+        [exe, scene.ini_path.name],
+        cwd=scene.ini_path.parent,
+        capture_output=True,
+        text=True,
+        timeout=timeout_s,
+        check=False,
+    )
+    dt = time.perf_counter() - t0
+    if proc.returncode != 0 or not scene.png_path.exists():
+        tail = "\n".join((proc.stderr or proc.stdout).splitlines()[-15:])
+        raise PovRayError(f"POV-Ray failed on {scene.pov_path} (exit {proc.returncode}):\n{tail}")
+    return scene.png_path, dt
