@@ -75,6 +75,21 @@ class ReferenceSet:
     discarded: list[tuple[str, str]]
     percentiles: tuple[float, float] = (25.0, 75.0)
 
+    @classmethod
+    def from_analyses(cls, analyses: Iterable[Morphometry], percentiles=None) -> ReferenceSet:
+        """Filter already-analysed trees (no zero radius, MDDSO converged)."""
+        analyses = list(analyses)
+        kept, discarded = [], []
+        for m in analyses:
+            ok, why = m.kept_for_comparison
+            if ok:
+                kept.append(m)
+            else:
+                discarded.append((m.tree.name, why))
+        if percentiles is None:
+            percentiles = analyses[0].table.percentiles if analyses else (25.0, 75.0)
+        return cls(analyses, kept, discarded, tuple(float(p) for p in percentiles))
+
     @property
     def n_read(self) -> int:
         return len(self.analyses)
@@ -139,16 +154,10 @@ def analyse_reference_set(
     """
     if trees is None:
         trees = load_default_reference_trees()
-    analyses, kept, discarded = [], [], []
-    for t in trees:
-        m = morphometry(t, radius=radius, percentiles=percentiles, max_iter=max_iter)
-        analyses.append(m)
-        ok, why = m.kept_for_comparison
-        if ok:
-            kept.append(m)
-        else:
-            discarded.append((t.name, why))
-    return ReferenceSet(analyses, kept, discarded, tuple(float(p) for p in percentiles))
+    analyses = [
+        morphometry(t, radius=radius, percentiles=percentiles, max_iter=max_iter) for t in trees
+    ]
+    return ReferenceSet.from_analyses(analyses, percentiles)
 
 
 def load_default_reference_trees() -> list[VascularTree]:
@@ -177,7 +186,7 @@ class Comparison:
     """
 
     raw: Morphometry
-    emulated: Morphometry
+    emulated: Morphometry | None
     reference: ReferenceSet | None
     r_c_mm: float
     tables: dict[str, OrderTable] = field(default_factory=dict)
@@ -205,9 +214,11 @@ def compare(
     r_c_mm: float = R_C_MM,
     alias_fraction: float = 0.2,
     rng,
+    emulate: bool = True,
     groups: Sequence[int] = (5, 6),
     radius: str = "mean",
     percentiles=(25.0, 75.0),
+    label: str = "generated",
 ) -> Comparison:
     """Morphometry of ``tree`` raw and MRI-emulated beside the reference groups.
 
@@ -218,17 +229,26 @@ def compare(
     reference : ReferenceSet, optional
         Default: :func:`analyse_reference_set` on all BraVa trees.
     r_c_mm, alias_fraction, rng :
-        MRI emulation (:func:`~savo_gui.analysis.mri_emulation.emulate_mri`); ``rng`` required.
+        MRI emulation (:func:`~savo_gui.analysis.mri_emulation.emulate_mri`); ``rng`` required
+        (it is not drawn from when ``emulate`` is False).
+    emulate : bool
+        Include the MRI-emulated tree (False for a tree that is itself traced from MRI).
     groups : sequence of int
         Reference groups by number of MDDSO orders (paper: 5 and 6); empty groups are skipped.
+    label : str
+        Series name of the tree in tables and figures.
     """
     if reference is None:
         reference = analyse_reference_set(radius=radius, percentiles=percentiles)
     raw = morphometry(tree, radius=radius, percentiles=percentiles)
-    emu_tree = emulate_mri(tree, r_c_mm, alias_fraction=alias_fraction, rng=rng)
-    emu = morphometry(emu_tree, radius=radius, percentiles=percentiles)
-    tables = {"generated": raw.table, f"generated, MRI-emulated (R_C {r_c_mm:g} mm)": emu.table}
-    gammas = {"generated": raw.gamma, "generated, MRI-emulated": emu.gamma}
+    tables = {label: raw.table}
+    gammas = {label: raw.gamma}
+    emu = None
+    if emulate:
+        emu_tree = emulate_mri(tree, r_c_mm, alias_fraction=alias_fraction, rng=rng)
+        emu = morphometry(emu_tree, radius=radius, percentiles=percentiles)
+        tables[f"{label}, MRI-emulated (R_C {r_c_mm:g} mm)"] = emu.table
+        gammas[f"{label}, MRI-emulated"] = emu.gamma
     fit = None
     if reference is not None and reference.kept:
         for n in groups:

@@ -109,10 +109,9 @@ def gamma_figure(
         )
     if fit is not None:
         x = np.linspace(max(range_[0], 1e-3), range_[1], 400)
-        # the histogram fit matches counts within range_, i.e. this density histogram
         ax.plot(
             x,
-            fit.pdf(x),
+            fit.density_in_range(x),
             color="k",
             label=f"log-normal fit: mean {fit.mean:.2f}, median {fit.median:.2f}",
         )

@@ -190,6 +190,14 @@ class LogNormalFit:
     method: str = "histogram"
     bins: int = 40
     range_: tuple[float, float] = (0.0, 10.0)
+    amplitude: float = float("nan")
+    n_in_range: int = 0
+
+    def density_in_range(self, g) -> np.ndarray:
+        """The fitted curve in the units of a density histogram of the values in ``range_``
+        (what :func:`gamma_figure` draws): amplitude x pdf / (values in range x bin width)."""
+        w = (self.range_[1] - self.range_[0]) / self.bins
+        return self.amplitude * self.pdf(g) / (max(self.n_in_range, 1) * w)
 
     @property
     def mean(self) -> float:
@@ -227,8 +235,9 @@ def fit_lognormal(
         Values to fit; NaN and non-positive values are excluded and counted.
     method : {"histogram", "mle"}
         "histogram" (default, the paper's "fit of a log normal curve to the histogram"):
-        least-squares fit of N w pdf(g; mu, sigma) to the counts of ``bins`` equal bins over
-        ``range_`` (N the number of values in range, w the bin width), started from the MLE.
+        least-squares fit of A pdf(g; mu, sigma) to the counts of ``bins`` equal bins over
+        ``range_`` (amplitude A free, so mass beyond the range is allowed for), started from
+        the MLE.
         "mle": mu and sigma are the mean and population standard deviation of ln(values).
     bins, range_ :
         The histogram for the "histogram" method (default 40 bins over [0, 10]).
@@ -254,19 +263,27 @@ def fit_lognormal(
         if total == 0:
             raise ValueError(f"no values inside the histogram range {range_}")
 
-        def model(g, m, s):
-            return total * w * _lognormal_pdf(g, m, abs(s))
+        def model(g, a, m, s):
+            return a * _lognormal_pdf(g, m, abs(s))
 
         with warnings.catch_warnings():
             # the covariance of the parameters is not used; its warning is irrelevant here
             warnings.simplefilter("ignore", OptimizeWarning)
-            (mu, sigma), _ = curve_fit(
-                model, x, counts.astype(float), p0=(mu, max(sigma, 1e-3)), maxfev=10000
+            (amp, mu, sigma), _ = curve_fit(
+                model,
+                x,
+                counts.astype(float),
+                p0=(total * w, mu, max(sigma, 1e-3)),
+                maxfev=10000,
             )
         sigma = abs(float(sigma))
         mu = float(mu)
-    elif method != "mle":
+    elif method == "mle":
+        w = (range_[1] - range_[0]) / bins
+        amp = vg.size * w
+    else:
         raise ValueError(f"method must be 'histogram' or 'mle', got {method!r}")
+    n_in = int(np.count_nonzero((vg >= range_[0]) & (vg <= range_[1])))
     return LogNormalFit(
         mu=mu,
         sigma=sigma,
@@ -277,6 +294,8 @@ def fit_lognormal(
         method=method,
         bins=int(bins),
         range_=(float(range_[0]), float(range_[1])),
+        amplitude=float(amp),
+        n_in_range=n_in,
     )
 
 

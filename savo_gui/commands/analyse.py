@@ -1,0 +1,522 @@
+"""``savo analyse RUN_DIR|TREE.swc|TREE.csv|SWC_FOLDER ... --out DIR``: the paper's analysis.
+
+For every tree: segments, Strahler / DDSO / MDDSO orders, the per-order table, asymmetry
+ratios, bifurcation exponents, k territories (a label volume too when the run directory has
+its tissue), CSV and VTP files, and - when reference trees are available - the comparison with
+BraVa (raw and MRI-emulated) as tables and figures. With two or more trees, a cohort summary:
+the paper's filter, the 5-/6-order groups, their per-order tables and the gamma fit.
+
+Output layout (``DIR``)::
+
+    <tree>/summary.json, segments.csv, orders.csv, orders_strahler.csv, bifurcations.csv,
+           tree.vtp, [territories.csv, territories.nii.gz], [compare_orders.csv,
+           compare_<quantity>.png]
+    cohort/trees.csv, orders_<n>order.csv, gamma.csv, gamma.png, <quantity>.png, summary.json
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import sys
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from savo_gui.analysis.compare import (
+    BRAVA_ENV,
+    ReferenceSet,
+    compare,
+    default_reference_dir,
+)
+from savo_gui.analysis.figures import (
+    QUANTITIES,
+    comparison_figures,
+    gamma_figure,
+    order_figure,
+    save_figure,
+)
+from savo_gui.analysis.morphometry import (
+    ORDER_TABLE_COLUMNS,
+    Morphometry,
+    fit_lognormal,
+    morphometry,
+)
+from savo_gui.analysis.mri_emulation import R_C_MM
+from savo_gui.analysis.territories import (
+    Q_GREY_PER_S,
+    Q_WHITE_PER_S,
+    Territories,
+    TerritoryMap,
+    label_tissue,
+    split_territories,
+)
+from savo_gui.analysis.tree import VascularTree
+from savo_gui.io.morphometry_csv import write_orders_csv, write_segments_csv
+from savo_gui.io.swc import read_swc
+from savo_gui.io.trees import (
+    expand_tree_inputs,
+    is_run_directory,
+    read_run_directory,
+    read_tree,
+    write_label_nifti,
+)
+from savo_gui.io.vtp import write_vtp
+
+__all__ = ["register", "run", "TreeJob", "load_job", "analyse_tree"]
+
+
+@dataclass
+class TreeJob:
+    """One input: its tree, the tissue and q values if it came from a run directory."""
+
+    path: Path
+    tree: VascularTree
+    tissue: object | None = None
+    q_grey_per_s: float = Q_GREY_PER_S
+    q_white_per_s: float = Q_WHITE_PER_S
+
+    @property
+    def generated(self) -> bool:
+        """A tree.csv (engine output) rather than a traced SWC."""
+        return self.tree.meta.get("format") == "tree.csv"
+
+
+def load_job(path: Path, q_grey: float | None = None, q_white: float | None = None) -> TreeJob:
+    if is_run_directory(path):
+        rd = read_run_directory(path)
+        qg, qw = rd.q_per_s()
+        return TreeJob(path, rd.tree, rd.tissue, q_grey or qg, q_white or qw)
+    return TreeJob(path, read_tree(path), None, q_grey or Q_GREY_PER_S, q_white or Q_WHITE_PER_S)
+
+
+def _unique_dir(out: Path, name: str, used: set[str]) -> Path:
+    base = "".join(c if c.isalnum() or c in "._-" else "_" for c in name) or "tree"
+    cand, k = base, 2
+    while cand in used:
+        cand, k = f"{base}_{k}", k + 1
+    used.add(cand)
+    return out / cand
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, list | tuple):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, np.integer):
+        return int(o)
+    if isinstance(o, np.floating | float):
+        return float(o) if np.isfinite(o) else None
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    return o
+
+
+def _gamma_summary(g: np.ndarray) -> dict:
+    fin = g[np.isfinite(g)]
+    out = {"n_branch_points": int(g.size), "n_with_root": int(fin.size)}
+    if fin.size:
+        out.update(mean=float(fin.mean()), median=float(np.median(fin)))
+    if fin.size >= 10:
+        for method in ("histogram", "mle"):
+            f = fit_lognormal(g, method=method)
+            out[f"lognormal_{method}"] = {
+                "mu": f.mu,
+                "sigma": f.sigma,
+                "mean": f.mean,
+                "median": f.median,
+            }
+    return out
+
+
+def analyse_tree(
+    job: TreeJob, *, k: int, radius: str, percentiles
+) -> tuple[Morphometry, Territories, TerritoryMap | None]:
+    """Morphometry and territories of one input (the label volume only with a tissue)."""
+    m = morphometry(job.tree, radius=radius, percentiles=percentiles)
+    terr = split_territories(m.segments, k)
+    tmap = None
+    if job.tissue is not None:
+        tmap = label_tissue(
+            terr, job.tissue, q_grey_per_s=job.q_grey_per_s, q_white_per_s=job.q_white_per_s
+        )
+    return m, terr, tmap
+
+
+def write_bifurcations_csv(path: Path, m: Morphometry) -> None:
+    b = m.bifurcations
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        fh.write(
+            f"# branch points of {m.tree.name}: radii in mm; gamma solves r_p^g = sum r_d^g "
+            "(empty: no positive root); orders of the parent segment\n"
+        )
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(
+            [
+                "parent_segment",
+                "n_daughters",
+                "r_parent_mm",
+                "r_large_mm",
+                "r_small_mm",
+                "ratio_large",
+                "ratio_small",
+                "gamma",
+                "strahler",
+                "mddso",
+            ]
+        )
+        rl, rs = b.ratio_large, b.ratio_small
+        for i, s in enumerate(b.parent_segment):
+            vals = [b.r_parent_mm[i], b.r_large_mm[i], b.r_small_mm[i], rl[i], rs[i], m.gamma[i]]
+            w.writerow(
+                [int(s), int(b.n_daughters[i])]
+                + ["" if not np.isfinite(v) else f"{v:.10g}" for v in vals]
+                + [int(m.strahler[s]), int(m.mddso.order[s])]
+            )
+
+
+def write_tree_outputs(
+    d: Path, job: TreeJob, m: Morphometry, terr: Territories, tmap: TerritoryMap | None
+) -> dict:
+    """Write a tree's files into ``d``; returns its summary (also written as summary.json)."""
+    d.mkdir(parents=True, exist_ok=True)
+    segs = m.segments
+    write_segments_csv(
+        d / "segments.csv",
+        segs,
+        strahler=m.strahler,
+        ddso=m.ddso.order,
+        mddso=m.mddso.order,
+        territory=terr.segment_label,
+    )
+    write_orders_csv(d / "orders.csv", m.table, source=m.tree.name)
+    write_orders_csv(d / "orders_strahler.csv", m.table_for("strahler"), source=m.tree.name)
+    write_bifurcations_csv(d / "bifurcations.csv", m)
+    write_vtp(
+        d / "tree.vtp",
+        segs,
+        {
+            "strahler": m.strahler,
+            "ddso": m.ddso.order,
+            "mddso": m.mddso.order,
+            "territory": terr.segment_label,
+        },
+    )
+    kept, why = m.kept_for_comparison
+    summary = {
+        "name": m.tree.name,
+        "source": str(job.path),
+        "n_points": m.tree.n_nodes,
+        "n_segments": segs.n,
+        "n_terminals": m.tree.n_terminals_total,
+        "n_zero_radius": m.tree.n_zero_radius,
+        "defects": m.tree.meta.get("defects", []),
+        "radius_method": segs.radius_method,
+        "strahler_orders": int(m.strahler.max()),
+        "ddso": {
+            "orders": m.ddso.n_orders,
+            "converged": m.ddso.converged,
+            "scans": m.ddso.iterations,
+            "message": m.ddso.message,
+        },
+        "mddso": {
+            "orders": m.mddso.n_orders,
+            "converged": m.mddso.converged,
+            "scans": m.mddso.iterations,
+            "message": m.mddso.message,
+        },
+        "kept_for_comparison": kept,
+        "reason": why,
+        "gamma": _gamma_summary(m.gamma),
+        "territories": {
+            "k": terr.k,
+            "key": terr.key,
+            "top_segments": terr.top_segment.tolist(),
+        },
+        "notes": m.notes,
+    }
+    if tmap is not None:
+        write_label_nifti(d / "territories.nii.gz", tmap.labels, tmap.affine)
+        with open(d / "territories.csv", "w", newline="", encoding="utf-8") as fh:
+            fh.write(
+                "# territories: flow = tree flow into the territory (ml/min), volume in ml, "
+                "demand = q_grey V_grey + q_white V_white (ml/min)\n"
+            )
+            w = csv.DictWriter(fh, fieldnames=list(tmap.table[0]), lineterminator="\n")
+            w.writeheader()
+            w.writerows(tmap.table)
+        summary["territories"]["table"] = tmap.table
+        summary["territories"]["uncovered_voxels"] = int(
+            np.count_nonzero((tmap.labels > 0) & ~tmap.covered)
+        )
+    (d / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+    return summary
+
+
+def _write_stacked_tables(path: Path, tables: dict) -> None:
+    with open(path, "w", newline="", encoding="utf-8") as fh:
+        fh.write("# per-MDDSO-order tables of each series; units as orders.csv\n")
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(["series", *ORDER_TABLE_COLUMNS])
+        for label, tab in tables.items():
+            for k in range(tab.orders.size):
+                row = [tab.columns[c][k] for c in ORDER_TABLE_COLUMNS]
+                w.writerow(
+                    [label]
+                    + [
+                        str(int(v))
+                        if isinstance(v, np.integer)
+                        else ("" if not np.isfinite(v) else f"{v:.10g}")
+                        for v in row
+                    ]
+                )
+
+
+def _reference_from_args(args, analysed: dict[str, Morphometry]) -> ReferenceSet | None:
+    """The reference set named by --reference (default: all BraVa trees), reusing the
+    morphometry of inputs that are reference trees too."""
+    ref = args.reference
+    if ref is not None and len(ref) == 1 and ref[0].lower() == "none":
+        return None
+    if not ref:
+        d = default_reference_dir()
+        if d is None or not d.is_dir():
+            return None
+        ref = [str(d)]
+    analyses = []
+    for p in expand_tree_inputs(ref):
+        key = str(Path(p).resolve())
+        if key not in analysed:
+            analysed[key] = morphometry(
+                read_swc(p), radius=args.radius, percentiles=args.percentiles
+            )
+        analyses.append(analysed[key])
+    return ReferenceSet.from_analyses(analyses, args.percentiles)
+
+
+def _cohort(out: Path, analyses: list[Morphometry], groups, percentiles, figures: bool) -> str:
+    """Cohort files and the printed summary for two or more trees."""
+    d = out / "cohort"
+    d.mkdir(parents=True, exist_ok=True)
+    refset = ReferenceSet.from_analyses(analyses, percentiles)
+    with open(d / "trees.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(
+            [
+                "tree",
+                "n_points",
+                "n_segments",
+                "n_zero_radius",
+                "strahler_orders",
+                "mddso_orders",
+                "mddso_converged",
+                "mddso_scans",
+                "kept",
+                "reason",
+            ]
+        )
+        for m in analyses:
+            ok, why = m.kept_for_comparison
+            w.writerow(
+                [
+                    m.tree.name,
+                    m.tree.n_nodes,
+                    m.segments.n,
+                    m.tree.n_zero_radius,
+                    int(m.strahler.max()),
+                    m.n_orders,
+                    m.mddso.converged,
+                    m.mddso.iterations,
+                    ok,
+                    why,
+                ]
+            )
+    lines = [refset.summary()]
+    tables = {}
+    for n in groups:
+        if refset.group(n):
+            tab = refset.table(n)
+            tables[f"{n}-order trees"] = tab
+            write_orders_csv(d / f"orders_{n}order.csv", tab, source=f"{n}-order trees")
+            lines.append(tab.format(f"per-MDDSO-order table, {n}-order trees ({tab.n_trees})"))
+    gsum = {}
+    g = refset.gamma("kept")
+    with open(d / "gamma.csv", "w", newline="", encoding="utf-8") as fh:
+        w = csv.writer(fh, lineterminator="\n")
+        w.writerow(["tree", "parent_segment", "gamma"])
+        for m in refset.kept:
+            for s, v in zip(m.bifurcations.parent_segment, m.gamma):
+                w.writerow([m.tree.name, int(s), "" if not np.isfinite(v) else f"{v:.10g}"])
+    if np.count_nonzero(np.isfinite(g)) >= 10:
+        fh_fit = refset.gamma_fit("kept", "histogram")
+        mle = refset.gamma_fit("kept", "mle")
+        gsum = _gamma_summary(g)
+        lines.append(
+            f"bifurcation exponent over the {len(refset.kept)} kept trees: {fh_fit.n} branch "
+            f"points with a root, {fh_fit.n_excluded} without; log-normal fitted to the "
+            f"histogram: mean {fh_fit.mean:.2f} (median {fh_fit.median:.2f}); maximum "
+            f"likelihood: mean {mle.mean:.2f} (median {mle.median:.2f}); sample mean "
+            f"{fh_fit.sample_mean:.2f}, median {fh_fit.sample_median:.2f}"
+        )
+        if figures:
+            save_figure(gamma_figure({"kept trees": g}, fh_fit), d / "gamma.png")
+    if figures and tables:
+        for q in QUANTITIES:
+            save_figure(order_figure(tables, q), d / f"{q}.png")
+    summary = {
+        "n_read": refset.n_read,
+        "n_kept": len(refset.kept),
+        "order_counts": refset.order_counts,
+        "discarded": refset.discarded,
+        "gamma": gsum,
+    }
+    (d / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+    return "\n\n".join(lines)
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``savo analyse``; returns the exit code."""
+    out = Path(args.out)
+    try:
+        paths = expand_tree_inputs(args.inputs)
+    except (ValueError, OSError) as e:
+        print(f"savo analyse: {e}", file=sys.stderr)
+        return 2
+    out.mkdir(parents=True, exist_ok=True)
+    used: set[str] = set()
+    analysed: dict[str, Morphometry] = {}
+    jobs: list[tuple[TreeJob, Morphometry, Path]] = []
+    failed = 0
+    for p in paths:
+        try:
+            job = load_job(p, args.q_grey_per_s, args.q_white_per_s)
+            m, terr, tmap = analyse_tree(
+                job, k=args.territories, radius=args.radius, percentiles=args.percentiles
+            )
+        except (ValueError, OSError) as e:
+            print(f"savo analyse: {p}: {e}", file=sys.stderr)
+            failed += 1
+            continue
+        d = _unique_dir(out, job.tree.name, used)
+        write_tree_outputs(d, job, m, terr, tmap)
+        analysed[str(Path(p).resolve())] = m
+        jobs.append((job, m, d))
+        status = "" if m.mddso.converged else "  [MDDSO did not converge]"
+        print(
+            f"{job.tree.name}: {m.segments.n} segments, Strahler {int(m.strahler.max())}, "
+            f"MDDSO {m.n_orders} orders ({m.mddso.iterations} scans){status}"
+        )
+        if len(paths) == 1:
+            print(m.table.format(f"per-MDDSO-order table of {job.tree.name}"))
+            if tmap is not None:
+                print(tmap.format())
+    if not jobs:
+        return 1
+    try:
+        reference = _reference_from_args(args, analysed)
+    except (ValueError, OSError) as e:
+        print(f"savo analyse: reference trees: {e}", file=sys.stderr)
+        return 2
+    if reference is not None and reference.kept:
+        for job, _m, d in jobs:
+            if not job.generated and args.mri_emulation == "auto":
+                continue  # a traced tree is already "MRI"; it belongs to the cohort instead
+            emulate = args.mri_emulation != "off"
+            cmp = compare(
+                job.tree,
+                reference,
+                r_c_mm=args.r_c_mm,
+                alias_fraction=args.alias_fraction,
+                rng=np.random.default_rng(args.seed),
+                emulate=emulate,
+                radius=args.radius,
+                percentiles=args.percentiles,
+                label=job.tree.name,
+            )
+            _write_stacked_tables(d / "compare_orders.csv", cmp.tables)
+            if not args.no_figures:
+                for q, fig in comparison_figures(cmp).items():
+                    save_figure(fig, d / f"compare_{q}.png")
+            print(cmp.format())
+    elif reference is None and any(j.generated for j, _, _ in jobs):
+        print(f"(no reference trees: set {BRAVA_ENV} or pass --reference to compare with BraVa)")
+    if len(jobs) >= 2:
+        print()
+        print(
+            _cohort(
+                out, [m for _, m, _ in jobs], args.groups, args.percentiles, not args.no_figures
+            )
+        )
+    return 1 if failed else 0
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add ``analyse`` to an argparse subparsers object."""
+    p = subparsers.add_parser(
+        "analyse",
+        help="morphometry, territories and the BraVa comparison of trees (headless)",
+        description=__doc__.split("\n\n")[0],
+    )
+    p.add_argument(
+        "inputs",
+        nargs="+",
+        metavar="RUN_DIR|TREE",
+        help="run directories, tree.csv or .swc files, or folders of .swc files",
+    )
+    p.add_argument("--out", required=True, help="output directory (created)")
+    p.add_argument(
+        "--reference",
+        nargs="*",
+        default=None,
+        metavar="SWC",
+        help=f"reference trees (.swc files or folders); default ${BRAVA_ENV} or the BraVa CNG "
+        "folder beside a checkout; 'none' to skip the comparison",
+    )
+    p.add_argument("--r-c-mm", type=float, default=R_C_MM, help="MRI cutoff R_C (mm)")
+    p.add_argument(
+        "--alias-fraction", type=float, default=0.2, help="share of radii widened by R_C"
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the MRI emulation")
+    p.add_argument(
+        "--mri-emulation",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="compare the MRI-emulated tree too (auto: for engine trees, not for SWC)",
+    )
+    p.add_argument("--territories", type=int, default=3, help="number of territories k")
+    p.add_argument("--q-grey-per-s", type=float, default=None, help="grey matter q (1/s)")
+    p.add_argument("--q-white-per-s", type=float, default=None, help="white matter q (1/s)")
+    p.add_argument(
+        "--radius",
+        choices=("mean", "median"),
+        default="mean",
+        help="radius of a merged chain of points",
+    )
+    p.add_argument(
+        "--percentiles",
+        nargs=2,
+        type=float,
+        default=(25.0, 75.0),
+        metavar=("LO", "HI"),
+        help="MDDSO bins and table spread",
+    )
+    p.add_argument(
+        "--groups",
+        nargs="*",
+        type=int,
+        default=(5, 6),
+        help="reference groups by number of MDDSO orders",
+    )
+    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.set_defaults(func=run)
+    return p
+
+
+if __name__ == "__main__":  # pragma: no cover - convenience for development
+    ap = argparse.ArgumentParser(prog="savo")
+    register(ap.add_subparsers(dest="command", required=True))
+    a = ap.parse_args()
+    sys.exit(a.func(a))

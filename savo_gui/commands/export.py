@@ -1,0 +1,178 @@
+"""``savo export RUN_DIR|TREE --out DIR``: write a tree in the formats users asked for.
+
+Formats (``--formats``, comma-separated; default all that apply):
+
+* ``swc``      ``<name>.swc`` (BraVa layout, mm)
+* ``treecsv``  ``<name>.tree.csv`` (the run directory's tree.csv format)
+* ``vtp``      ``<name>.vtp`` for ParaView (radius, flow, Strahler, MDDSO, territory per segment)
+* ``csv``      ``<name>_segments.csv`` and ``<name>_orders.csv`` (morphometry, units in a header)
+* ``pov``      ``<name>.pov`` + ``<name>.ini`` POV-Ray scene (``--render`` also runs POV-Ray)
+* ``nifti``    ``<name>_territories.nii.gz`` label volume (run directories with a tissue only)
+
+``--mirror`` adds the reflection about the mid-sagittal plane (``--mirror-plane-x-mm``, MNI 0)
+to the VTP, the POV-Ray scene and the territory volume, for whole-brain pictures.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from savo_gui.analysis.territories import mirror_label_volume
+from savo_gui.commands.analyse import analyse_tree, load_job
+from savo_gui.io.morphometry_csv import write_orders_csv, write_segments_csv
+from savo_gui.io.povray import VIEWS, PovRayError, render_povray, write_povray_scene
+from savo_gui.io.swc import write_swc
+from savo_gui.io.treecsv import write_tree_csv
+from savo_gui.io.trees import write_label_nifti
+from savo_gui.io.vtp import write_vtp
+
+__all__ = ["register", "run", "FORMATS"]
+
+FORMATS = ("swc", "treecsv", "vtp", "csv", "pov", "nifti")
+
+
+def _safe(name: str) -> str:
+    return "".join(c if c.isalnum() or c in "._-" else "_" for c in name) or "tree"
+
+
+def run(args: argparse.Namespace) -> int:
+    """Entry point of ``savo export``; returns the exit code."""
+    formats = [f.strip() for f in args.formats.split(",") if f.strip()]
+    bad = sorted(set(formats) - set(FORMATS))
+    if bad:
+        print(
+            f"savo export: unknown format(s) {', '.join(bad)}; choose from {', '.join(FORMATS)}",
+            file=sys.stderr,
+        )
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    try:
+        job = load_job(Path(args.input), args.q_grey_per_s, args.q_white_per_s)
+        m, terr, tmap = analyse_tree(
+            job, k=args.territories, radius=args.radius, percentiles=(25.0, 75.0)
+        )
+    except (ValueError, OSError) as e:
+        print(f"savo export: {args.input}: {e}", file=sys.stderr)
+        return 2
+    tree, segs = job.tree, m.segments
+    stem = out / _safe(args.name or tree.name)
+    plane = args.mirror_plane_x_mm if args.mirror else None
+    written = []
+    if "swc" in formats:
+        written.append(write_swc(tree, stem.with_name(stem.name + ".swc")))
+    if "treecsv" in formats:
+        written.append(write_tree_csv(tree, stem.with_name(stem.name + ".tree.csv")))
+    if "vtp" in formats:
+        arrays = {
+            "strahler": m.strahler,
+            "ddso": m.ddso.order,
+            "mddso": m.mddso.order,
+            "territory": terr.segment_label,
+        }
+        written.append(
+            write_vtp(stem.with_name(stem.name + ".vtp"), segs, arrays, mirror_plane_x_mm=plane)
+        )
+    if "csv" in formats:
+        written.append(
+            write_segments_csv(
+                stem.with_name(stem.name + "_segments.csv"),
+                segs,
+                strahler=m.strahler,
+                ddso=m.ddso.order,
+                mddso=m.mddso.order,
+                territory=terr.segment_label,
+            )
+        )
+        written.append(
+            write_orders_csv(stem.with_name(stem.name + "_orders.csv"), m.table, source=tree.name)
+        )
+    if "nifti" in formats and tmap is not None:
+        lab, aff = tmap.labels, tmap.affine
+        if plane is not None:
+            lab, aff = mirror_label_volume(lab, aff, terr.k, plane)
+        written.append(
+            write_label_nifti(stem.with_name(stem.name + "_territories.nii.gz"), lab, aff)
+        )
+    elif "nifti" in formats and args.formats != ",".join(FORMATS):
+        print(
+            "savo export: no tissue (not a run directory with tissue.nii.gz): no NIfTI",
+            file=sys.stderr,
+        )
+    if "pov" in formats:
+        scene = write_povray_scene(
+            stem.with_name(stem.name + ".pov"),
+            tree,
+            node_label=terr.node_label,
+            k=terr.k,
+            colour_by=args.colour,
+            radius_scale=args.radius_scale,
+            mirror_plane_x_mm=plane,
+            view=args.view,
+            width=args.width,
+            height=args.height,
+        )
+        written += [scene.pov_path, scene.ini_path]
+        if args.render:
+            try:
+                png, dt = render_povray(scene)
+            except PovRayError as e:
+                print(f"savo export: {e}", file=sys.stderr)
+                return 1
+            written.append(png)
+            print(f"rendered {png} ({args.width}x{args.height}) in {dt:.1f} s")
+    for p in written:
+        print(p)
+    return 0
+
+
+def register(subparsers) -> argparse.ArgumentParser:
+    """Add ``export`` to an argparse subparsers object."""
+    p = subparsers.add_parser(
+        "export",
+        help="write a tree as SWC, tree.csv, VTP, CSV morphometry, POV-Ray or NIfTI territories",
+        description=__doc__.split("\n\n")[0],
+    )
+    p.add_argument("input", metavar="RUN_DIR|TREE", help="run directory, tree.csv or .swc")
+    p.add_argument("--out", required=True, help="output directory (created)")
+    p.add_argument("--name", default=None, help="file name stem (default: the tree's name)")
+    p.add_argument(
+        "--formats",
+        default=",".join(FORMATS),
+        help=f"comma-separated subset of {','.join(FORMATS)} (default: all)",
+    )
+    p.add_argument("--territories", type=int, default=3, help="number of territories k")
+    p.add_argument("--q-grey-per-s", type=float, default=None, help="grey matter q (1/s)")
+    p.add_argument("--q-white-per-s", type=float, default=None, help="white matter q (1/s)")
+    p.add_argument(
+        "--radius",
+        choices=("mean", "median"),
+        default="mean",
+        help="radius of a merged chain of points",
+    )
+    p.add_argument(
+        "--mirror", action="store_true", help="add the mirror image about the mid-sagittal plane"
+    )
+    p.add_argument(
+        "--mirror-plane-x-mm",
+        type=float,
+        default=0.0,
+        help="world x of the mid-sagittal plane (MNI: 0)",
+    )
+    p.add_argument(
+        "--colour", choices=("territory", "radius"), default="territory", help="POV-Ray colours"
+    )
+    p.add_argument(
+        "--radius-scale",
+        type=float,
+        default=1.0,
+        help="multiply radii in the POV-Ray scene (the paper's figures: 2)",
+    )
+    p.add_argument("--view", choices=sorted(VIEWS), default="left", help="POV-Ray camera view")
+    p.add_argument("--width", type=int, default=1600, help="picture width (pixels)")
+    p.add_argument("--height", type=int, default=1200, help="picture height (pixels)")
+    p.add_argument("--render", action="store_true", help="run POV-Ray on the scene")
+    p.set_defaults(func=run)
+    return p
