@@ -151,8 +151,9 @@ class Annealer:
         Seeds everything random (initial tree and anneal).
     """
 
-    def __init__(self, tissue: Tissue, root_mm, params: Params, seed: int = 0, *,
-                 _state: dict | None = None):
+    def __init__(
+        self, tissue: Tissue, root_mm, params: Params, seed: int = 0, *, _state: dict | None = None
+    ):
         self.tissue = tissue
         self.params = params.validate()
         self.seed = int(seed)
@@ -196,8 +197,9 @@ class Annealer:
         while len(pts) < nb:  # rejection keeps them inside the grid for oblique grids
             cand = lo + (hi - lo) * gen.random((2 * (nb - len(pts)) + 8, 3))
             idx = self.tissue.world_mm_to_voxel(cand * 1e3)
-            ok = np.all(idx >= -0.5, axis=1) & np.all(idx <= np.asarray(self.tissue.shape)
-                                                      - 0.5, axis=1)
+            ok = np.all(idx >= -0.5, axis=1) & np.all(
+                idx <= np.asarray(self.tissue.shape) - 0.5, axis=1
+            )
             pts = np.vstack([pts, cand[ok]])
         tree.pos[1:n_end] = pts[:nb]
         # (3) terminals uniformly inside tissue: a random tissue voxel, a random point in it
@@ -230,8 +232,9 @@ class Annealer:
         ok = K.recount_nterm(self.tree.parent, self.tree.child, self.tree.nterm)
         if not ok:
             raise RuntimeError("tree is not connected: internal error")
-        cw, cv, co, cs = K.rebuild_cache(self.tree, self.grid, self.cache, self.phys.tables,
-                                         self.phys.ps, self.n_end)
+        cw, cv, co, cs = K.rebuild_cache(
+            self.tree, self.grid, self.cache, self.phys.tables, self.phys.ps, self.n_end
+        )
         at_best = bool(self.xs[K.X_ATBEST])
         self.fs[K.F_CW] = cw
         self.fs[K.F_CV] = cv
@@ -268,8 +271,20 @@ class Annealer:
         while remaining > 0:
             to_sync = every - (self.step % every)
             take = min(remaining, to_sync)
-            K.anneal(self.tree, self.grid, self.cache, self.phys.tables, self.phys.ps,
-                     self.fs, self.xs, self.best, self.dirty, self.rng, take, self.n_end)
+            K.anneal(
+                self.tree,
+                self.grid,
+                self.cache,
+                self.phys.tables,
+                self.phys.ps,
+                self.fs,
+                self.xs,
+                self.best,
+                self.dirty,
+                self.rng,
+                take,
+                self.n_end,
+            )
             remaining -= take
             if self.step % every == 0:
                 self._resync()
@@ -296,8 +311,7 @@ class Annealer:
         return self._costs(self.fs[K.F_CW], self.fs[K.F_CV], self.fs[K.F_CO], self.xs[K.X_CS])
 
     def best_costs(self) -> Costs:
-        return self._costs(self.fs[K.F_BCW], self.fs[K.F_BCV], self.fs[K.F_BCO],
-                           self.xs[K.X_BCS])
+        return self._costs(self.fs[K.F_BCW], self.fs[K.F_BCV], self.fs[K.F_BCO], self.xs[K.X_BCS])
 
     def _costs(self, cw, cv, co, cs) -> Costs:
         p = self.params
@@ -358,10 +372,8 @@ class Annealer:
         return d
 
     def _restore(self, d: dict):
-        self.tree = TreeArrays(*(np.ascontiguousarray(d["tree_" + f]) for f in
-                                 TreeArrays._fields))
-        self.best = TreeArrays(*(np.ascontiguousarray(d["best_" + f]) for f in
-                                 TreeArrays._fields))
+        self.tree = TreeArrays(*(np.ascontiguousarray(d["tree_" + f]) for f in TreeArrays._fields))
+        self.best = TreeArrays(*(np.ascontiguousarray(d["best_" + f]) for f in TreeArrays._fields))
         self.rng = np.ascontiguousarray(d["rng"]).astype(np.uint64)
         self.fs = np.ascontiguousarray(d["fs"]).astype(np.float64)
         self.xs = np.ascontiguousarray(d["xs"]).astype(np.int64)
@@ -422,18 +434,22 @@ class Annealer:
         try:
             with np.load(io.BytesIO(payload)) as z:
                 return {k: z[k] for k in z.files}
-        except Exception as e:  # noqa: BLE001 - any decoding failure means corrupt
+        except Exception as e:
             raise CheckpointError(f"{path}: checkpoint cannot be decoded ({e})") from e
 
     @classmethod
     def from_checkpoint(cls, path, tissue: Tissue, params: Params) -> Annealer:
         d = cls.read_checkpoint(path)
         if int(d["format"]) != CHECKPOINT_FORMAT:
-            raise CheckpointError(f"{path}: checkpoint format {int(d['format'])} is not "
-                                  f"supported (expected {CHECKPOINT_FORMAT})")
-        if (tuple(d["tissue_shape"]) != tissue.shape
-                or not np.array_equal(d["tissue_affine"], tissue.affine)
-                or bytes(d["tissue_digest"]) != _digest(tissue.labels)):
+            raise CheckpointError(
+                f"{path}: checkpoint format {int(d['format'])} is not "
+                f"supported (expected {CHECKPOINT_FORMAT})"
+            )
+        if (
+            tuple(d["tissue_shape"]) != tissue.shape
+            or not np.array_equal(d["tissue_affine"], tissue.affine)
+            or bytes(d["tissue_digest"]) != _digest(tissue.labels)
+        ):
             raise CheckpointError(f"{path}: checkpoint belongs to a different tissue")
         if int(d["n_end"]) != params.n_end:
             raise CheckpointError(

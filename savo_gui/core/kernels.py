@@ -55,9 +55,11 @@ N_PS = 12
 def to_index(grid, x, y, z):
     mi = grid.minv
     ti = grid.tinv
-    return (mi[0, 0] * x + mi[0, 1] * y + mi[0, 2] * z + ti[0],
-            mi[1, 0] * x + mi[1, 1] * y + mi[1, 2] * z + ti[1],
-            mi[2, 0] * x + mi[2, 1] * y + mi[2, 2] * z + ti[2])
+    return (
+        mi[0, 0] * x + mi[0, 1] * y + mi[0, 2] * z + ti[0],
+        mi[1, 0] * x + mi[1, 1] * y + mi[1, 2] * z + ti[1],
+        mi[2, 0] * x + mi[2, 1] * y + mi[2, 2] * z + ti[2],
+    )
 
 
 @njit_helper
@@ -65,8 +67,14 @@ def in_box(grid, x, y, z):
     """Whether a world point (m) lies in the grid's box [-1/2, dim - 1/2] in index space."""
     a, b, c = to_index(grid, x, y, z)
     s = grid.labels.shape
-    return (a >= -0.5 and b >= -0.5 and c >= -0.5
-            and a <= s[0] - 0.5 and b <= s[1] - 0.5 and c <= s[2] - 0.5)
+    return (
+        a >= -0.5
+        and b >= -0.5
+        and c >= -0.5
+        and a <= s[0] - 0.5
+        and b <= s[1] - 0.5
+        and c <= s[2] - 0.5
+    )
 
 
 @njit_helper
@@ -678,8 +686,18 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, n_steps, n_end
             if feasible:
                 eval_node_move(tree, grid, cache, phys, v, nx, ny, nz, out)
                 if kind == TERM_SMALL or kind == TERM_LARGE:
-                    ds = sphere_move_delta(grid, cache.bcount, tree.pos[v, 0], tree.pos[v, 1],
-                                           tree.pos[v, 2], cache.term_r[v], nx, ny, nz, nr)
+                    ds = sphere_move_delta(
+                        grid,
+                        cache.bcount,
+                        tree.pos[v, 0],
+                        tree.pos[v, 1],
+                        tree.pos[v, 2],
+                        cache.term_r[v],
+                        nx,
+                        ny,
+                        nz,
+                        nr,
+                    )
         if feasible:
             dcost = a_wv * (out[0] + out[1]) + a_o * out[2] + a_s * ds
             if dcost <= 0.0:
@@ -700,8 +718,15 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, n_steps, n_end
                     _mark(dirty, xs, a)
                     if kind == TERM_SMALL or kind == TERM_LARGE:
                         v = a
-                        sphere_add(grid, cache.bcount, tree.pos[v, 0], tree.pos[v, 1],
-                                   tree.pos[v, 2], cache.term_r[v], -1)
+                        sphere_add(
+                            grid,
+                            cache.bcount,
+                            tree.pos[v, 0],
+                            tree.pos[v, 1],
+                            tree.pos[v, 2],
+                            cache.term_r[v],
+                            -1,
+                        )
                         sphere_add(grid, cache.bcount, nx, ny, nz, nr, 1)
                         cache.term_r[v] = nr
                     commit_node_move(tree, cache, a, nx, ny, nz, out)
@@ -712,8 +737,11 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, n_steps, n_end
                 xs[X_ACC + kind] += 1
                 # new best? compare term by term, then weight (a single total cannot resolve
                 # A_wv C_w beside A_s C_s in float64)
-                diff = (a_wv * ((fs[F_CW] - fs[F_BCW]) + (fs[F_CV] - fs[F_BCV]))
-                        + a_o * (fs[F_CO] - fs[F_BCO]) + a_s * (xs[X_CS] - xs[X_BCS]))
+                diff = (
+                    a_wv * ((fs[F_CW] - fs[F_BCW]) + (fs[F_CV] - fs[F_BCV]))
+                    + a_o * (fs[F_CO] - fs[F_BCO])
+                    + a_s * (xs[X_CS] - xs[X_BCS])
+                )
                 if diff < 0.0:
                     fs[F_BCW] = fs[F_CW]
                     fs[F_BCV] = fs[F_CV]
@@ -747,10 +775,21 @@ def force_node_move(tree, grid, cache, phys, ps, fs, xs, v, nx, ny, nz, n_end):
     eval_node_move(tree, grid, cache, phys, v, nx, ny, nz, out)
     ds = 0
     if v >= n_end:
-        ds = sphere_move_delta(grid, cache.bcount, tree.pos[v, 0], tree.pos[v, 1],
-                               tree.pos[v, 2], cache.term_r[v], nx, ny, nz, nr)
-        d1 = sphere_add(grid, cache.bcount, tree.pos[v, 0], tree.pos[v, 1], tree.pos[v, 2],
-                        cache.term_r[v], -1)
+        ds = sphere_move_delta(
+            grid,
+            cache.bcount,
+            tree.pos[v, 0],
+            tree.pos[v, 1],
+            tree.pos[v, 2],
+            cache.term_r[v],
+            nx,
+            ny,
+            nz,
+            nr,
+        )
+        d1 = sphere_add(
+            grid, cache.bcount, tree.pos[v, 0], tree.pos[v, 1], tree.pos[v, 2], cache.term_r[v], -1
+        )
         d2 = sphere_add(grid, cache.bcount, nx, ny, nz, nr, 1)
         res[4] = d1 + d2  # applied change, must equal the evaluated one
         cache.term_r[v] = nr

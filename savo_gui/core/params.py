@@ -12,9 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
-import tomllib
 from dataclasses import dataclass, field, fields
 from pathlib import Path
+
+import tomllib
 
 __all__ = ["Params", "ParamError", "PRESETS", "preset"]
 
@@ -46,57 +47,92 @@ class Params:
     """
 
     # --- physiology (Table of parameters) ---
-    gamma: float = _f(3.2, "Bifurcation (branching) exponent: f = eps r^gamma (paper: 3.2, MRI)",
-                      lo=1.0, hi=6.0)
-    r_root_m: float = _f(1.5e-3, "Root radius r_root (paper: 1.5 mm)", "m", lo=0.0, lo_open=True,
-                         hi=0.05)
-    mu_pa_s: float = _f(3.6e-3, "Blood viscosity mu in Poiseuille's law (paper: 3.6e-3 Pa s)",
-                        "Pa s", lo=0.0, lo_open=True, hi=1.0)
-    m_b_w_per_m3: float = _f(648.0, "Metabolic cost of blood volume m_b (paper: 648 J/s/m^3)",
-                             "W/m^3", lo=0.0, hi=1e7)
-    q_grey_per_s: float = _f(10.9e-3, "Flow requirement of grey matter q_req,grey "
-                             "(paper: 10.9e-3 (m^3/s)/m^3, SPECT)", "1/s", lo=0.0,
-                             lo_open=True, hi=10.0)
-    q_white_per_s: float = _f(3.57e-3, "Flow requirement of white matter q_req,white "
-                              "(paper: 3.57e-3 (m^3/s)/m^3, SPECT)", "1/s", lo=0.0,
-                              lo_open=True, hi=10.0)
-    r_ex_m: float = _f(150e-6, "Exclusion radius R_ex: vessels wider than this pay C_o inside "
-                       "tissue (paper: 150 um)", "m", lo=0.0, hi=0.05)
+    gamma: float = _f(
+        3.2, "Bifurcation (branching) exponent: f = eps r^gamma (paper: 3.2, MRI)", lo=1.0, hi=6.0
+    )
+    r_root_m: float = _f(
+        1.5e-3, "Root radius r_root (paper: 1.5 mm)", "m", lo=0.0, lo_open=True, hi=0.05
+    )
+    mu_pa_s: float = _f(
+        3.6e-3,
+        "Blood viscosity mu in Poiseuille's law (paper: 3.6e-3 Pa s)",
+        "Pa s",
+        lo=0.0,
+        lo_open=True,
+        hi=1.0,
+    )
+    m_b_w_per_m3: float = _f(
+        648.0, "Metabolic cost of blood volume m_b (paper: 648 J/s/m^3)", "W/m^3", lo=0.0, hi=1e7
+    )
+    q_grey_per_s: float = _f(
+        10.9e-3,
+        "Flow requirement of grey matter q_req,grey (paper: 10.9e-3 (m^3/s)/m^3, SPECT)",
+        "1/s",
+        lo=0.0,
+        lo_open=True,
+        hi=10.0,
+    )
+    q_white_per_s: float = _f(
+        3.57e-3,
+        "Flow requirement of white matter q_req,white (paper: 3.57e-3 (m^3/s)/m^3, SPECT)",
+        "1/s",
+        lo=0.0,
+        lo_open=True,
+        hi=10.0,
+    )
+    r_ex_m: float = _f(
+        150e-6,
+        "Exclusion radius R_ex: vessels wider than this pay C_o inside tissue (paper: 150 um)",
+        "m",
+        lo=0.0,
+        hi=0.05,
+    )
     n_end: int = _f(4096, "Number of terminal nodes N_end (paper: 4096)", lo=2, hi=1 << 22)
 
     # --- annealing (Table of parameters) ---
     steps: int = _f(10**10, "SA steps S (paper: 1e10)", lo=0)
-    t_init: float = _f(1e12, "Initial SA temperature T_init (paper: 1e12)", lo=0.0,
-                       lo_open=True)
-    t_final: float = _f(1e-10, "Final SA temperature T_final (paper: 1e-10)", lo=0.0,
-                        lo_open=True)
+    t_init: float = _f(1e12, "Initial SA temperature T_init (paper: 1e12)", lo=0.0, lo_open=True)
+    t_final: float = _f(1e-10, "Final SA temperature T_final (paper: 1e-10)", lo=0.0, lo_open=True)
     a_wv: float = _f(1e4, "Weight A_wv of pumping + volume cost (paper: 1e4)", lo=0.0)
     a_o: float = _f(1e15, "Weight A_o of the exclusion penalty C_o (paper: 1e15)", lo=0.0)
     a_s: float = _f(1e30, "Weight A_s of the supply penalty C_s (paper: 1e30)", lo=0.0)
 
     # --- moves (Table of move weights) ---
-    d_small_m: float = _f(1e-3, "Small maximum displacement d_move (paper: 1 mm)", "m", lo=0.0,
-                          lo_open=True, hi=1.0)
-    d_large_m: float = _f(1e-2, "Large maximum displacement d_move (paper: 1 cm)", "m", lo=0.0,
-                          lo_open=True, hi=1.0)
-    w_bif_small: float = _f(0.675, "Weight: move a bifurcation by up to d_small (paper: 0.675)",
-                            lo=0.0)
-    w_bif_large: float = _f(0.075, "Weight: move a bifurcation by up to d_large (paper: 0.075)",
-                            lo=0.0)
-    w_term_small: float = _f(0.045, "Weight: move a terminal by up to d_small (paper: 0.045)",
-                             lo=0.0)
-    w_term_large: float = _f(0.005, "Weight: move a terminal by up to d_large (paper: 0.005)",
-                             lo=0.0)
+    d_small_m: float = _f(
+        1e-3, "Small maximum displacement d_move (paper: 1 mm)", "m", lo=0.0, lo_open=True, hi=1.0
+    )
+    d_large_m: float = _f(
+        1e-2, "Large maximum displacement d_move (paper: 1 cm)", "m", lo=0.0, lo_open=True, hi=1.0
+    )
+    w_bif_small: float = _f(
+        0.675, "Weight: move a bifurcation by up to d_small (paper: 0.675)", lo=0.0
+    )
+    w_bif_large: float = _f(
+        0.075, "Weight: move a bifurcation by up to d_large (paper: 0.075)", lo=0.0
+    )
+    w_term_small: float = _f(
+        0.045, "Weight: move a terminal by up to d_small (paper: 0.045)", lo=0.0
+    )
+    w_term_large: float = _f(
+        0.005, "Weight: move a terminal by up to d_large (paper: 0.005)", lo=0.0
+    )
     w_swap: float = _f(0.2, "Weight: swap the parents of two nodes (paper: 0.2)", lo=0.0)
 
     # --- initialisation (Outline of the algorithm) ---
-    init_swaps_per_node: float = _f(1000.0, "Random swaps per node when randomising the initial "
-                                    "topology (paper: 1000 x N)", lo=0.0)
+    init_swaps_per_node: float = _f(
+        1000.0,
+        "Random swaps per node when randomising the initial topology (paper: 1000 x N)",
+        lo=0.0,
+    )
 
     # --- engine bookkeeping (not in the paper; do not change results) ---
-    checkpoint_every_steps: int = _f(10_000_000, "Steps between checkpoints; the running cost "
-                                     "sums are resynchronised from a full recomputation at "
-                                     "each", lo=1)
+    checkpoint_every_steps: int = _f(
+        10_000_000,
+        "Steps between checkpoints; the running cost "
+        "sums are resynchronised from a full recomputation at "
+        "each",
+        lo=1,
+    )
 
     # ------------------------------------------------------------------
     def __post_init__(self):
@@ -138,10 +174,14 @@ class Params:
                 out[f.name] = f"must be at most {hi:g}{unit}, got {v:g}"
         if not out:
             if self.t_final > self.t_init:
-                out["t_final"] = (f"must not exceed t_init ({self.t_init:g}), got "
-                                  f"{self.t_final:g}")
-            wsum = (self.w_bif_small + self.w_bif_large + self.w_term_small
-                    + self.w_term_large + self.w_swap)
+                out["t_final"] = f"must not exceed t_init ({self.t_init:g}), got {self.t_final:g}"
+            wsum = (
+                self.w_bif_small
+                + self.w_bif_large
+                + self.w_term_small
+                + self.w_term_large
+                + self.w_swap
+            )
             if wsum <= 0:
                 out["w_swap"] = "the move weights must not all be zero"
             if self.a_wv == 0 and self.a_o == 0 and self.a_s == 0:
@@ -161,8 +201,13 @@ class Params:
     # --- derived quantities ---
     @property
     def move_weights(self) -> tuple[float, float, float, float, float]:
-        return (self.w_bif_small, self.w_bif_large, self.w_term_small, self.w_term_large,
-                self.w_swap)
+        return (
+            self.w_bif_small,
+            self.w_bif_large,
+            self.w_term_small,
+            self.w_term_large,
+            self.w_swap,
+        )
 
     @property
     def alpha(self) -> float:

@@ -119,8 +119,14 @@ class Tissue:
     def bounds_mm(self) -> tuple[np.ndarray, np.ndarray]:
         """World-space axis-aligned box holding every voxel (corners, not centres)."""
         s = np.asarray(self.shape, dtype=float)
-        corners = np.array([[a, b, c] for a in (-0.5, s[0] - 0.5) for b in (-0.5, s[1] - 0.5)
-                            for c in (-0.5, s[2] - 0.5)])
+        corners = np.array(
+            [
+                [a, b, c]
+                for a in (-0.5, s[0] - 0.5)
+                for b in (-0.5, s[1] - 0.5)
+                for c in (-0.5, s[2] - 0.5)
+            ]
+        )
         w = self.voxel_to_world_mm(corners)
         return w.min(axis=0), w.max(axis=0)
 
@@ -163,8 +169,10 @@ class Tissue:
 
     def summary(self) -> str:
         vs = ", ".join(f"{v:g}" for v in self.voxel_size_mm)
-        return (f"{self.name}: {self.shape} voxels of ({vs}) mm, grey {self.grey_ml:.1f} ml, "
-                f"white {self.white_ml:.1f} ml")
+        return (
+            f"{self.name}: {self.shape} voxels of ({vs}) mm, grey {self.grey_ml:.1f} ml, "
+            f"white {self.white_ml:.1f} ml"
+        )
 
 
 def ellipsoid_hemisphere(
@@ -194,8 +202,10 @@ def ellipsoid_hemisphere(
     X, Y, Z = np.meshgrid(x, y, z, indexing="ij")
     rho = np.sqrt((X / a) ** 2 + (Y / b) ** 2 + (Z / c) ** 2)
     inside = (rho <= 1.0) & (X <= 0)
-    inner = np.sqrt((X / (a - shell_mm)) ** 2 + (Y / (b - shell_mm)) ** 2
-                    + (Z / (c - shell_mm)) ** 2) <= 1.0
+    inner = (
+        np.sqrt((X / (a - shell_mm)) ** 2 + (Y / (b - shell_mm)) ** 2 + (Z / (c - shell_mm)) ** 2)
+        <= 1.0
+    )
     labels = np.zeros(X.shape, np.int8)
     labels[inside] = GREY
     labels[inside & inner] = WHITE

@@ -1,0 +1,174 @@
+"""``savo run``: anneal one tree into a run directory (docs/run-directory.md)."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from ..core.annealer import CheckpointError, RootError
+from ..core.params import PRESETS, ParamError, Params, preset
+from ..core.tissue import TissueError
+from ..io.rundir import RunDirectory, RunDirError, default_chunk_steps, execute
+
+__all__ = ["register", "params_from_args", "add_param_arguments", "tissue_and_root"]
+
+
+def _count(text: str) -> int:
+    """Accept 2e6, 2000000, 2_000_000 for step counts."""
+    try:
+        v = float(text.replace("_", ""))
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"not a number: {text!r}") from e
+    if v != int(v) or v < 0:
+        raise argparse.ArgumentTypeError(f"must be a whole non-negative number: {text!r}")
+    return int(v)
+
+
+def add_param_arguments(p: argparse.ArgumentParser):
+    p.add_argument("--config", metavar="P.toml", help="parameter file (a [params] table)")
+    p.add_argument("--preset", choices=sorted(PRESETS), help="start from a named preset")
+    p.add_argument("--n-end", type=_count, help="number of terminals N_end")
+    p.add_argument("--steps", type=_count, help="annealing steps S (e.g. 2e6)")
+    p.add_argument(
+        "--set",
+        action="append",
+        default=[],
+        metavar="NAME=VALUE",
+        help="any parameter of the model, SI units (repeatable), e.g. gamma=3.0",
+    )
+
+
+def params_from_args(args) -> Params:
+    base = preset(args.preset) if getattr(args, "preset", None) else Params()
+    if getattr(args, "config", None):
+        base = Params.from_toml(args.config, base=base)
+    over = {}
+    if getattr(args, "n_end", None) is not None:
+        over["n_end"] = args.n_end
+    if getattr(args, "steps", None) is not None:
+        over["steps"] = args.steps
+    for item in getattr(args, "set", []) or []:
+        if "=" not in item:
+            raise ParamError(f"--set expects NAME=VALUE, got {item!r}")
+        k, v = item.split("=", 1)
+        try:
+            over[k.strip()] = float(v) if any(c in v for c in ".eE") else int(v)
+        except ValueError as e:
+            raise ParamError(f"--set {k}: not a number: {v!r}") from e
+    return Params.from_dict(over, base=base)
+
+
+def tissue_and_root(args):
+    """The tissue and root a command asked for (``--demo`` or ``--tissue`` + ``--root``)."""
+    from ..io.root import check_root
+
+    if args.demo:
+        from ..io.demo import load_demo
+
+        demo = load_demo()
+        tissue = demo.tissue
+        root = args.root if args.root is not None else demo.root_mm
+    else:
+        if not args.tissue:
+            raise ParamError("give --tissue LABELS.nii.gz (or --demo)")
+        if args.root is None:
+            raise ParamError("give --root X Y Z (world mm) with --tissue")
+        from ..io.volumes import load_tissue
+
+        tissue = load_tissue(args.tissue)
+        root = args.root
+    check = check_root(tissue, root)
+    if check.warning:
+        print(f"savo: warning: {check.warning}", file=sys.stderr)
+    return tissue, root
+
+
+def register(sub):
+    p = sub.add_parser(
+        "run",
+        help="anneal one tree into a run directory",
+        description="Anneal one SAVO tree. Writes params.toml, tissue.nii.gz, "
+        "tree.csv, cost.json, progress.csv and checkpoints into --out; "
+        "rerunning the same command resumes from the last checkpoint.",
+    )
+    src = p.add_mutually_exclusive_group()
+    src.add_argument(
+        "--tissue",
+        metavar="LABELS.nii.gz",
+        help="label map: 0 outside, 1 grey, 2 white (or a FreeSurfer-style map)",
+    )
+    src.add_argument("--demo", action="store_true", help="the embedded MNI left hemisphere")
+    p.add_argument(
+        "--root",
+        nargs=3,
+        type=float,
+        metavar=("X", "Y", "Z"),
+        help="arterial root, world RAS mm (default with --demo: left ICA terminus)",
+    )
+    p.add_argument("--out", required=True, metavar="DIR", help="run directory")
+    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    add_param_arguments(p)
+    p.add_argument("--chunk", type=_count, help="steps per progress row")
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    p.set_defaults(func=cmd_run)
+
+
+def cmd_run(args) -> int:
+    try:
+        params = params_from_args(args)
+        tissue, root = tissue_and_root(args)
+        rd = RunDirectory.create(Path(args.out), tissue, root, params, args.seed)
+        print(f"savo: {tissue.summary()}", file=sys.stderr)
+        print(
+            f"savo: N_end {params.n_end}, {params.steps:.3g} steps, seed {args.seed} -> {rd.path}",
+            file=sys.stderr,
+        )
+        return _run_with_progress(rd, args.chunk, quiet=args.quiet)
+    except (ParamError, TissueError, RootError, RunDirError, CheckpointError, OSError) as e:
+        print(f"savo: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run_with_progress(rd: RunDirectory, chunk, quiet=False) -> int:
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=rd.params.steps,
+        unit="step",
+        unit_scale=True,
+        dynamic_ncols=True,
+        disable=quiet or None,
+        file=sys.stderr,
+    )
+    last = {"step": None}
+
+    def on_report(rep, ann):
+        bar.update(rep.step - (last["step"] if last["step"] is not None else bar.n))
+        last["step"] = rep.step
+        w = rep.best.weighted()
+        bar.set_postfix_str(
+            f"T={rep.temperature:.2e} wv={w['A_wv(C_w+C_v)']:.4g} "
+            f"Cs={rep.best.c_s} Co={w['A_o C_o']:.3g}",
+            refresh=False,
+        )
+
+    try:
+        res = execute(rd, chunk_steps=chunk or default_chunk_steps(rd.params), on_report=on_report)
+    except KeyboardInterrupt:
+        bar.close()
+        print(
+            f"savo: stopped; checkpoint saved in {rd.path} (rerun the command to resume)",
+            file=sys.stderr,
+        )
+        return 130
+    bar.close()
+    c = res["cost"]
+    print(
+        f"savo: {res['state']} at step {res['step']}: A_wv(C_w+C_v) = "
+        f"{c['weighted']['A_wv(C_w+C_v)']:.6g}, C_s = {c['C_s']} "
+        f"({c['uncovered_voxels']} of {c['n_tissue_voxels']} voxels uncovered), A_o C_o = "
+        f"{c['weighted']['A_o C_o']:.6g}; tree in {rd.path / 'tree.csv'}",
+        file=sys.stderr,
+    )
+    return 0
