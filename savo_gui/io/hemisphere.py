@@ -118,8 +118,13 @@ def split_hemisphere(
     if side not in SIDES:
         raise InputError(f"side must be 'left' or 'right', got {side!r}")
     pl = _as_plane(plane)
-    ijk = np.indices(tissue.shape, dtype=np.float64).reshape(3, -1).T
-    sd = pl.signed_distance_mm(tissue.voxel_to_world_mm(ijk)).reshape(tissue.shape)
+    # n . (A ijk + t) - d is affine in the index: sum the three axes' terms by broadcasting
+    coef = np.asarray(pl.normal) @ tissue.affine[:3, :3]
+    const = float(np.asarray(pl.normal) @ tissue.affine[:3, 3]) - pl.offset_mm
+    i, j, k = (np.arange(n, dtype=np.float64) for n in tissue.shape)
+    sd = (
+        coef[0] * i[:, None, None] + coef[1] * j[None, :, None] + coef[2] * k[None, None, :] + const
+    )
     keep = sd < 0 if side == "left" else sd > 0
     labels = np.where(keep, tissue.labels, 0).astype(np.int8)
     where = (

@@ -277,13 +277,16 @@ def _read_nibabel(p: Path, label: str) -> tuple[np.ndarray, np.ndarray]:
             label,
         ) from err
     hdr = img.header
-    zooms = hdr.get_zooms()[:3]
-    if len(zooms) >= 1 and np.any(np.asarray(zooms, dtype=float) == 0):
-        vs = ", ".join(f"{v:g}" for v in zooms)
-        raise GeometryError(
-            f"the header gives a voxel size of zero (pixdim {vs}); fix pixdim in the header",
-            label,
-        )
+    if isinstance(img, nib.Nifti1Image | nib.Nifti2Image) and int(hdr["sform_code"]) == 0:
+        # the qform (or fallback) affine is built from pixdim, and nibabel silently replaces
+        # a zero pixdim by 1 on load: look at the raw header
+        zooms = _raw_nifti_pixdim(p, type(hdr))
+        if zooms is not None and np.any(zooms == 0):
+            vs = ", ".join(f"{v:g}" for v in zooms)
+            raise GeometryError(
+                f"the header gives a voxel size of zero (pixdim {vs}); fix pixdim in the header",
+                label,
+            )
     if isinstance(img, nib.Nifti1Image | nib.Nifti2Image):
         if int(hdr["sform_code"]) == 0 and int(hdr["qform_code"]) == 0:
             warnings.warn(
@@ -304,6 +307,16 @@ def _read_nibabel(p: Path, label: str) -> tuple[np.ndarray, np.ndarray]:
             label,
         ) from err
     return np.asarray(data), affine
+
+
+def _raw_nifti_pixdim(p: Path, header_class) -> np.ndarray | None:
+    """pixdim[1:4] as stored in the file (None if the header cannot be re-read)."""
+    try:
+        with nib.openers.ImageOpener(p) as f:
+            raw = header_class.from_fileobj(f, check=False)
+        return np.asarray(raw["pixdim"][1:4], dtype=np.float64)
+    except _NIBABEL_READ_ERRORS:
+        return None
 
 
 def _read_itk(p: Path, label: str) -> tuple[np.ndarray, np.ndarray]:

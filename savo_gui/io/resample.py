@@ -44,6 +44,9 @@ def resample_to_grid(
 
     Target voxel ``t`` takes the value of ``volume`` at world point ``affine @ t``, i.e. at
     source index ``inv(volume.affine) @ affine @ t`` (``scipy.ndimage.affine_transform``).
+    The source covers its voxels' boxes (index -0.5 .. n-0.5; ``mode="grid-constant"``):
+    beyond its outermost voxel centres it is interpolated towards ``cval``, and a target
+    centre on the source grid's edge is not lost to rounding.
 
     Parameters
     ----------
@@ -81,7 +84,7 @@ def resample_to_grid(
         offset=m[:3, 3],
         output_shape=shape,
         order=order,
-        mode="constant",
+        mode="grid-constant",
         cval=cval,
         prefilter=False,
     )
@@ -91,7 +94,7 @@ def resample_to_grid(
         offset=m[:3, 3],
         output_shape=shape,
         order=0,
-        mode="constant",
+        mode="grid-constant",
         cval=0,
         prefilter=False,
     )
