@@ -267,3 +267,21 @@ def test_a_root_by_the_surface_passes_silently_with_its_distance(tissue):
 def test_volume_object_refuses_non_3d_data():
     with _raises(ImageReadError, "bad", "3-D"):
         Volume(np.zeros((3, 3)), np.eye(4), name="bad")
+
+
+def test_nan_in_a_label_map_is_refused(tmp_path):
+    lab, aff = two_class_labels()
+    data = lab.astype(np.float32)
+    data[0, 0, 0] = np.nan
+    p = _save(tmp_path / "labels.nii.gz", data, aff)
+    with _raises(SegmentationError, p, "NaN"):
+        load_tissue(p)
+
+
+def test_wrong_kind_or_number_of_files_is_explained(tmp_path):
+    lab, aff = two_class_labels()
+    p = _save(tmp_path / "labels.nii.gz", lab, aff)
+    with _raises(InputError, "", "kind must be one of"):
+        load_tissue(p, kind="spm")
+    with _raises(InputError, "", "needs two files: the T1 and its brain mask"):
+        load_tissue(p, kind="t1")

@@ -129,3 +129,34 @@ def test_demo_angiogram_covers_the_tissue_box_in_the_same_world_space(demo):
     lo_a, hi_a = demo.angiogram.bounds_mm
     np.testing.assert_allclose(lo_a, lo_t)
     np.testing.assert_allclose(hi_a, hi_t)
+
+
+def test_a_demo_run_directory_tissue_file_is_within_2_percent_of_nilearn(
+    demo, mni_templates, tmp_path
+):
+    """What `savo run --demo` writes as tissue.nii.gz (through the run directory's own writer)
+    against the volumes computed straight from nilearn's templates."""
+    from savo_gui.core.params import Params
+    from savo_gui.io.rundir import RunDirectory
+    from savo_gui.io.volumes import load_labels_nifti
+
+    params = Params(n_end=256, steps=2_000_000)
+    RunDirectory.create(tmp_path / "run", demo.tissue, demo.root_mm, params, seed=0)
+    written = load_labels_nifti(tmp_path / "run" / "tissue.nii.gz")
+    labels, _ = _nilearn_left_2mm_counts(mni_templates["gm"], mni_templates["wm"])
+    assert written.grey_ml == pytest.approx(np.count_nonzero(labels == 1) * 8e-3, rel=0.02)
+    assert written.white_ml == pytest.approx(np.count_nonzero(labels == 2) * 8e-3, rel=0.02)
+
+
+def test_load_tissue_with_the_papers_preparation_reproduces_the_demo(demo, mni_templates):
+    from savo_gui.io.volumes import load_tissue
+
+    t = load_tissue(
+        (mni_templates["gm"], mni_templates["wm"]),
+        threshold=0.5,
+        hemisphere="left",
+        voxel_mm=2.0,
+        crop=True,
+    )
+    np.testing.assert_array_equal(t.labels, demo.tissue.labels)
+    np.testing.assert_array_equal(t.affine, demo.tissue.affine)

@@ -191,3 +191,25 @@ def test_vessel_map_is_mni_ras_with_the_icas_where_provenance_measured_them(vess
         assert vessel_map.value_at_world_mm(root) > 0.9
     lo, hi = grid_bounds_mm(vessel_map.shape, vessel_map.affine, corners=False)
     np.testing.assert_allclose(lo, [-75.3, -110.3, -75.1], atol=1e-3)
+
+
+def test_freesurfer_mgz_is_read_with_its_vox2ras(tmp_path):
+    aff = np.array([[-1.0, 0, 0, 128], [0, 0, 1, -128], [0, -1, 0, 128], [0, 0, 0, 1]])
+    data = np.zeros((6, 7, 8), np.int32)
+    data[1, 2, 3] = 42
+    nib.save(nib.MGHImage(data, aff), tmp_path / "aseg.mgz")
+    vol = read_volume(tmp_path / "aseg.mgz")
+    np.testing.assert_allclose(vol.affine, aff, atol=1e-5)
+    assert vol.data[1, 2, 3] == 42
+
+
+def test_a_nifti_without_orientation_codes_warns_that_left_right_is_a_guess(tmp_path):
+    from savo_gui.io.errors import InputWarning
+
+    img = nib.Nifti1Image(np.ones((4, 5, 6), np.float32), np.eye(4))
+    img.set_sform(None, code=0)
+    img.set_qform(None, code=0)
+    nib.save(img, tmp_path / "bare.nii")
+    with pytest.warns(InputWarning, match="orientation is undefined"):
+        vol = read_volume(tmp_path / "bare.nii")
+    assert vol.shape == (4, 5, 6)

@@ -138,3 +138,16 @@ def test_cropping_keeps_every_tissue_voxel_at_its_world_position():
     np.testing.assert_allclose(t.voxel_to_world_mm(ijk_old), c.voxel_to_world_mm(ijk_new))
     # margin of 2 empty voxels on every side (where the grid allows)
     assert not c.labels[:2].any() and not c.labels[-2:].any()
+
+
+def test_downscaling_reports_grey_and_white_volumes_before_and_after(caplog):
+    from savo_gui.io.resample import describe_volume_change
+
+    lab, aff = two_class_labels((40, 40, 40), voxel_mm=1.0)
+    t = Tissue(lab, aff, "phantom")
+    with caplog.at_level("INFO", logger="savo_gui.io.resample"):
+        s = downscale_labels(t, 2.0)
+    line = describe_volume_change(t, s)
+    assert f"grey {t.grey_ml:.1f} -> {s.grey_ml:.1f} ml" in line
+    assert f"white {t.white_ml:.1f} -> {s.white_ml:.1f} ml" in line
+    assert line in caplog.text
