@@ -49,7 +49,12 @@ class RootCheck:
 
 
 def check_root(
-    tissue: Tissue, root_mm, *, deep_mm: float = DEEP_MM, max_gap_mm: float = MAX_GAP_MM
+    tissue: Tissue,
+    root_mm,
+    *,
+    deep_mm: float = DEEP_MM,
+    max_gap_mm: float = MAX_GAP_MM,
+    warn: bool = True,
 ) -> RootCheck:
     """Check that a root lies where it can feed the tissue, and say how far the tissue is.
 
@@ -64,6 +69,9 @@ def check_root(
         inlet artery runs on the surface (the paper's roots are at the ICA terminus, in CSF).
     max_gap_mm : float
         Refuse a root with no tissue voxel within this distance: no tissue is within reach.
+    warn : bool
+        Issue the deep-root warning through :mod:`warnings` (the message is always in
+        ``RootCheck.warning``; a GUI may pass False and show it itself).
 
     Returns
     -------
@@ -113,7 +121,8 @@ def check_root(
                 f"{'grey' if lab == GREY else 'white'} matter; inlet arteries run on the "
                 "surface (e.g. the ICA terminus, in CSF). Is this the root you meant?"
             )
-            warnings.warn(msg, InputWarning, stacklevel=2)
+            if warn:
+                warnings.warn(msg, InputWarning, stacklevel=2)
     label = {GREY: "grey", WHITE: "white"}.get(lab, "outside")
     return RootCheck(r, label, dist, depth, nearest, msg)
 

@@ -242,6 +242,10 @@ def test_a_root_deep_inside_tissue_warns_but_is_accepted(tissue):
     with pytest.warns(InputWarning, match="deep inside white matter"):
         res = check_root(tissue, centre)
     assert res.label == "white" and res.depth_mm > 5.0 and res.distance_mm == 0.0
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        quiet = check_root(tissue, centre, warn=False)
+    assert "deep inside white matter" in quiet.warning
 
 
 def test_a_root_that_is_not_three_numbers_is_refused(tissue):
