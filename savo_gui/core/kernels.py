@@ -109,7 +109,7 @@ def node_d6(grid, pos, u, v):
     return line_d6(grid, pos[u, 0], pos[u, 1], pos[u, 2], pos[v, 0], pos[v, 1], pos[v, 2])
 
 
-@njit_kernel
+@njit_helper
 def line_d6(grid, px, py, pz, qx, qy, qz):
     """Sum of D^6 over the voxels a straight segment p -> q (world m) passes through.
 
@@ -194,7 +194,7 @@ def supply_cost(b):
     return (b - 1) * (b - 1)
 
 
-@njit_kernel
+@njit_helper
 def sphere_add(grid, bcount, x, y, z, r, sign):
     """Add (sign=+1) or remove (sign=-1) one supply sphere; return the change of C_s."""
     c0, c1, c2 = to_index(grid, x, y, z)
@@ -236,7 +236,7 @@ def _in_sphere(m, t, i, j, k, x, y, z, r2):
     return wx * wx + wy * wy + wz * wz <= r2
 
 
-@njit_kernel
+@njit_helper
 def sphere_move_delta(grid, bcount, ox, oy, oz, orad, nx, ny, nz, nrad):
     """Change of C_s if one sphere moved from (o, orad) to (n, nrad); bcount is not changed."""
     m = grid.m
@@ -412,7 +412,7 @@ def relink(tree, a, b):
     parent[b] = pa
 
 
-@njit_kernel
+@njit_helper
 def apply_swap_topology(tree, a, b):
     """Swap parents of a and b, updating nterm along the two paths; no cost bookkeeping."""
     parent = tree.parent
@@ -459,7 +459,7 @@ def random_swaps(tree, rng, n_swaps):
 # ---------------------------------------------------------------------------------------------
 # moves: each returns the per-term deltas and, if told to, applies the move
 # ---------------------------------------------------------------------------------------------
-@njit_kernel
+@njit_helper
 def eval_node_move(tree, grid, cache, phys, v, nx, ny, nz, out):
     """Cost changes if node v moved to (nx, ny, nz): out = [dCw, dCv, dCo, l_own, d6_own,
     l_c0, d6_c0, l_c1, d6_c1] (the new segment values, for the commit). A segment's D^6 sum
@@ -502,7 +502,7 @@ def eval_node_move(tree, grid, cache, phys, v, nx, ny, nz, out):
     out[2] = dco
 
 
-@njit_kernel
+@njit_helper
 def commit_node_move(tree, cache, v, nx, ny, nz, out):
     tree.pos[v, 0] = nx
     tree.pos[v, 1] = ny
@@ -516,7 +516,7 @@ def commit_node_move(tree, cache, v, nx, ny, nz, out):
             cache.seg_d6[w] = out[6 + 2 * c]
 
 
-@njit_kernel
+@njit_helper
 def eval_swap(tree, grid, cache, phys, a, b, out):
     """Cost changes if a and b (a valid pair) swapped parents: out = [dCw, dCv, dCo,
     l_a, d6_a, l_b, d6_b]."""
@@ -534,27 +534,43 @@ def eval_swap(tree, grid, cache, phys, a, b, out):
         out[5] = cache.seg_len[b]
         out[6] = cache.seg_d6[b]
         return
-    top = lca(parent, nterm, pa, pb)
     dn = nterm[b] - nterm[a]
-    for side in range(2):
-        x = pa if side == 0 else pb
-        dd = dn if side == 0 else -dn
-        while x != top:
-            n0 = nterm[x]
-            n1 = n0 + dd
-            ln = cache.seg_len[x]
+    # climb from both parents to their lowest common ancestor in one pass (the node with
+    # fewer terminals cannot be the ancestor); the counts on the way change by -+dn
+    x = pa
+    y = pb
+    while x != y:
+        nx_ = nterm[x]
+        ny_ = nterm[y]
+        for side in range(2):
+            if side == 0:
+                if nx_ > ny_:
+                    continue
+                z = x
+                n0 = nx_
+                n1 = nx_ + dn
+            else:
+                if ny_ > nx_:
+                    continue
+                z = y
+                n0 = ny_
+                n1 = ny_ - dn
+            ln = cache.seg_len[z]
             dcw += ln * (phys.w_of_n[n1] - phys.w_of_n[n0])
             dcv += ln * (phys.v_of_n[n1] - phys.v_of_n[n0])
             o0 = phys.over_of_n[n0]
             o1 = phys.over_of_n[n1]
             if o1 and not o0:
-                if math.isnan(cache.seg_d6[x]):
-                    # geometry of x does not change in a swap: cache its value now
-                    cache.seg_d6[x] = node_d6(grid, tree.pos, parent[x], x)
-                dco += cache.seg_d6[x]
+                if math.isnan(cache.seg_d6[z]):
+                    # geometry of z does not change in a swap: cache its value now
+                    cache.seg_d6[z] = node_d6(grid, tree.pos, parent[z], z)
+                dco += cache.seg_d6[z]
             elif o0 and not o1:
-                dco -= cache.seg_d6[x]
+                dco -= cache.seg_d6[z]
+        if nx_ <= ny_:
             x = parent[x]
+        if ny_ <= nx_:
+            y = parent[y]
     # the two moved segments keep their flow but change their geometry
     for side in range(2):
         v = a if side == 0 else b
@@ -575,7 +591,7 @@ def eval_swap(tree, grid, cache, phys, a, b, out):
     out[2] = dco
 
 
-@njit_kernel
+@njit_helper
 def commit_swap(tree, cache, a, b, out):
     if tree.parent[a] == tree.parent[b]:
         return
@@ -598,7 +614,7 @@ def _mark(dirty, xs, v):
         xs[X_NDIRTY] += 1
 
 
-@njit_kernel
+@njit_helper
 def _snapshot(tree, best, dirty, xs):
     """Bring ``best`` up to date with the current tree, copying only the changed nodes.
 
