@@ -40,6 +40,7 @@ __all__ = [
 ]
 
 BRAVA_ENV = "SAVO_BRAVA_DIR"
+MIN_FIT_VALUES = 10  # fewer bifurcations with a root than this: no log-normal fit
 
 
 def default_reference_dir() -> Path | None:
@@ -254,6 +255,8 @@ def compare(
         for n in groups:
             if reference.group(n):
                 tables[f"BraVa {n}-order trees"] = reference.table(n)
-        gammas["BraVa (kept trees)"] = reference.gamma("kept")
-        fit = reference.gamma_fit("kept")
+        g = reference.gamma("kept")
+        gammas["BraVa (kept trees)"] = g
+        if np.count_nonzero(np.isfinite(g)) >= MIN_FIT_VALUES:
+            fit = reference.gamma_fit("kept")
     return Comparison(raw, emu, reference, float(r_c_mm), tables, gammas, fit)

@@ -269,13 +269,19 @@ def fit_lognormal(
         with warnings.catch_warnings():
             # the covariance of the parameters is not used; its warning is irrelevant here
             warnings.simplefilter("ignore", OptimizeWarning)
-            (amp, mu, sigma), _ = curve_fit(
-                model,
-                x,
-                counts.astype(float),
-                p0=(total * w, mu, max(sigma, 1e-3)),
-                maxfev=10000,
-            )
+            try:
+                (amp, mu, sigma), _ = curve_fit(
+                    model,
+                    x,
+                    counts.astype(float),
+                    p0=(total * w, mu, max(sigma, 1e-3)),
+                    maxfev=10000,
+                )
+            except RuntimeError as e:
+                raise ValueError(
+                    f"the log-normal curve could not be fitted to the histogram of {vg.size} "
+                    f"values ({e}); use method='mle'"
+                ) from e
         sigma = abs(float(sigma))
         mu = float(mu)
     elif method == "mle":

@@ -432,6 +432,7 @@ def run(args: argparse.Namespace) -> int:
                 alias_fraction=args.alias_fraction,
                 rng=np.random.default_rng(args.seed),
                 emulate=emulate,
+                groups=args.groups,
                 radius=args.radius,
                 percentiles=args.percentiles,
                 label=job.tree.name,
