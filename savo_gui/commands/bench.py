@@ -78,9 +78,14 @@ def full_recompute_baseline(tissue, root, n_end: int, steps: int, seed: int = 0)
     return {"n_end": n_end, "steps": steps, "seconds": dt, "steps_per_second": steps / dt}
 
 
-def engine_benchmark(n_end: int = 4096, steps: int = 20_000_000, tissue: str = "demo",
-                     seed: int = 0, init_swaps_per_node: float | None = None,
-                     baseline: bool = True) -> dict:
+def engine_benchmark(
+    n_end: int = 4096,
+    steps: int = 20_000_000,
+    tissue: str = "demo",
+    seed: int = 0,
+    init_swaps_per_node: float | None = None,
+    baseline: bool = True,
+) -> dict:
     tis, root = _tissue(tissue)
     kw = {} if init_swaps_per_node is None else {"init_swaps_per_node": init_swaps_per_node}
     p = Params(n_end=n_end, steps=steps, checkpoint_every_steps=max(steps, 1), **kw)
@@ -93,9 +98,15 @@ def engine_benchmark(n_end: int = 4096, steps: int = 20_000_000, tissue: str = "
     t1 = time.perf_counter()
     while not ann.done:
         rep = ann.run(max(steps // 20, 1))
-        curve.append({"step": rep.step, "temperature": rep.temperature,
-                      "steps_per_second": rep.steps_per_second,
-                      "best_wv": rep.best.weighted()["A_wv(C_w+C_v)"], "best_C_s": rep.best.c_s})
+        curve.append(
+            {
+                "step": rep.step,
+                "temperature": rep.temperature,
+                "steps_per_second": rep.steps_per_second,
+                "best_wv": rep.best.weighted()["A_wv(C_w+C_v)"],
+                "best_C_s": rep.best.c_s,
+            }
+        )
     dt = time.perf_counter() - t1
     out = {
         "benchmark": "savo engine, whole schedule T_init -> T_final",
@@ -118,8 +129,14 @@ def engine_benchmark(n_end: int = 4096, steps: int = 20_000_000, tissue: str = "
     if baseline:
         small = 256
         base = full_recompute_baseline(tis, root, small, 300, seed)
-        inc = Annealer(tis, root, Params(n_end=small, steps=2_000_000, t_init=1e12,
-                                         t_final=1e12, init_swaps_per_node=100), seed)
+        inc = Annealer(
+            tis,
+            root,
+            Params(
+                n_end=small, steps=2_000_000, t_init=1e12, t_final=1e12, init_swaps_per_node=100
+            ),
+            seed,
+        )
         r = inc.run(2_000_000)
         out["baseline_full_recompute"] = base
         out["incremental_same_small_tree_steps_per_second"] = r.steps_per_second
@@ -128,19 +145,29 @@ def engine_benchmark(n_end: int = 4096, steps: int = 20_000_000, tissue: str = "
 
 
 def register(sub):
-    p = sub.add_parser("bench", help="engine speed and memory benchmark",
-                       description="Anneal N_end terminals in the demo hemisphere over a whole "
-                       "schedule and print steps/s (and a full-recomputation baseline).")
+    p = sub.add_parser(
+        "bench",
+        help="engine speed and memory benchmark",
+        description="Anneal N_end terminals in the demo hemisphere over a whole "
+        "schedule and print steps/s (and a full-recomputation baseline).",
+    )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.add_argument("--n-end", type=int, default=4096)
     p.add_argument("--steps", type=float, default=2e7)
     p.add_argument("--tissue", choices=["demo", "ellipsoid"], default="demo")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--init-swaps-per-node", type=float, default=None,
-                   help="override the paper's 1000 random swaps per node at initialisation")
+    p.add_argument(
+        "--init-swaps-per-node",
+        type=float,
+        default=None,
+        help="override the paper's 1000 random swaps per node at initialisation",
+    )
     p.add_argument("--no-baseline", action="store_true", help="skip the slow baseline")
-    p.add_argument("--quality", action="store_true",
-                   help="the quality benchmark (bench/quality): best cost against wall time")
+    p.add_argument(
+        "--quality",
+        action="store_true",
+        help="the quality benchmark (bench/quality): best cost against wall time",
+    )
     p.set_defaults(func=cmd_bench)
 
 
@@ -149,23 +176,37 @@ def cmd_bench(args: argparse.Namespace) -> int:
         from .quality import cmd_quality
 
         return cmd_quality(args)
-    res = engine_benchmark(args.n_end, int(args.steps), args.tissue, args.seed,
-                           args.init_swaps_per_node, baseline=not args.no_baseline)
+    res = engine_benchmark(
+        args.n_end,
+        int(args.steps),
+        args.tissue,
+        args.seed,
+        args.init_swaps_per_node,
+        baseline=not args.no_baseline,
+    )
     if args.json:
         print(json.dumps(res))
         return 0
-    print(f"tissue {res['tissue']} at {res['voxel_mm']:g} mm, N_end {res['n_end']}, "
-          f"{res['steps']:.3g} steps (whole schedule)")
-    print(f"  anneal: {res['seconds']:.1f} s, {res['steps_per_second']:.3g} steps/s "
-          f"({res['speedup_vs_paper']:.0f}x the paper's ~4e4 steps/s)")
-    print(f"  initialisation: {res['init_seconds']:.2f} s "
-          f"({100 * res['init_fraction_of_1e8_steps']:.1f} % of a 1e8-step run)")
+    print(
+        f"tissue {res['tissue']} at {res['voxel_mm']:g} mm, N_end {res['n_end']}, "
+        f"{res['steps']:.3g} steps (whole schedule)"
+    )
+    print(
+        f"  anneal: {res['seconds']:.1f} s, {res['steps_per_second']:.3g} steps/s "
+        f"({res['speedup_vs_paper']:.0f}x the paper's ~4e4 steps/s)"
+    )
+    print(
+        f"  initialisation: {res['init_seconds']:.2f} s "
+        f"({100 * res['init_fraction_of_1e8_steps']:.1f} % of a 1e8-step run)"
+    )
     print(f"  peak memory: {res['peak_rss_mib']:.0f} MiB")
     if "baseline_full_recompute" in res:
         b = res["baseline_full_recompute"]
-        print(f"  full-recomputation baseline, N_end {b['n_end']}: "
-              f"{b['steps_per_second']:.3g} steps/s; incremental on the same tree: "
-              f"{res['incremental_same_small_tree_steps_per_second']:.3g} steps/s "
-              f"(ratio {res['incremental_over_full_ratio']:.0f}x)")
+        print(
+            f"  full-recomputation baseline, N_end {b['n_end']}: "
+            f"{b['steps_per_second']:.3g} steps/s; incremental on the same tree: "
+            f"{res['incremental_same_small_tree_steps_per_second']:.3g} steps/s "
+            f"(ratio {res['incremental_over_full_ratio']:.0f}x)"
+        )
     sys.stdout.flush()
     return 0

@@ -78,7 +78,7 @@ def tissue_and_root(args):
 
         tissue = load_tissue(args.tissue)
         root = args.root
-    check = check_root(tissue, root)
+    check = check_root(tissue, root, warn=False)
     if check.warning:
         print(f"savo: warning: {check.warning}", file=sys.stderr)
     return tissue, root
