@@ -108,3 +108,25 @@ def test_a_tree_csv_breaking_the_contract_is_refused(tmp_path, rows, match):
     p.write_text("\n".join(rows) + "\n")
     with pytest.raises(TreeCSVError, match=match):
         read_tree_csv(p)
+
+
+def test_the_engines_tree_csv_writer_and_this_one_write_identical_files(tmp_path):
+    rundir = pytest.importorskip("savo_gui.io.rundir")
+    from savo_gui.core.annealer import TreeSnapshot
+
+    par, pos_m, nterm, flow = engine_like_arrays(np.random.default_rng(4))
+    radius = 1.5 * (nterm / nterm[0]) ** (1 / 3.2)
+    snap = TreeSnapshot(par, pos_m * 1e3, radius, flow, nterm)
+    rundir.write_tree_csv(tmp_path / "engine.csv", snap)
+    mine = write_tree_csv_arrays(
+        tmp_path / "mine.csv",
+        xyz_mm=pos_m * 1e3,
+        parent=par,
+        radius_mm=radius,
+        flow_ml_per_min=flow,
+        n_terminals=nterm,
+    )
+    assert (tmp_path / "engine.csv").read_bytes() == mine.read_bytes()
+    # and the engine's files read here as a VascularTree
+    t = read_tree_csv(tmp_path / "engine.csv")
+    assert t.n_terminals_total == int(nterm[0])
