@@ -1,0 +1,152 @@
+"""The anneal loop the GUI runs in a worker thread: the CLI's loop, plus yields.
+
+:func:`anneal_updates` is a plain generator (no Qt), wrapped by
+:class:`~savo_gui.gui.controller.AnnealController` in a superqt ``thread_worker``. It builds or
+resumes the annealer, then alternates ``annealer.run(chunk)`` (numba, GIL released) with a
+``yield`` of an :class:`AnnealUpdate` holding copies only: the chunk report, and a few times a
+second the best tree and its tube mesh (built here, off the GUI thread). The chunk length
+adapts so that each chunk takes about ``chunk_seconds``, which bounds how long Pause and
+Stop take.
+
+The generator never raises for a failing write (a full disk, a read-only folder): the
+annealer's state stays in memory, the update carries a ``note``, and the next checkpoint
+tries again. Sending ``"stop"`` (``worker.send("stop")``) makes it write a final checkpoint
+and return at the next yield.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+from .notifier import describe_error
+
+__all__ = ["AnnealJob", "AnnealUpdate", "AnnealFailed", "anneal_updates"]
+
+
+class AnnealFailed(Exception):
+    """The anneal could not start or go on; ``str()`` says why.
+
+    (superqt silently drops a RuntimeError escaping a generator worker, and the engine's
+    CheckpointError is one, so every failure is re-raised as this.)
+    """
+
+
+@dataclass
+class AnnealJob:
+    """What to run: ``make_run()`` -> (annealer, run_directory or None), called in the worker.
+
+    ``make_run`` creates the run directory and the annealer (building the initial tree takes
+    seconds for large trees), or reopens a run directory and resumes its annealer.
+    """
+
+    make_run: Callable[[], tuple]
+    build_mesh: Callable | None = None  # (tree snapshot, live=bool) -> (mesh, extras dict)
+    chunk_seconds: float = 0.1
+    mesh_seconds: float = 0.2
+    checkpoint_seconds: float = 60.0
+    first_chunk_steps: int = 2000
+
+
+@dataclass
+class AnnealUpdate:
+    """One message from the worker to the GUI thread (copies only)."""
+
+    phase: str  # "starting", "running", "stopped", "finished"
+    report: object | None = None  # ChunkReport
+    tree: object | None = None  # TreeSnapshot of the best tree
+    mesh: object | None = None  # pyvista.PolyData of the best tree
+    extras: dict = field(default_factory=dict)  # e.g. per-node territory labels
+    notes: list[str] = field(default_factory=list)  # problems the user should hear about
+    run_dir: object | None = None  # path of the run directory
+    saved: bool = True  # whether the last checkpoint attempt succeeded
+
+
+def _try(notes: list[str], what: str, fn, *args) -> bool:
+    try:
+        fn(*args)
+        return True
+    except (OSError, RuntimeError) as e:  # full disk, read-only folder, RunDirError
+        notes.append(f"{what} failed: {describe_error(e)}; the anneal goes on in memory")
+        return False
+
+
+def anneal_updates(job: AnnealJob):
+    """Generator of :class:`AnnealUpdate`; see the module notes for the protocol."""
+    try:
+        if (yield AnnealUpdate("starting")) == "stop":
+            return None
+        annealer, rundir = job.make_run()
+    except RuntimeError as e:  # e.g. CheckpointError when resuming
+        raise AnnealFailed(str(e)) from e
+    run_path = getattr(rundir, "path", None)
+    chunk = max(1, int(job.first_chunk_steps))
+    last_mesh = -1.0
+    last_best_step = None
+    last_ckpt = time.perf_counter()
+    every = max(1, int(annealer.params.checkpoint_every_steps))
+    saved = True
+    try:
+        while not annealer.done:
+            step0 = annealer.step
+            report = annealer.run(chunk)
+            # adapt the chunk so that one takes about chunk_seconds
+            if report.seconds > 0:
+                ideal = chunk * job.chunk_seconds / report.seconds
+                chunk = int(max(100, min(ideal, 4 * chunk)))
+            notes: list[str] = []
+            if rundir is not None:
+                _try(notes, "writing progress.csv", rundir.record, report)
+                now = time.perf_counter()
+                crossed = report.step // every != step0 // every
+                if crossed or now - last_ckpt >= job.checkpoint_seconds:
+                    saved = _try(notes, "writing the checkpoint", rundir.checkpoint, annealer)
+                    last_ckpt = now
+            upd = AnnealUpdate("running", report=report, notes=notes, run_dir=run_path, saved=saved)
+            now = time.perf_counter()
+            if report.done or (
+                now - last_mesh >= job.mesh_seconds and report.best_step != last_best_step
+            ):
+                upd.tree = annealer.best_tree()
+                if job.build_mesh is not None:
+                    upd.mesh, upd.extras = job.build_mesh(upd.tree, live=not report.done)
+                last_mesh, last_best_step = now, report.best_step
+            command = yield upd
+            if command == "stop":
+                notes = []
+                ok = True
+                if rundir is not None:
+                    ok = _try(notes, "writing the final checkpoint", rundir.finish, annealer)
+                tree = annealer.best_tree()
+                mesh, extras = job.build_mesh(tree) if job.build_mesh else (None, {})
+                yield AnnealUpdate(
+                    "stopped",
+                    report=report,
+                    tree=tree,
+                    mesh=mesh,
+                    extras=extras,
+                    notes=notes,
+                    run_dir=run_path,
+                    saved=ok,
+                )
+                return annealer
+        notes = []
+        ok = True
+        if rundir is not None:
+            ok = _try(notes, "writing the finished run", rundir.finish, annealer)
+        tree = annealer.best_tree()
+        mesh, extras = job.build_mesh(tree) if job.build_mesh else (None, {})
+        yield AnnealUpdate(
+            "finished",
+            report=None,
+            tree=tree,
+            mesh=mesh,
+            extras=extras,
+            notes=notes,
+            run_dir=run_path,
+            saved=ok,
+        )
+        return annealer
+    except RuntimeError as e:
+        raise AnnealFailed(f"the anneal stopped: {e}") from e

@@ -1,0 +1,134 @@
+"""The open document: tissue, angiogram, root, parameters and run directory, with signals.
+
+Views observe a :class:`Document` and change it only through its methods (root changes go
+through the undo stack as :class:`SetRootCommand`), as napari's Qt widgets observe its
+``ViewerModel``. Nothing here draws.
+"""
+
+from __future__ import annotations
+
+import warnings
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QObject, Signal
+from PySide6.QtGui import QUndoCommand, QUndoStack
+
+from savo_gui.core.params import Params
+from savo_gui.core.tissue import Tissue
+from savo_gui.io.errors import InputError, InputWarning
+from savo_gui.io.image import Volume
+from savo_gui.io.root import check_root
+
+from .slicing import grid_factor
+
+__all__ = ["Document", "SetRootCommand", "root_warning"]
+
+
+def root_warning(tissue: Tissue, root_mm) -> str | None:
+    """Why a root position looks wrong (io's :func:`~savo_gui.io.root.check_root`), or None.
+
+    Never a refusal: a root deep inside tissue or far from it is the user's call (the engine
+    itself refuses only a root outside the tissue grid, when the run starts).
+    """
+    try:
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", InputWarning)
+            return check_root(tissue, root_mm).warning
+    except InputError as e:
+        return str(e)
+
+
+class SetRootCommand(QUndoCommand):
+    """Move the root from ``old`` to ``new`` (world mm; None means no root)."""
+
+    def __init__(self, doc: Document, old, new, text: str = "Set root"):
+        super().__init__(text)
+        self._doc = doc
+        self._old = None if old is None else np.array(old, dtype=float)
+        self._new = None if new is None else np.array(new, dtype=float)
+
+    def redo(self):
+        self._doc.set_root(self._new)
+
+    def undo(self):
+        self._doc.set_root(self._old)
+
+
+class Document(QObject):
+    """Everything a session saves; emits a signal when each part changes."""
+
+    tissueChanged = Signal()
+    angiogramChanged = Signal()
+    rootChanged = Signal()
+    paramsChanged = Signal()
+    runDirChanged = Signal()
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        self.tissue: Tissue | None = None
+        #: how the tissue was opened: {"kind": "demo"} or {"kind": ..., "paths": [...]}
+        self.tissue_source: dict | None = None
+        #: the angiogram resampled onto the tissue grid (io Volume, tissue.shape) or None
+        self.angiogram: Volume | None = None
+        self.angiogram_path: str | None = None
+        self.root_mm: np.ndarray | None = None
+        self.params: Params = Params()
+        self.seed: int = 0
+        self.run_dir: Path | None = None
+        self.undo_stack = QUndoStack(self)
+        self._drag_start: np.ndarray | None = None
+
+    # --- tissue and angiogram ---
+    def set_tissue(self, tissue: Tissue, source: dict, root_mm=None) -> None:
+        self.tissue = tissue
+        self.tissue_source = dict(source)
+        self.angiogram = None
+        self.angiogram_path = None
+        self.undo_stack.clear()
+        self.root_mm = None if root_mm is None else np.array(root_mm, dtype=float)
+        self.run_dir = None
+        self.tissueChanged.emit()
+        self.angiogramChanged.emit()
+        self.rootChanged.emit()
+        self.runDirChanged.emit()
+
+    def set_angiogram(self, volume: Volume | None, path: str | None) -> None:
+        """Show ``volume``, which must lie on the tissue grid or a refinement of it."""
+        if volume is not None:
+            if self.tissue is None:
+                raise ValueError("open a tissue before its angiogram")
+            grid_factor(self.tissue, volume)  # raises a readable ValueError
+        self.angiogram = volume
+        self.angiogram_path = path
+        self.angiogramChanged.emit()
+
+    # --- root ---
+    def set_root(self, root_mm) -> None:
+        """Set the root directly (undo commands and drags use this; users go via push_root)."""
+        self.root_mm = None if root_mm is None else np.array(root_mm, dtype=float)
+        self.rootChanged.emit()
+
+    def push_root(self, root_mm, text: str = "Set root") -> None:
+        """Set the root as one undoable step."""
+        self.undo_stack.push(SetRootCommand(self, self.root_mm, root_mm, text))
+
+    def drag_root(self, root_mm) -> None:
+        """Move the root live while the user drags it; :meth:`drop_root` makes it one step."""
+        if self._drag_start is None:
+            self._drag_start = None if self.root_mm is None else self.root_mm.copy()
+        self.set_root(root_mm)
+
+    def drop_root(self, root_mm) -> None:
+        start = self._drag_start if self._drag_start is not None else self.root_mm
+        self._drag_start = None
+        self.undo_stack.push(SetRootCommand(self, start, root_mm, "Move root"))
+
+    # --- parameters and run ---
+    def set_params(self, params: Params) -> None:
+        self.params = params
+        self.paramsChanged.emit()
+
+    def set_run_dir(self, path) -> None:
+        self.run_dir = None if path is None else Path(path)
+        self.runDirChanged.emit()

@@ -1,0 +1,316 @@
+"""Opening things: the demo, tissue, angiograms, run directories, sessions, dropped files.
+
+Every loader is the io layer's (the same calls as the command line); every failure a user can
+cause is caught here and reported through the window's notifier, and the document is left as
+it was, so the window stays usable.
+"""
+
+from __future__ import annotations
+
+from contextlib import contextmanager
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QObject, Qt
+from PySide6.QtWidgets import QApplication, QFileDialog
+
+from savo_gui.core.params import Params
+from savo_gui.io.angiogram import load_angiogram
+from savo_gui.io.demo import load_demo
+from savo_gui.io.errors import SegmentationError
+from savo_gui.io.volumes import load_tissue
+
+from .notifier import USER_ERRORS
+from .runs import is_run_dir, open_run
+from .session import SESSION_SUFFIX, Session, load_session, save_session
+
+__all__ = ["InputActions", "IMAGE_FILTER", "TISSUE_KINDS"]
+
+IMAGE_FILTER = "Images (*.nii *.nii.gz *.mgz *.mgh *.mha *.mhd *.nrrd *.nhdr);;All files (*)"
+#: tissue kinds offered in File > Open tissue, with the files each needs
+TISSUE_KINDS = {
+    "labels": ("Open label map (0/1/2 or FreeSurfer)", ("label map",)),
+    "probabilities": (
+        "Open grey/white probability maps",
+        ("grey probability", "white probability"),
+    ),
+    "t1": ("Open T1 + brain mask", ("T1 image", "brain mask")),
+}
+#: an angiogram is resampled onto the tissue grid refined this many times when the tissue's
+#: voxels are coarser than 1.5 mm (the demo's 2 mm tissue gets a 1 mm angiogram view)
+ANGIO_REFINE = 2
+
+
+class InputActions(QObject):
+    """Open and save for one :class:`~savo_gui.gui.main_window.MainWindow`."""
+
+    def __init__(self, window):
+        super().__init__(window)
+        self.w = window
+
+    @property
+    def doc(self):
+        return self.w.doc
+
+    @contextmanager
+    def _guard(self, title: str):
+        QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
+        try:
+            yield
+        except USER_ERRORS as e:
+            self.w.notifier.user_error(title, e)
+        finally:
+            QApplication.restoreOverrideCursor()
+
+    def _busy(self, what: str) -> bool:
+        if self.w.controller.active:
+            self.w.notifier.status(f"Stop the anneal before {what}")
+            return True
+        return False
+
+    # --- the demo and tissue ---
+    def open_demo(self) -> bool:
+        if self._busy("opening the demo"):
+            return False
+        ok = False
+        with self._guard("Opening the demo"):
+            demo = load_demo()
+            self.doc.set_tissue(demo.tissue, {"kind": "demo"}, root_mm=demo.root_mm)
+            self.doc.set_angiogram(demo.angiogram, "demo")
+            if self.doc.params.to_dict() == Params().to_dict():
+                self.w.form.select_preset("quick-preview")  # a first look within a minute
+            self.w.notifier.status(
+                f"Demo: {demo.tissue.summary()}; root at the left ICA terminus. Data licences: "
+                "Help > Demo data notices"
+            )
+            self.w.demo_notices = dict(demo.notices)
+            ok = True
+        return ok
+
+    def open_tissue(self, paths, kind: str = "auto") -> bool:
+        if self._busy("opening a tissue"):
+            return False
+        paths = [str(p) for p in paths]
+        ok = False
+        with self._guard("Opening tissue"):
+            tissue = load_tissue(paths if len(paths) > 1 else paths[0], kind=kind)
+            self.doc.set_tissue(tissue, {"kind": kind, "paths": paths})
+            self.w.settings.add_recent(kind, paths)
+            ok = True
+        return ok
+
+    def open_angiogram(self, path) -> bool:
+        t = self.doc.tissue
+        if t is None:
+            self.w.notifier.status("Open a tissue before its angiogram")
+            return False
+        ok = False
+        with self._guard("Opening the angiogram"):
+            refine = ANGIO_REFINE if float(np.min(t.voxel_size_mm)) > 1.5 else 1
+            vol = load_angiogram(str(path), t, refine=refine)
+            self.doc.set_angiogram(vol, str(path))
+            self.w.settings.add_recent("angiogram", [str(path)])
+            cov = vol.meta.get("tissue_coverage")
+            if cov is not None and cov < 0.5:
+                self.w.notifier.status(
+                    f"Warning: the angiogram covers only {100 * cov:.0f}% of the tissue"
+                )
+            ok = True
+        return ok
+
+    # --- run directories ---
+    def open_run_dir(self, path) -> bool:
+        if self._busy("opening a run"):
+            return False
+        ok = False
+        with self._guard("Opening the run directory"):
+            info = open_run(path)
+            self.doc.set_tissue(
+                info.tissue, {"kind": "run", "paths": [str(info.path)]}, root_mm=info.root_mm
+            )
+            self.w.form.set_params(info.params)
+            self.w.run_panel.seed_spin.setValue(info.seed)
+            self.doc.seed = info.seed
+            self.doc.set_run_dir(info.path)
+            self.w.set_origin(
+                info.params.to_dict(), info.seed, info.root_mm, finished=info.state == "finished"
+            )
+            if info.tree is not None:
+                self.w.show_tree(info.tree)
+            self.w.settings.add_recent("run", [str(info.path)])
+            self.w.notifier.status(
+                f"Run {info.path.name}: {info.state} at step {info.step:,} of {info.steps:,}"
+                + ("" if info.state == "finished" else "; Start resumes it")
+            )
+            ok = True
+        return ok
+
+    # --- sessions ---
+    def session(self) -> Session:
+        d = self.doc
+        return Session(
+            tissue=d.tissue_source,
+            angiogram=d.angiogram_path,
+            root_mm=None if d.root_mm is None else [float(v) for v in d.root_mm],
+            params=d.params.to_dict(),
+            seed=int(d.seed),
+            run_dir=None if d.run_dir is None else str(d.run_dir),
+            runs_folder=self.w.run_panel.folder_edit.text() or None,
+            view={"slices": self.w.slices.view_state(), "view3d": self.w.view3d.view_state()},
+        )
+
+    def save_session(self, path) -> bool:
+        path = Path(path)
+        ok = False
+        with self._guard("Saving the session"):
+            save_session(path, self.session())
+            self.w.settings.add_recent("session", [str(path)])
+            self.w.notifier.status(f"Session saved to {path}")
+            ok = True
+        return ok
+
+    def open_session(self, path) -> bool:
+        if self._busy("opening a session"):
+            return False
+        ok = False
+        with self._guard("Opening the session"):
+            s = load_session(path)
+            self.apply_session(s)
+            self.w.settings.add_recent("session", [str(path)])
+            ok = True
+        return ok
+
+    def apply_session(self, s: Session) -> None:
+        src = s.tissue or {}
+        kind = src.get("kind")
+        if kind == "demo":
+            if not self.open_demo():
+                return
+        elif kind == "run":
+            if not self.open_run_dir(src["paths"][0]):
+                return
+        elif kind is not None:
+            if not self.open_tissue(src.get("paths", []), kind=kind):
+                return
+        if s.angiogram and s.angiogram != "demo":
+            self.open_angiogram(s.angiogram)
+        self.w.form.set_params(s.params_object())
+        self.w.run_panel.seed_spin.setValue(int(s.seed))
+        if s.runs_folder:
+            self.w.run_panel.folder_edit.setText(s.runs_folder)
+        if s.root_mm is not None and self.doc.tissue is not None:
+            self.doc.undo_stack.clear()
+            self.doc.set_root(s.root_mm)
+        if s.run_dir and kind != "run" and is_run_dir(s.run_dir):
+            self.doc.set_run_dir(s.run_dir)
+        view = s.view or {}
+        if view.get("slices"):
+            self.w.slices.restore_view_state(view["slices"])
+        if view.get("view3d"):
+            self.w.view3d.restore_view_state(view["view3d"])
+
+    # --- any path: recent files, drops, the command line ---
+    def open_path(self, path) -> bool:
+        p = Path(path)
+        if p.is_dir():
+            if is_run_dir(p):
+                return self.open_run_dir(p)
+            self.w.notifier.error("Opening a folder", f"{p}: not a run directory (no params.toml)")
+            return False
+        if p.name.endswith(".json"):
+            return self.open_session(p)
+        return self.open_tissue([p])
+
+    def open_recent(self, entry: dict) -> bool:
+        kind, paths = entry["kind"], entry["paths"]
+        if kind == "session":
+            return self.open_session(paths[0])
+        if kind == "run":
+            return self.open_run_dir(paths[0])
+        if kind == "angiogram":
+            return self.open_angiogram(paths[0])
+        return self.open_tissue(paths, kind=kind)
+
+    def open_dropped(self, paths) -> bool:
+        """Drops: a run folder or a session opens; two images open as grey/white
+        probabilities; one image opens as a label map, or as the angiogram when a tissue is
+        open and the image is no label map."""
+        paths = [Path(p) for p in paths]
+        if len(paths) == 1 and (paths[0].is_dir() or paths[0].name.endswith(".json")):
+            return self.open_path(paths[0])
+        if len(paths) == 2:
+            return self.open_tissue(paths, kind="probabilities")
+        if len(paths) != 1:
+            self.w.notifier.error(
+                "Dropped files",
+                "drop one image, two probability maps, a session file or a run folder",
+            )
+            return False
+        if self.doc.tissue is None:
+            return self.open_tissue(paths)
+        try:
+            tissue = load_tissue(str(paths[0]), kind="labels")
+        except SegmentationError:
+            return self.open_angiogram(paths[0])
+        except USER_ERRORS as e:
+            self.w.notifier.user_error("Opening the dropped file", e)
+            return False
+        self.doc.set_tissue(tissue, {"kind": "labels", "paths": [str(paths[0])]})
+        self.w.settings.add_recent("labels", [str(paths[0])])
+        return True
+
+    # --- dialogs (menus) ---
+    def _ask_files(self, title: str, n: int) -> list[str]:
+        out = []
+        for what in range(n):
+            label = title if n == 1 else f"{title}: file {what + 1} of {n}"
+            f, _ = QFileDialog.getOpenFileName(
+                self.w, label, self.w.settings.last_folder(), IMAGE_FILTER
+            )
+            if not f:
+                return []
+            out.append(f)
+            self.w.settings.set_last_folder(Path(f).parent)
+        return out
+
+    def open_tissue_dialog(self, kind: str) -> None:
+        title, files = TISSUE_KINDS[kind]
+        chosen = []
+        for what in files:
+            got = self._ask_files(f"{title}: {what}", 1)
+            if not got:
+                return
+            chosen += got
+        self.open_tissue(chosen, kind=kind)
+
+    def open_angiogram_dialog(self) -> None:
+        got = self._ask_files("Open angiogram (TOF MRA)", 1)
+        if got:
+            self.open_angiogram(got[0])
+
+    def open_run_dialog(self) -> None:
+        d = QFileDialog.getExistingDirectory(
+            self.w, "Open run directory", self.w.settings.runs_folder()
+        )
+        if d:
+            self.open_run_dir(d)
+
+    def open_session_dialog(self) -> None:
+        f, _ = QFileDialog.getOpenFileName(
+            self.w,
+            "Open session",
+            self.w.settings.last_folder(),
+            f"SAVO sessions (*{SESSION_SUFFIX} *.json)",
+        )
+        if f:
+            self.open_session(f)
+
+    def save_session_dialog(self) -> None:
+        f, _ = QFileDialog.getSaveFileName(
+            self.w,
+            "Save session",
+            str(Path(self.w.settings.last_folder()) / f"session{SESSION_SUFFIX}"),
+            f"SAVO sessions (*{SESSION_SUFFIX})",
+        )
+        if f:
+            self.save_session(f)

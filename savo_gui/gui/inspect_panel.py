@@ -1,0 +1,221 @@
+"""The Inspect tab: morphometry beside BraVa (tables and the paper's figures), territory
+volumes and flows, for the current tree. The analysis runs in a worker thread."""
+
+from __future__ import annotations
+
+import numpy as np
+from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
+from PySide6.QtCore import Signal
+from PySide6.QtWidgets import (
+    QComboBox,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QStackedWidget,
+    QTableWidget,
+    QTableWidgetItem,
+    QTabWidget,
+    QVBoxLayout,
+    QWidget,
+)
+from superqt.utils import create_worker
+
+from savo_gui.analysis.morphometry import ORDER_TABLE_COLUMNS
+
+from .inspection import Inspection, ReferenceCache, inspect_tree
+
+__all__ = ["InspectPanel"]
+
+_TERRITORY_COLUMNS = (
+    ("territory", "territory", "{:d}"),
+    ("n_terminals", "terminals", "{:d}"),
+    ("flow_ml_per_min", "flow (ml/min)", "{:.2f}"),
+    ("volume_ml", "volume (ml)", "{:.1f}"),
+    ("grey_ml", "grey (ml)", "{:.1f}"),
+    ("white_ml", "white (ml)", "{:.1f}"),
+    ("demand_ml_per_min", "demand (ml/min)", "{:.2f}"),
+)
+_FIGURE_TITLES = {
+    "radius": "mean radius vs MDDSO",
+    "ratio_large": "r_p / r_d> vs MDDSO",
+    "ratio_small": "r_p / r_d< vs MDDSO",
+    "length": "mean length vs MDDSO",
+    "gamma": "bifurcation exponent histogram",
+}
+
+
+def _fill(table: QTableWidget, headers, rows) -> None:
+    table.clear()
+    table.setColumnCount(len(headers))
+    table.setRowCount(len(rows))
+    table.setHorizontalHeaderLabels(list(headers))
+    for r, row in enumerate(rows):
+        for c, text in enumerate(row):
+            table.setItem(r, c, QTableWidgetItem(text))
+    table.resizeColumnsToContents()
+
+
+def _num(v) -> str:
+    v = float(v)
+    return "" if not np.isfinite(v) else f"{v:.4g}"
+
+
+class InspectPanel(QWidget):
+    refreshRequested = Signal()
+    analysed = Signal(object)  # Inspection
+
+    def __init__(self, notifier, parent=None):
+        super().__init__(parent)
+        self.notifier = notifier
+        self.cache = ReferenceCache()
+        self.result: Inspection | None = None
+        self.worker = None
+        self._pending = None
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(2, 2, 2, 2)
+        top = QHBoxLayout()
+        self.refresh_button = QPushButton("Analyse current tree")
+        self.refresh_button.setToolTip("Morphometry, BraVa comparison and territories now")
+        self.refresh_button.clicked.connect(self.refreshRequested)
+        top.addWidget(self.refresh_button)
+        self.state_label = QLabel("no tree yet")
+        top.addWidget(self.state_label, 1)
+        lay.addLayout(top)
+        self.tabs = QTabWidget()
+        lay.addWidget(self.tabs, 1)
+        # territories
+        self.territory_table = QTableWidget()
+        self.summary_label = QLabel("")
+        self.summary_label.setWordWrap(True)
+        t = QWidget()
+        tl = QVBoxLayout(t)
+        tl.addWidget(self.summary_label)
+        tl.addWidget(self.territory_table, 1)
+        self.tabs.addTab(t, "Territories")
+        # morphometry tables
+        m = QWidget()
+        ml = QVBoxLayout(m)
+        self.series_box = QComboBox()
+        self.series_box.currentTextChanged.connect(self._show_series)
+        ml.addWidget(self.series_box)
+        self.order_table = QTableWidget()
+        ml.addWidget(self.order_table, 1)
+        self.tabs.addTab(m, "Morphometry")
+        # figures
+        f = QWidget()
+        fl = QVBoxLayout(f)
+        self.figure_box = QComboBox()
+        fl.addWidget(self.figure_box)
+        self.figure_stack = QStackedWidget()
+        fl.addWidget(self.figure_stack, 1)
+        self.figure_box.currentIndexChanged.connect(self.figure_stack.setCurrentIndex)
+        self.tabs.addTab(f, "Figures (paper)")
+        self.canvases: dict[str, FigureCanvasQTAgg] = {}
+
+    # --- running the analysis ---
+    def clear(self) -> None:
+        self.result = None
+        self.territory_table.clear()
+        self.territory_table.setRowCount(0)
+        self.order_table.clear()
+        self.order_table.setRowCount(0)
+        self.series_box.clear()
+        self.figure_box.clear()
+        for c in self.canvases.values():
+            self.figure_stack.removeWidget(c)
+            c.deleteLater()
+        self.canvases = {}
+        self.summary_label.setText("")
+        self.state_label.setText("no tree yet")
+
+    @property
+    def busy(self) -> bool:
+        return self.worker is not None
+
+    def show_tree(self, tree, tissue, params, seed: int = 0) -> None:
+        """Analyse ``tree`` in a worker; a request while one runs is queued (latest wins)."""
+        if self.worker is not None:
+            self._pending = (tree, tissue, params, seed)
+            return
+        self.state_label.setText("analysing (the BraVa reference set takes a few seconds)...")
+        w = create_worker(
+            inspect_tree,
+            tree,
+            tissue,
+            params,
+            self.cache,
+            seed,
+            _start_thread=False,
+            _ignore_errors=True,
+        )
+        w.returned.connect(self._on_result)
+        w.errored.connect(self._on_error)
+        w.finished.connect(self._on_finished)
+        self.worker = w
+        w.start()
+
+    def _on_finished(self) -> None:
+        self.worker = None
+        if self._pending is not None:
+            args, self._pending = self._pending, None
+            self.show_tree(*args)
+
+    def _on_error(self, exc: Exception) -> None:
+        self.state_label.setText("analysis failed")
+        self.notifier.user_error("Analysing the tree", exc)
+
+    def _on_result(self, res: Inspection) -> None:
+        self.result = res
+        self._show_territories(res)
+        self.series_box.blockSignals(True)
+        self.series_box.clear()
+        if res.comparison is not None:
+            self.series_box.addItems(list(res.comparison.tables))
+        self.series_box.blockSignals(False)
+        self._show_series(self.series_box.currentText())
+        self._show_figures(res)
+        note = ("; ".join(res.notes)) if res.notes else ""
+        self.state_label.setText("analysed" + (f" ({note})" if note else ""))
+        self.state_label.setToolTip(note)
+        self.analysed.emit(res)
+
+    # --- views ---
+    def _show_territories(self, res: Inspection) -> None:
+        self.summary_label.setText(res.summary)
+        if res.territories is None:
+            _fill(self.territory_table, ["territory"], [])
+            return
+        rows = [
+            [
+                fmt.format(int(r[key]) if fmt == "{:d}" else float(r[key]))
+                for key, _h, fmt in _TERRITORY_COLUMNS
+            ]
+            for r in res.territories.table
+        ]
+        _fill(self.territory_table, [h for _k, h, _f in _TERRITORY_COLUMNS], rows)
+
+    def _show_series(self, label: str) -> None:
+        if self.result is None or self.result.comparison is None or not label:
+            return
+        tab = self.result.comparison.tables.get(label)
+        if tab is None:
+            return
+        cols = list(ORDER_TABLE_COLUMNS)
+        rows = [[_num(tab.columns[c][k]) for c in cols] for k in range(tab.orders.size)]
+        _fill(self.order_table, cols, rows)
+
+    def _show_figures(self, res: Inspection) -> None:
+        for c in self.canvases.values():
+            self.figure_stack.removeWidget(c)
+            c.deleteLater()
+        self.canvases = {}
+        self.figure_box.blockSignals(True)
+        self.figure_box.clear()
+        for name, fig in res.figures.items():
+            canvas = FigureCanvasQTAgg(fig)
+            self.canvases[name] = canvas
+            self.figure_stack.addWidget(canvas)
+            self.figure_box.addItem(_FIGURE_TITLES.get(name, name), name)
+        self.figure_box.blockSignals(False)
+        self.figure_box.setCurrentIndex(0)
+        self.figure_stack.setCurrentIndex(0)

@@ -1,0 +1,383 @@
+"""The main window: slice views and the 3-D view side by side, docks for the run, the
+parameters, the live plots and the inspection of the current tree.
+
+The window assembles and wires; the work is elsewhere: :class:`~.document.Document` holds
+the state, :class:`~.inputs.InputActions` opens files and sessions,
+:class:`~.controller.AnnealController` runs the engine, :class:`~.exports.ExportActions`
+writes files through io/analysis, and :class:`~.notifier.Notifier` carries every message.
+"""
+
+from __future__ import annotations
+
+import time
+from pathlib import Path
+
+import numpy as np
+from PySide6.QtCore import QSettings, Qt
+from PySide6.QtWidgets import (
+    QDockWidget,
+    QFileDialog,
+    QMainWindow,
+    QSplitter,
+    QTabWidget,
+    QVBoxLayout,
+    QWidget,
+)
+
+from savo_gui.core.annealer import Annealer
+
+from .anneal_worker import AnnealJob
+from .controller import AnnealController
+from .document import Document, root_warning
+from .exports import ExportActions
+from .inputs import InputActions
+from .inspect_panel import InspectPanel
+from .menus import build_menus
+from .notifier import USER_ERRORS, Notifier
+from .ortho_view import OrthoViewer
+from .param_form import ParamForm
+from .plots import LivePlots
+from .run_panel import RunPanel
+from .runs import create_run, new_run_path, resume_run
+from .settings import AppSettings
+from .tree_colours import MeshRecipe
+from .view3d import TreeView3D
+
+__all__ = ["MainWindow"]
+
+
+class MainWindow(QMainWindow):
+    """SAVO Studio's window.
+
+    Parameters
+    ----------
+    settings : QSettings, optional
+        Where recent files and folders are remembered (tests pass a temporary one).
+    interactive : bool
+        False routes every message to :attr:`notifier` without dialogs (tests, scripts).
+    """
+
+    def __init__(self, settings: QSettings | None = None, interactive: bool = True):
+        super().__init__()
+        self.setWindowTitle("SAVO Studio")
+        self.resize(1500, 950)
+        self.notifier = Notifier(self, interactive=interactive)
+        self.settings = AppSettings(settings)
+        self.doc = Document(self)
+        self.controller = AnnealController(self)
+        self.recipe = MeshRecipe(radius_scale=2.0)
+        #: the best tree shown (TreeSnapshot) and its per-node territory/order values
+        self.tree = None
+        self.tree_values: dict = {}
+        self._origin: dict | None = None  # what the open run directory was started with
+        self._warned: set[str] = set()
+        self._stall_start = None
+
+        self.slices = OrthoViewer(self.doc)
+        self.view3d = TreeView3D()
+        self.form = ParamForm(self.doc.params)
+        self.run_panel = RunPanel()
+        self.run_panel.folder_edit.setText(self.settings.runs_folder())
+        self.plots = LivePlots()
+        self.inspect = InspectPanel(self.notifier)
+        self.inputs = InputActions(self)
+        self.exports = ExportActions(self)
+        self._build_layout()
+        build_menus(self)
+        self._connect()
+        self.setAcceptDrops(True)
+        self._update_start()
+
+    # --- layout ---
+    def _build_layout(self) -> None:
+        split = QSplitter(Qt.Orientation.Horizontal)
+        split.addWidget(self.slices)
+        split.addWidget(self.view3d)
+        split.setSizes([700, 700])
+        self.setCentralWidget(split)
+        left = QWidget()
+        col = QVBoxLayout(left)
+        col.setContentsMargins(0, 0, 0, 0)
+        col.addWidget(self.run_panel)
+        col.addWidget(self.form, 1)
+        self.run_dock = self._dock("Run and parameters", left, Qt.DockWidgetArea.LeftDockWidgetArea)
+        self.tabs = QTabWidget()
+        self.tabs.addTab(self.plots, "Live plots")
+        self.tabs.addTab(self.inspect, "Inspect")
+        self.plots_dock = self._dock("Anneal", self.tabs, Qt.DockWidgetArea.RightDockWidgetArea)
+        self.statusBar().showMessage("Open a tissue or the demo (File menu) to begin")
+
+    def _dock(self, title: str, widget: QWidget, area) -> QDockWidget:
+        d = QDockWidget(title, self)
+        d.setObjectName(title.replace(" ", "_"))
+        d.setWidget(widget)
+        self.addDockWidget(area, d)
+        return d
+
+    def _connect(self) -> None:
+        self.notifier.statusMessage.connect(self._show_status)
+        self.slices.status.connect(self.notifier.status)
+        self.doc.tissueChanged.connect(self._on_tissue)
+        self.doc.rootChanged.connect(self._on_root)
+        self.doc.runDirChanged.connect(self._update_start)
+        self.form.paramsChanged.connect(self._on_params)
+        self.form.validityChanged.connect(self._update_start)
+        self.run_panel.startRequested.connect(self.start_run)
+        self.run_panel.pauseRequested.connect(self.controller.pause)
+        self.run_panel.resumeRequested.connect(self.controller.resume)
+        self.run_panel.stopRequested.connect(self.controller.stop)
+        self.run_panel.browseRequested.connect(self._browse_runs_folder)
+        self.run_panel.seed_spin.valueChanged.connect(self._on_seed)
+        self.controller.stateChanged.connect(self._on_state)
+        self.controller.updated.connect(self._on_update)
+        self.controller.failed.connect(self._on_failed)
+        self.view3d.screenshotRequested.connect(self.exports.screenshot_dialog)
+        self.view3d.radiusScaleChanged.connect(self._on_radius_scale)
+        self.inspect.refreshRequested.connect(self.analyse_current_tree)
+
+    def _show_status(self, text: str) -> None:
+        self.statusBar().showMessage(text, 15000)
+
+    # --- document changes ---
+    def _on_tissue(self) -> None:
+        t = self.doc.tissue
+        self.tree = None
+        self.tree_values = {}
+        self.plots.clear()
+        self.inspect.clear()
+        if t is not None:
+            self.view3d.set_tissue(t)
+            self.setWindowTitle(f"SAVO Studio - {t.name}")
+            self.notifier.status(t.summary())
+        self._update_start()
+
+    def _on_root(self) -> None:
+        self.view3d.set_root(self.doc.root_mm)
+        if self.doc.tissue is not None and self.doc.root_mm is not None:
+            why = root_warning(self.doc.tissue, self.doc.root_mm)
+            self.slices.root_label.setStyleSheet("color: #b06000" if why else "")
+            if why:
+                self.notifier.status(f"Warning: {why}")
+        self._update_start()
+
+    def _on_params(self, params) -> None:
+        self.doc.set_params(params)
+        self._update_start()
+
+    def _on_seed(self, seed: int) -> None:
+        self.doc.seed = int(seed)
+        self._update_start()
+
+    def _on_radius_scale(self, scale: float) -> None:
+        self.recipe.radius_scale = float(scale)
+        if self.tree is not None and not self.controller.active:
+            self.view3d.set_tree_mesh(self.recipe(self.tree)[0])
+
+    # --- starting and resuming ---
+    def resumable(self) -> bool:
+        """Whether Start continues the open run directory (same tissue, root, params, seed)."""
+        o = self._origin
+        if o is None or self.doc.run_dir is None or o.get("finished"):
+            return False
+        return (
+            o["params"] == self.doc.params.to_dict()
+            and o["seed"] == self.doc.seed
+            and self.doc.root_mm is not None
+            and np.allclose(o["root_mm"], self.doc.root_mm)
+        )
+
+    def _why_not(self) -> str:
+        if self.doc.tissue is None:
+            return "open a tissue or the demo (File menu)"
+        if self.doc.root_mm is None:
+            return "click in a slice view to set the root"
+        if not self.form.valid:
+            return "fix the marked parameters"
+        return ""
+
+    def _update_start(self, *_args) -> None:
+        why = self._why_not()
+        self.run_panel.set_state(
+            self.controller.state, can_start=not why, why=why, resumable=self.resumable()
+        )
+        self.menu_actions["start"].setEnabled(not why and not self.controller.active)
+
+    def start_run(self) -> None:
+        why = self._why_not()
+        if why:
+            self.notifier.status(f"Cannot start: {why}")
+            return
+        if self.controller.active:
+            return
+        if self.resumable():
+            path = Path(self.doc.run_dir)
+            job = AnnealJob(make_run=_ResumeRun(path), build_mesh=self.recipe)
+            self.notifier.status(f"Resuming {path}")
+        else:
+            folder = Path(self.run_panel.folder_edit.text() or self.settings.runs_folder())
+            self.settings.set_runs_folder(folder)
+            out = new_run_path(folder, self.doc.tissue.name)
+            self._origin = {
+                "params": self.doc.params.to_dict(),
+                "seed": self.doc.seed,
+                "root_mm": np.array(self.doc.root_mm, dtype=float),
+            }
+            job = AnnealJob(
+                make_run=_NewRun(
+                    out, self.doc.tissue, self.doc.root_mm, self.doc.params, self.doc.seed
+                ),
+                build_mesh=self.recipe,
+            )
+            self.plots.clear()
+            self.notifier.status(f"Starting a run in {out}")
+        self._warned.clear()
+        self.controller.start(job)
+
+    def _browse_runs_folder(self) -> None:
+        d = QFileDialog.getExistingDirectory(
+            self, "Folder for run directories", self.run_panel.folder_edit.text()
+        )
+        if d:
+            self.run_panel.folder_edit.setText(d)
+            self.settings.set_runs_folder(d)
+
+    # --- the running anneal ---
+    def _on_state(self, state: str) -> None:
+        self._update_start()
+        if state == "paused":
+            self.notifier.status("Paused")
+        elif state == "stopped":
+            self.notifier.status("Stopped; the run directory holds a checkpoint to resume from")
+        elif state == "finished":
+            self.notifier.status("Finished")
+            if self._origin is not None:
+                self._origin["finished"] = True
+            self._update_start()
+
+    def _on_update(self, upd) -> None:
+        if upd.run_dir is not None and self.doc.run_dir != Path(upd.run_dir):
+            self.doc.set_run_dir(upd.run_dir)
+        if upd.report is not None:
+            self.plots.append(upd.report)
+            self.run_panel.show_report(upd.report)
+        if upd.mesh is not None:
+            self.view3d.set_tree_mesh(upd.mesh)
+        if upd.tree is not None:
+            self.tree = upd.tree
+            self.tree_values = upd.extras
+        for note in upd.notes:
+            key = note.split(" failed")[0]
+            if key in self._warned:
+                self.notifier.status(note)
+            else:
+                self._warned.add(key)
+                self.notifier.warning("Saving the run", note)
+        if upd.phase in ("stopped", "finished"):
+            self.plots.redraw_all()
+            self.analyse_current_tree()
+            if not upd.saved:
+                self.notifier.warning(
+                    "The run is not saved",
+                    "The last checkpoint could not be written, so the run directory may be "
+                    "behind. The anneal is kept in memory: use File > Save run as... to "
+                    "write it to another folder.",
+                )
+
+    def _on_failed(self, exc: Exception) -> None:
+        self.notifier.user_error("The anneal could not run", exc)
+        self._update_start()
+
+    def save_run_as(self, folder) -> Path | None:
+        """Write the kept annealer (after a failed save) to a new run directory."""
+        ann: Annealer | None = self.controller.annealer
+        if ann is None:
+            self.notifier.status("No unsaved anneal to write")
+            return None
+        try:
+            out = new_run_path(Path(folder), self.doc.tissue.name)
+            rd = create_run(out, ann.tissue, ann.root_mm, ann.params, ann.seed)
+            rd.checkpoint(ann)
+            if ann.done:
+                rd.finish(ann)
+        except USER_ERRORS as e:
+            self.notifier.user_error("Saving the run", e)
+            return None
+        self.doc.set_run_dir(out)
+        self.notifier.status(f"Run saved to {out}")
+        return out
+
+    # --- tree shown without a run (opened run directories) ---
+    def show_tree(self, tree) -> None:
+        mesh, values = self.recipe(tree)
+        self.tree, self.tree_values = tree, values
+        self.view3d.set_tree_mesh(mesh)
+        self.analyse_current_tree()
+
+    def analyse_current_tree(self) -> None:
+        """Fill the Inspect tab for the tree shown (in a worker thread)."""
+        if self.tree is None:
+            self.notifier.status("No tree yet: start an anneal or open a run directory")
+            return
+        self.inspect.show_tree(self.tree, self.doc.tissue, self.doc.params, self.doc.seed)
+
+    def set_origin(self, params: dict, seed: int, root_mm, finished: bool) -> None:
+        self._origin = {
+            "params": params,
+            "seed": seed,
+            "root_mm": np.asarray(root_mm, float),
+            "finished": finished,
+        }
+        self._update_start()
+
+    # --- closing ---
+    def closeEvent(self, event):
+        if self.controller.active:
+            if not self.notifier.ask(
+                "Quit while annealing?",
+                "An anneal is running. Stop it (a checkpoint is saved to the run directory, so "
+                "reopening it resumes here) and quit?",
+            ):
+                event.ignore()
+                return
+            self.controller.stop()
+            t0 = time.perf_counter()
+            if not self.controller.wait(60.0):
+                self.controller.abort()
+                self.controller.wait(10.0)
+            self.notifier.status(f"Stopped in {time.perf_counter() - t0:.1f} s")
+        self.settings.sync()
+        self.view3d.close_plotter()
+        super().closeEvent(event)
+
+    # --- drag and drop ---
+    def dragEnterEvent(self, e):
+        if e.mimeData().hasUrls():
+            e.acceptProposedAction()
+
+    def dropEvent(self, e):
+        paths = [u.toLocalFile() for u in e.mimeData().urls() if u.isLocalFile()]
+        if paths:
+            self.inputs.open_dropped(paths)
+            e.acceptProposedAction()
+
+
+class _NewRun:
+    """Creates the run directory and the annealer (called in the worker thread)."""
+
+    def __init__(self, out, tissue, root_mm, params, seed):
+        self.out, self.tissue, self.root_mm = Path(out), tissue, np.array(root_mm, float)
+        self.params, self.seed = params, int(seed)
+
+    def __call__(self):
+        rd = create_run(self.out, self.tissue, self.root_mm, self.params, self.seed)
+        return Annealer(self.tissue, self.root_mm, self.params, self.seed), rd
+
+
+class _ResumeRun:
+    """Reopens a run directory and resumes its annealer (called in the worker thread)."""
+
+    def __init__(self, path):
+        self.path = Path(path)
+
+    def __call__(self):
+        return resume_run(self.path)

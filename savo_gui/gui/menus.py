@@ -1,0 +1,164 @@
+"""The window's menus: File, Edit, View, Run, Export, Help.
+
+Every action calls a method of the window's helpers; ``window.menu_actions`` maps a short
+name to each QAction so tests and the toolbar can find them.
+"""
+
+from __future__ import annotations
+
+from functools import partial
+
+from PySide6.QtGui import QAction, QKeySequence
+from PySide6.QtWidgets import QMenu, QMessageBox
+
+from .inputs import TISSUE_KINDS
+
+__all__ = ["build_menus"]
+
+
+def _act(window, menu: QMenu, key: str, text: str, slot, shortcut=None, tip: str = ""):
+    a = QAction(text, window)
+    if shortcut is not None:
+        a.setShortcut(QKeySequence(shortcut))
+    if tip:
+        a.setStatusTip(tip)
+        a.setToolTip(tip)
+    a.triggered.connect(slot)
+    menu.addAction(a)
+    window.menu_actions[key] = a
+    return a
+
+
+def build_menus(w) -> None:
+    w.menu_actions = {}
+    mb = w.menuBar()
+    inputs, exports = w.inputs, w.exports
+
+    f = mb.addMenu("&File")
+    _act(
+        w,
+        f,
+        "demo",
+        "Open &demo",
+        inputs.open_demo,
+        "Ctrl+D",
+        "The embedded MNI left hemisphere with its vessel map and root",
+    )
+    for kind, (text, _files) in TISSUE_KINDS.items():
+        _act(
+            w,
+            f,
+            f"open_{kind}",
+            text + "...",
+            partial(inputs.open_tissue_dialog, kind),
+            "Ctrl+O" if kind == "labels" else None,
+        )
+    _act(
+        w,
+        f,
+        "open_angiogram",
+        "Open &angiogram...",
+        inputs.open_angiogram_dialog,
+        None,
+        "A TOF MRA (any grid); resampled onto the tissue for display",
+    )
+    _act(
+        w,
+        f,
+        "open_run",
+        "Open &run directory...",
+        inputs.open_run_dialog,
+        None,
+        "Reopen a run; Start resumes it where it stopped",
+    )
+    f.addSeparator()
+    _act(w, f, "open_session", "Open &session...", inputs.open_session_dialog)
+    _act(w, f, "save_session", "Save session &as...", inputs.save_session_dialog, "Ctrl+S")
+    _act(
+        w,
+        f,
+        "save_run_as",
+        "Save run as...",
+        exports.save_run_as_dialog,
+        None,
+        "Write an anneal whose checkpoint could not be saved to another folder",
+    )
+    f.addSeparator()
+    w.recent_menu = f.addMenu("Recent")
+    w.recent_menu.aboutToShow.connect(partial(_fill_recent, w))
+    f.addSeparator()
+    _act(w, f, "quit", "&Quit", w.close, "Ctrl+Q")
+
+    e = mb.addMenu("&Edit")
+    undo = w.doc.undo_stack.createUndoAction(w, "&Undo")
+    undo.setShortcut(QKeySequence.StandardKey.Undo)
+    redo = w.doc.undo_stack.createRedoAction(w, "&Redo")
+    redo.setShortcut(QKeySequence.StandardKey.Redo)
+    e.addAction(undo)
+    e.addAction(redo)
+    w.menu_actions["undo"], w.menu_actions["redo"] = undo, redo
+
+    v = mb.addMenu("&View")
+    for name in ("bottom", "side", "top"):
+        _act(w, v, f"view_{name}", f"3-D view from the {name}", getattr(w.view3d, f"view_{name}"))
+    mirror = _act(w, v, "mirror", "Mirror to the whole brain", w.view3d.set_mirrored)
+    mirror.setCheckable(True)
+    w.view3d.mirror_box.toggled.connect(mirror.setChecked)
+    v.addSeparator()
+    v.addAction(w.run_dock.toggleViewAction())
+    v.addAction(w.plots_dock.toggleViewAction())
+
+    r = mb.addMenu("&Run")
+    _act(w, r, "start", "&Start", w.start_run, "F5")
+    _act(w, r, "pause", "&Pause", w.controller.pause, "F6")
+    _act(w, r, "resume", "&Resume", w.controller.resume, "F7")
+    _act(w, r, "stop", "S&top", w.controller.stop, "F8")
+
+    x = mb.addMenu("E&xport")
+    _act(w, x, "export_povray", "POV-Ray scene...", exports.povray_dialog)
+    _act(w, x, "export_csv", "Morphometry CSV...", exports.morphometry_csv_dialog)
+    _act(w, x, "export_vtp", "VTP (ParaView)...", exports.vtp_dialog)
+    _act(w, x, "export_swc", "SWC...", exports.swc_dialog)
+    _act(w, x, "export_nifti", "Territory NIfTI...", exports.territory_nifti_dialog)
+    _act(w, x, "export_png", "PNG screenshot...", exports.screenshot_dialog)
+
+    h = mb.addMenu("&Help")
+    _act(w, h, "notices", "Demo data notices", partial(_show_notices, w))
+    _act(w, h, "about", "About SAVO Studio", partial(_about, w))
+
+
+def _fill_recent(w) -> None:
+    m = w.recent_menu
+    m.clear()
+    entries = w.settings.recent()
+    if not entries:
+        a = m.addAction("(none)")
+        a.setEnabled(False)
+        return
+    for entry in entries:
+        a = m.addAction(f"{entry['kind']}: " + " + ".join(entry["paths"]))
+        a.triggered.connect(partial(w.inputs.open_recent, entry))
+    m.addSeparator()
+    m.addAction("Clear", w.settings.clear_recent)
+
+
+def _show_notices(w) -> None:
+    notices = getattr(w, "demo_notices", None)
+    if not notices:
+        w.notifier.info("Demo data notices", "Open the demo first (File > Open demo).")
+        return
+    text = "\n\n".join(f"== {k} ==\n{v[:3000]}" for k, v in notices.items())
+    w.notifier.info("Demo data notices", text)
+
+
+def _about(w) -> None:
+    from savo_gui import __version__
+
+    text = (
+        f"SAVO Studio {__version__}\n\nSimulated Annealing Vascular Optimisation of the "
+        "cerebral arteries (Keelan, Chung & Hague)."
+    )
+    if w.notifier.interactive:
+        QMessageBox.about(w, "About SAVO Studio", text)
+    else:
+        w.notifier.info("About", text)

@@ -1,0 +1,319 @@
+"""Three linked orthogonal slice views of the document's tissue and angiogram.
+
+A shared crosshair (the cursor, a continuous voxel index) picks the slice of every view;
+clicking sets the root through the document's undo stack; the readout shows the voxel index,
+world mm and value under the pointer; the go-to box moves the cursor to a typed world point.
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+from PySide6.QtCore import Qt, Signal
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QFormLayout,
+    QGridLayout,
+    QLabel,
+    QLineEdit,
+    QPushButton,
+    QSlider,
+    QVBoxLayout,
+    QWidget,
+)
+
+from savo_gui.io.angiogram import maximum_intensity_projection
+
+from .document import Document
+from .slice_view import SliceView
+from .slicing import DisplayGrid, auto_window, compose_rgb, planes_for
+
+__all__ = ["OrthoViewer", "BACKGROUNDS"]
+
+#: background choices: label map as grey values, the angiogram slice, the angiogram's MIP
+BACKGROUNDS = ("labels", "angiogram", "angiogram MIP")
+_LABEL_NAMES = {0: "outside", 1: "grey", 2: "white"}
+
+
+class OrthoViewer(QWidget):
+    """Axial, coronal and sagittal views with controls; observes a :class:`Document`."""
+
+    status = Signal(str)  # short messages for the status bar
+
+    def __init__(self, doc: Document, parent=None):
+        super().__init__(parent)
+        self.doc = doc
+        self.views = {name: SliceView(name) for name in ("axial", "coronal", "sagittal")}
+        self.planes = {}
+        self.grid: DisplayGrid | None = None
+        self.cursor_ijk: np.ndarray | None = None  # continuous index on self.grid
+        self.window: tuple[float, float] = (0.0, 2.0)
+        self._mips: dict[str, np.ndarray] = {}
+        self._build()
+        for v in self.views.values():
+            v.clicked.connect(self._on_clicked)
+            v.hovered.connect(self._on_hovered)
+            v.rootDragged.connect(self._on_root_dragged)
+            v.rootDropped.connect(self._on_root_dropped)
+            v.stepRequested.connect(self._on_step)
+            v.windowDragged.connect(self._on_window_drag)
+        doc.tissueChanged.connect(self._on_tissue)
+        doc.angiogramChanged.connect(self._on_angiogram)
+        doc.rootChanged.connect(self._refresh_marks)
+
+    # --- layout ---
+    def _build(self) -> None:
+        grid = QGridLayout(self)
+        grid.setContentsMargins(0, 0, 0, 0)
+        grid.setSpacing(2)
+        grid.addWidget(self.views["axial"], 0, 0)
+        grid.addWidget(self.views["coronal"], 0, 1)
+        grid.addWidget(self.views["sagittal"], 1, 0)
+        panel = QWidget()
+        col = QVBoxLayout(panel)
+        form = QFormLayout()
+        self.background_box = QComboBox()
+        self.background_box.addItems(BACKGROUNDS)
+        self.background_box.setToolTip("What the slices show under the segmentation overlay")
+        self.background_box.currentTextChanged.connect(self._on_background)
+        form.addRow("Background", self.background_box)
+        self.opacity_slider = QSlider(Qt.Orientation.Horizontal)
+        self.opacity_slider.setRange(0, 100)
+        self.opacity_slider.setValue(45)
+        self.opacity_slider.setToolTip("Opacity of the grey/white segmentation overlay")
+        self.opacity_slider.valueChanged.connect(self._render_all)
+        form.addRow("Overlay", self.opacity_slider)
+        self.auto_button = QPushButton("Auto window")
+        self.auto_button.setToolTip("Reset window/level to the 1st-99.5th percentile")
+        self.auto_button.clicked.connect(self.auto_window)
+        form.addRow("Window", self.auto_button)
+        self.pick_root_box = QCheckBox("Click sets the root")
+        self.pick_root_box.setChecked(True)
+        self.pick_root_box.setToolTip(
+            "Off: clicks only move the crosshair (Shift+click always does)"
+        )
+        form.addRow(self.pick_root_box)
+        self.goto_edit = QLineEdit()
+        self.goto_edit.setPlaceholderText("x, y, z in mm")
+        self.goto_edit.setToolTip("Move the crosshair to a world (scanner RAS) point in mm")
+        self.goto_edit.returnPressed.connect(self._on_goto)
+        form.addRow("Go to", self.goto_edit)
+        col.addLayout(form)
+        self.readout = QLabel("")
+        self.readout.setObjectName("readout")
+        self.readout.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        self.readout.setWordWrap(True)
+        col.addWidget(self.readout)
+        self.root_label = QLabel("root: not set")
+        self.root_label.setWordWrap(True)
+        col.addWidget(self.root_label)
+        col.addStretch(1)
+        grid.addWidget(panel, 1, 1)
+
+    # --- model -> view ---
+    def _on_tissue(self) -> None:
+        self._setup_grid(keep_cursor=False)
+
+    def _on_angiogram(self) -> None:
+        self._setup_grid(keep_cursor=True)
+        if self.doc.angiogram is None and self.background_box.currentText() != "labels":
+            self.background_box.setCurrentText("labels")
+        elif self.doc.angiogram is not None and self.background_box.currentText() == "labels":
+            self.background_box.setCurrentText("angiogram")
+        else:
+            self.auto_window()
+
+    def _setup_grid(self, keep_cursor: bool) -> None:
+        t = self.doc.tissue
+        if t is None:
+            return
+        world = self.cursor_world_mm if keep_cursor else None
+        self.grid = DisplayGrid.for_volumes(t, self.doc.angiogram)
+        g = self.grid
+        self.planes = planes_for(g.shape, g.affine)
+        for name, v in self.views.items():
+            pl = self.planes[name]
+            v.set_plane(pl, pl.pixel_aspect(g.voxel_size_mm), pl.edge_labels(g.affine))
+        self._mips = {}
+        if world is None:
+            world = (
+                self.doc.root_mm
+                if self.doc.root_mm is not None
+                else (g.voxel_to_world_mm((np.asarray(g.shape, dtype=float) - 1) / 2))
+            )
+        self.cursor_ijk = g.world_mm_to_voxel(world)
+        self.auto_window()
+
+    def _on_background(self, _text: str) -> None:
+        if self.background_box.currentText() != "labels" and self.doc.angiogram is None:
+            self.status.emit("no angiogram open (File > Open angiogram)")
+            self.background_box.setCurrentText("labels")
+            return
+        self.auto_window()
+
+    def _background_volume(self) -> np.ndarray | None:
+        if self.grid is None:
+            return None
+        if self.background_box.currentText() == "labels" or self.doc.angiogram is None:
+            return self.grid.labels
+        return self.doc.angiogram.data
+
+    def auto_window(self) -> None:
+        vol = self._background_volume()
+        if vol is None:
+            return
+        if vol is self.grid.labels:
+            self.window = (0.0, 2.5)
+        else:
+            self.window = auto_window(vol)
+        self._render_all()
+
+    def set_window(self, lo: float, hi: float) -> None:
+        self.window = (float(lo), float(max(hi, lo + 1e-6)))
+        self._render_all()
+
+    def _slice_of(self, name: str) -> int:
+        pl = self.planes[name]
+        return int(np.clip(np.floor(self.cursor_ijk[pl.normal] + 0.5), 0, pl.n_slices - 1))
+
+    def _render_all(self) -> None:
+        if self.grid is None:
+            return
+        for name in self.views:
+            self._render(name)
+        self._refresh_marks()
+
+    def _render(self, name: str) -> None:
+        pl = self.planes[name]
+        k = self._slice_of(name)
+        labels = pl.image(self.grid.labels, k)
+        mode = self.background_box.currentText()
+        if mode == "angiogram MIP" and self.doc.angiogram is not None:
+            if name not in self._mips:
+                mip = maximum_intensity_projection(self.doc.angiogram, axis=pl.normal)
+                self._mips[name] = pl.project(mip.image)
+            bg = self._mips[name]
+        else:
+            bg = pl.image(self._background_volume(), k)
+        rgb = compose_rgb(bg, self.window, labels, self.opacity_slider.value() / 100.0)
+        self.views[name].set_image(rgb, k)
+
+    def _refresh_marks(self) -> None:
+        g = self.grid
+        if g is None or self.cursor_ijk is None:
+            return
+        root_ijk = None if self.doc.root_mm is None else g.world_mm_to_voxel(self.doc.root_mm)
+        for v in self.views.values():
+            v.set_marks(self.cursor_ijk, root_ijk)
+        if self.doc.root_mm is None:
+            self.root_label.setText("root: not set (click in a view)")
+        else:
+            x, y, z = self.doc.root_mm
+            self.root_label.setText(f"root: ({x:.1f}, {y:.1f}, {z:.1f}) mm")
+
+    # --- cursor ---
+    def set_cursor_voxel(self, ijk) -> None:
+        """Move the crosshair to continuous index ``ijk`` of the display grid."""
+        if self.grid is None:
+            return
+        hi = np.asarray(self.grid.shape, dtype=float) - 1
+        self.cursor_ijk = np.clip(np.asarray(ijk, dtype=float), 0.0, hi)
+        self._render_all()
+        self._show_readout(self.cursor_ijk)
+
+    def set_cursor_world(self, xyz_mm) -> None:
+        if self.grid is not None:
+            self.set_cursor_voxel(self.grid.world_mm_to_voxel(xyz_mm))
+
+    @property
+    def cursor_world_mm(self) -> np.ndarray | None:
+        if self.grid is None or self.cursor_ijk is None:
+            return None
+        return self.grid.voxel_to_world_mm(self.cursor_ijk)
+
+    def _on_step(self, n: int) -> None:
+        view = self.sender()
+        if self.cursor_ijk is None or not isinstance(view, SliceView):
+            return
+        ijk = self.cursor_ijk.copy()
+        ijk[self.planes[view.name].normal] = self._slice_of(view.name) + n
+        self.set_cursor_voxel(ijk)
+
+    def _on_window_drag(self, dwidth: float, dlevel: float) -> None:
+        lo, hi = self.window
+        width, level = hi - lo, (hi + lo) / 2
+        width = max(width * (1.0 + 2.0 * dwidth), 1e-6)
+        level += dlevel * width * 2.0
+        self.set_window(level - width / 2, level + width / 2)
+
+    def _on_goto(self) -> None:
+        text = self.goto_edit.text()
+        parts = [p for p in re.split(r"[,\s;]+", text.strip().strip("()[]")) if p]
+        try:
+            xyz = np.array([float(p) for p in parts], dtype=float)
+            if xyz.shape != (3,) or not np.all(np.isfinite(xyz)):
+                raise ValueError
+        except ValueError:
+            self.goto_edit.setStyleSheet("background: #ffd0d0")
+            self.status.emit(f"go to: type three numbers in mm, e.g. -20, 5, 12 (got {text!r})")
+            return
+        self.goto_edit.setStyleSheet("")
+        self.set_cursor_world(xyz)
+
+    # --- clicks and drags ---
+    def _on_clicked(self, ijk, navigate_only: bool) -> None:
+        self.set_cursor_voxel(ijk)
+        if self.pick_root_box.isChecked() and not navigate_only:
+            self.doc.push_root(self.grid.voxel_to_world_mm(ijk))
+
+    def _on_root_dragged(self, ijk) -> None:
+        self.doc.drag_root(self.grid.voxel_to_world_mm(ijk))
+
+    def _on_root_dropped(self, ijk) -> None:
+        self.doc.drop_root(self.grid.voxel_to_world_mm(ijk))
+
+    def _on_hovered(self, ijk) -> None:
+        self._show_readout(ijk)
+
+    def _show_readout(self, ijk) -> None:
+        g, t = self.grid, self.doc.tissue
+        if g is None:
+            return
+        idx = np.clip(np.floor(np.asarray(ijk) + 0.5).astype(int), 0, np.asarray(g.shape) - 1)
+        x, y, z = g.voxel_to_world_mm(ijk)
+        tv = np.clip(
+            np.floor(t.world_mm_to_voxel((x, y, z)) + 0.5).astype(int), 0, np.asarray(t.shape) - 1
+        )
+        lab = int(t.labels[tuple(tv)])
+        text = (
+            f"tissue voxel ({tv[0]}, {tv[1]}, {tv[2]})\nworld ({x:.1f}, {y:.1f}, {z:.1f}) mm\n"
+            f"label {lab} ({_LABEL_NAMES.get(lab, '?')})"
+        )
+        if self.doc.angiogram is not None:
+            text += f"\nangiogram {float(self.doc.angiogram.data[tuple(idx)]):.4g}"
+        self.readout.setText(text)
+
+    # --- view state (sessions) ---
+    def view_state(self) -> dict:
+        cur = self.cursor_world_mm
+        return {
+            "cursor_mm": None if cur is None else [float(v) for v in cur],
+            "background": self.background_box.currentText(),
+            "overlay_opacity": self.opacity_slider.value() / 100.0,
+            "window": [float(self.window[0]), float(self.window[1])],
+            "pick_root": self.pick_root_box.isChecked(),
+        }
+
+    def restore_view_state(self, state: dict) -> None:
+        if state.get("background") in BACKGROUNDS:
+            self.background_box.setCurrentText(state["background"])
+        if "overlay_opacity" in state:
+            self.opacity_slider.setValue(round(float(state["overlay_opacity"]) * 100))
+        if "pick_root" in state:
+            self.pick_root_box.setChecked(bool(state["pick_root"]))
+        if state.get("window"):
+            self.set_window(*state["window"])
+        if state.get("cursor_mm") is not None:
+            self.set_cursor_world(state["cursor_mm"])

@@ -1,0 +1,73 @@
+"""What the application remembers between sessions (QSettings): recent files, last folder."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from PySide6.QtCore import QSettings
+
+__all__ = ["AppSettings", "MAX_RECENT"]
+
+MAX_RECENT = 10
+
+
+class AppSettings:
+    """Typed access to the application's QSettings.
+
+    Parameters
+    ----------
+    settings : QSettings, optional
+        Defaults to ``QSettings("SAVO", "SAVO Studio")``; tests pass one backed by a file
+        in a temporary folder.
+    """
+
+    def __init__(self, settings: QSettings | None = None):
+        self.q = settings if settings is not None else QSettings("SAVO", "SAVO Studio")
+
+    # --- recent files ---
+    def recent(self) -> list[dict]:
+        """Recently opened inputs, newest first: ``{"kind": ..., "paths": [...]}``.
+
+        Kinds: "labels", "probabilities", "t1", "auto" (tissue), "angiogram", "session",
+        "run".
+        """
+        v = self.q.value("recent", [])
+        if isinstance(v, str):
+            v = [v]
+        out = []
+        for item in v or []:
+            try:
+                d = json.loads(item)
+                if isinstance(d, dict) and "kind" in d and isinstance(d.get("paths"), list):
+                    out.append({"kind": str(d["kind"]), "paths": [str(p) for p in d["paths"]]})
+            except (TypeError, ValueError):
+                continue
+        return out
+
+    def add_recent(self, kind: str, paths) -> None:
+        entry = {"kind": kind, "paths": [str(Path(p)) for p in paths]}
+        items = [e for e in self.recent() if e != entry]
+        self.q.setValue("recent", [json.dumps(e) for e in [entry, *items][:MAX_RECENT]])
+        first = Path(entry["paths"][0]) if entry["paths"] else None
+        if first is not None:
+            self.set_last_folder(first if first.is_dir() else first.parent)
+
+    def clear_recent(self) -> None:
+        self.q.setValue("recent", [])
+
+    # --- folders ---
+    def last_folder(self) -> str:
+        return str(self.q.value("last_folder", str(Path.home())))
+
+    def set_last_folder(self, folder) -> None:
+        self.q.setValue("last_folder", str(folder))
+
+    def runs_folder(self) -> str:
+        return str(self.q.value("runs_folder", str(Path.home() / "savo-runs")))
+
+    def set_runs_folder(self, folder) -> None:
+        self.q.setValue("runs_folder", str(folder))
+
+    def sync(self) -> None:
+        self.q.sync()

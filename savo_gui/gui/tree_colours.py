@@ -1,0 +1,78 @@
+"""Per-node values the 3-D view colours by, computed by the analysis layer.
+
+The GUI adds no numerics: territories are :func:`savo_gui.analysis.territories.split_territories`
+(k = 3, label 0 for the trunk above the split, 1..3 by decreasing flow) and orders are
+:func:`savo_gui.analysis.strahler.strahler_order`, each mapped back from segments to the
+engine's node numbering.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from savo_gui.analysis.strahler import strahler_order
+from savo_gui.analysis.territories import split_territories
+from savo_gui.analysis.tree import VascularTree
+
+from .tree_geometry import tree_mesh
+
+__all__ = ["to_vascular_tree", "node_colour_values", "MeshRecipe", "N_TERRITORIES"]
+
+N_TERRITORIES = 3
+
+
+def to_vascular_tree(snapshot, name: str = "SAVO tree") -> VascularTree:
+    """The analysis layer's tree for an engine :class:`TreeSnapshot` (ids = engine nodes)."""
+    return VascularTree(
+        snapshot.pos_mm,
+        snapshot.parent,
+        snapshot.radius_mm,
+        snapshot.flow_ml_per_min,
+        ids=np.arange(len(snapshot.parent)),
+        name=name,
+    )
+
+
+def node_colour_values(snapshot, k: int = N_TERRITORIES) -> dict[str, np.ndarray]:
+    """``{"territory": (N,), "order": (N,)}`` in the snapshot's node order."""
+    vt = to_vascular_tree(snapshot)
+    segs = vt.segments()
+    terr = split_territories(segs, k=k)
+    order_seg = strahler_order(segs)
+    n = len(snapshot.parent)
+    territory = np.zeros(n, dtype=np.int64)
+    order = np.zeros(n, dtype=np.int64)
+    territory[vt.ids] = terr.node_label
+    ns = segs.node_segment
+    on = ns >= 0
+    order_nodes = np.zeros(vt.n_nodes, dtype=np.int64)
+    order_nodes[on] = np.asarray(order_seg)[ns[on]]
+    order[vt.ids] = order_nodes
+    return {"territory": territory, "order": order}
+
+
+class MeshRecipe:
+    """How the worker builds tree meshes; the GUI thread may change the attributes any time.
+
+    Calling the recipe with a snapshot returns ``(mesh, extras)``, extras holding the
+    per-node territory and order arrays. ``live=True`` (the running anneal) draws segments
+    feeding at most ``live_lod_terminals`` terminals as lines (see
+    :func:`~.tree_geometry.tree_mesh`); ``live=False`` gives full tubes.
+    """
+
+    def __init__(self, radius_scale: float = 2.0, n_sides: int = 8, live_lod_terminals: int = 8):
+        self.radius_scale = float(radius_scale)
+        self.n_sides = int(n_sides)
+        self.live_lod_terminals = int(live_lod_terminals)
+
+    def __call__(self, snapshot, live: bool = False):
+        values = node_colour_values(snapshot)
+        mesh = tree_mesh(
+            snapshot,
+            territory=values["territory"],
+            order=values["order"],
+            radius_scale=self.radius_scale,
+            n_sides=self.n_sides,
+            lod_terminals=self.live_lod_terminals if live else 0,
+        )
+        return mesh, values

@@ -1,0 +1,137 @@
+"""Render geometry for trees and tissue, built with VTK filters and never touching a plotter.
+
+These functions run in the anneal worker thread (VTK's filters release the GIL), so the GUI
+thread only swaps finished meshes into its actors. Each tree segment (parent -> node) becomes
+its own two-point line, so a segment's tube has one radius and one colour; the point arrays
+``territory``, ``log_radius`` and ``order`` let the view recolour without rebuilding.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+from vtkmodules.vtkFiltersCore import vtkTubeFilter
+
+__all__ = ["segment_lines", "tube_mesh", "tree_mesh", "tissue_surface", "mirror_plane_x"]
+
+
+def segment_lines(
+    pos_mm: np.ndarray,
+    parent: np.ndarray,
+    radius_mm: np.ndarray,
+    node_arrays: dict[str, np.ndarray] | None = None,
+) -> pv.PolyData:
+    """One two-point line per segment (every node with a parent), point data per segment.
+
+    Parameters
+    ----------
+    pos_mm : (N, 3) float
+        Node positions, world mm.
+    parent : (N,) int
+        Parent index, -1 for the inlet.
+    radius_mm : (N,) float
+        Radius of the segment ending at each node, mm.
+    node_arrays : dict of (N,) arrays, optional
+        Per-node values (of the segment ending at the node) copied onto both points.
+    """
+    parent = np.asarray(parent)
+    kids = np.flatnonzero(parent >= 0)
+    m = kids.size
+    pts = np.empty((2 * m, 3), dtype=np.float64)
+    pts[0::2] = pos_mm[parent[kids]]
+    pts[1::2] = pos_mm[kids]
+    lines = np.empty((m, 3), dtype=np.int64)
+    lines[:, 0] = 2
+    lines[:, 1] = np.arange(0, 2 * m, 2)
+    lines[:, 2] = lines[:, 1] + 1
+    poly = pv.PolyData(pts, lines=lines.ravel())
+    poly.point_data["radius_mm"] = np.repeat(np.asarray(radius_mm, dtype=np.float64)[kids], 2)
+    for name, values in (node_arrays or {}).items():
+        poly.point_data[name] = np.repeat(np.asarray(values, dtype=np.float64)[kids], 2)
+    return poly
+
+
+def tube_mesh(lines: pv.PolyData, radius_scale: float = 1.0, n_sides: int = 8) -> pv.PolyData:
+    """Tubes around ``lines`` with radius ``radius_mm * radius_scale`` (point data kept)."""
+    lines.point_data["tube_radius"] = lines.point_data["radius_mm"] * float(radius_scale)
+    lines.point_data.active_scalars_name = "tube_radius"
+    tf = vtkTubeFilter()
+    tf.SetInputData(lines)
+    tf.SetNumberOfSides(int(n_sides))
+    tf.SetVaryRadiusToVaryRadiusByAbsoluteScalar()
+    tf.CappingOff()
+    tf.SetGenerateTCoordsToOff()
+    tf.Update()
+    return pv.wrap(tf.GetOutput())
+
+
+def tree_mesh(
+    tree,
+    territory: np.ndarray | None = None,
+    order: np.ndarray | None = None,
+    radius_scale: float = 1.0,
+    n_sides: int = 8,
+    lod_terminals: int = 0,
+) -> pv.PolyData:
+    """Tube mesh of a :class:`~savo_gui.core.annealer.TreeSnapshot` with colour arrays.
+
+    ``territory`` (per node, 0 for the trunk) and ``order`` (per node) come from the analysis
+    layer; missing ones are filled with 0 so the mesh always carries every array.
+
+    ``lod_terminals`` > 0 draws the segments feeding at most that many terminals as lines
+    instead of tubes (one polydata holding both): most of a tree's segments are its thinnest,
+    a pixel or two wide on screen, and their tubes are most of the triangles. The live view
+    uses this; pictures and paused views use full tubes (0).
+    """
+    n = len(tree.parent)
+    arrays = {
+        "territory": np.zeros(n) if territory is None else territory,
+        "order": np.zeros(n) if order is None else order,
+        "log_radius": np.log10(np.maximum(np.asarray(tree.radius_mm, dtype=float), 1e-6)),
+    }
+    parent = np.asarray(tree.parent)
+    if lod_terminals <= 0:
+        lines = segment_lines(tree.pos_mm, parent, tree.radius_mm, arrays)
+        return tube_mesh(lines, radius_scale=radius_scale, n_sides=n_sides)
+    thin = np.asarray(tree.n_terminals) <= lod_terminals
+    tubes = tube_mesh(
+        segment_lines(tree.pos_mm, np.where(thin, -1, parent), tree.radius_mm, arrays),
+        radius_scale=radius_scale,
+        n_sides=n_sides,
+    )
+    hair = segment_lines(tree.pos_mm, np.where(thin, parent, -1), tree.radius_mm, arrays)
+    if hair.n_cells == 0:
+        return tubes
+    if tubes.n_cells == 0:
+        return hair
+    for name in tubes.point_data.keys():
+        if name not in hair.point_data:
+            tubes.point_data.remove(name)
+    return tubes.merge(hair, merge_points=False)
+
+
+def tissue_surface(
+    tissue, smooth_iterations: int = 30, max_triangles: int | None = None
+) -> pv.PolyData:
+    """The tissue's outer surface in world mm: the 0.5 contour of the mask, lightly smoothed
+    and, with ``max_triangles``, decimated to about that many triangles."""
+    mask = np.pad(tissue.mask.astype(np.float32), 1)
+    img = pv.ImageData(dimensions=mask.shape, spacing=(1.0, 1.0, 1.0), origin=(-1.0, -1.0, -1.0))
+    img.point_data["mask"] = mask.ravel(order="F")
+    surf = img.contour([0.5], scalars="mask").triangulate()
+    if max_triangles and surf.n_cells > max_triangles:
+        surf = surf.decimate(1.0 - max_triangles / surf.n_cells)
+    if smooth_iterations:
+        surf = surf.smooth_taubin(n_iter=smooth_iterations, pass_band=0.1)
+    surf.points = tissue.voxel_to_world_mm(np.asarray(surf.points, dtype=np.float64))
+    return surf.compute_normals(auto_orient_normals=True)
+
+
+def mirror_plane_x(tissue) -> float:
+    """World x of the mid-sagittal plane a hemisphere is mirrored about.
+
+    A single hemisphere's medial face is the box face (in world x) nearer x = 0, the scanner
+    midline; for the analytic test hemisphere that is its flat cut at x = 0.
+    """
+    lo, hi = tissue.bounds_mm
+    return float(lo[0] if abs(lo[0]) < abs(hi[0]) else hi[0])

@@ -1,0 +1,340 @@
+"""The embedded 3-D view: translucent tissue surface, the tree as tubes, the root marker.
+
+The tree's mesh is built off the GUI thread (:mod:`.tree_geometry`);
+:meth:`TreeView3D.set_tree_mesh` only shallow-copies it into the one polydata the actors
+already show, so updates are in place and nothing accumulates. Colouring is chosen per actor
+(mapper colour array and lookup table), so switching territory / radius / order, or mirroring
+to the whole brain (a second actor with a reflection matrix), costs no geometry.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pyvista as pv
+from matplotlib import colormaps
+from PySide6.QtCore import QTimer, Signal
+from PySide6.QtWidgets import (
+    QCheckBox,
+    QComboBox,
+    QDoubleSpinBox,
+    QHBoxLayout,
+    QLabel,
+    QPushButton,
+    QVBoxLayout,
+    QWidget,
+)
+from pyvistaqt import QtInteractor
+from vtkmodules.vtkCommonCore import vtkLookupTable
+from vtkmodules.vtkCommonMath import vtkMatrix4x4
+
+from savo_gui.io.povray import MIRROR_COLOURS, TERRITORY_COLOURS, TRUNK_COLOUR
+
+from .tree_geometry import mirror_plane_x, tissue_surface
+
+__all__ = ["TreeView3D", "TERRITORY_RGB", "MIRROR_TERRITORY_RGB", "CAMERA_VIEWS", "COLOUR_MODES"]
+
+#: Territory colours as in the paper's figure and the POV-Ray export (io.povray): territories
+#: 1, 2, 3 (by decreasing flow) yellow, green, purple on the grown hemisphere and blue, cyan,
+#: red on its mirror image; label 0 (the trunk above the split) grey.
+TERRITORY_RGB = np.round(TERRITORY_COLOURS[:3] * 255).astype(np.uint8)
+MIRROR_TERRITORY_RGB = np.round(MIRROR_COLOURS[:3] * 255).astype(np.uint8)
+UNASSIGNED_RGB = np.round(TRUNK_COLOUR * 255).astype(np.uint8)
+COLOUR_MODES = ("territory", "radius", "order")
+#: name -> (direction from the focal point to the camera, view-up), RAS world axes
+CAMERA_VIEWS = {
+    "bottom": ((0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),
+    "side": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "top": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
+}
+_BACKGROUND = (0.13, 0.14, 0.16)
+#: the translucent tissue surface is decimated to about this many triangles (render cost)
+SURFACE_TRIANGLES = 12_000
+
+
+def _territory_lut(rgb: np.ndarray) -> vtkLookupTable:
+    lut = vtkLookupTable()
+    lut.SetNumberOfTableValues(1 + len(rgb))
+    lut.SetTableRange(-0.5, len(rgb) + 0.5)
+    lut.SetTableValue(0, *(UNASSIGNED_RGB / 255.0), 1.0)
+    for i, c in enumerate(rgb):
+        lut.SetTableValue(i + 1, *(c / 255.0), 1.0)
+    lut.Build()
+    return lut
+
+
+def _cmap_lut(name: str, n: int = 256) -> vtkLookupTable:
+    cm = colormaps[name]
+    lut = vtkLookupTable()
+    lut.SetNumberOfTableValues(n)
+    for i in range(n):
+        lut.SetTableValue(i, *cm(i / (n - 1))[:3], 1.0)
+    lut.Build()
+    return lut
+
+
+class TreeView3D(QWidget):
+    """QtInteractor with a small toolbar; the GUI thread owns every VTK object here."""
+
+    screenshotRequested = Signal()
+    radiusScaleChanged = Signal(float)
+
+    def __init__(self, parent=None):
+        super().__init__(parent)
+        lay = QVBoxLayout(self)
+        lay.setContentsMargins(0, 0, 0, 0)
+        bar = QHBoxLayout()
+        self.colour_box = QComboBox()
+        self.colour_box.addItems(COLOUR_MODES)
+        self.colour_box.setToolTip("Colour the tree by territory (k = 3), radius or Strahler order")
+        self.colour_box.currentTextChanged.connect(self.set_colour_mode)
+        bar.addWidget(QLabel("Colour"))
+        bar.addWidget(self.colour_box)
+        self.camera_buttons = {}
+        for name in CAMERA_VIEWS:
+            b = QPushButton(name.capitalize())
+            b.setToolTip(f"The paper's {name} view")
+            b.clicked.connect(getattr(self, f"view_{name}"))
+            bar.addWidget(b)
+            self.camera_buttons[name] = b
+        self.mirror_box = QCheckBox("Mirror")
+        self.mirror_box.setToolTip(
+            "Mirror the hemisphere about the mid-sagittal plane (whole brain)"
+        )
+        self.mirror_box.toggled.connect(self.set_mirrored)
+        bar.addWidget(self.mirror_box)
+        self.radius_spin = QDoubleSpinBox()
+        self.radius_spin.setRange(0.5, 10.0)
+        self.radius_spin.setSingleStep(0.5)
+        self.radius_spin.setValue(2.0)
+        self.radius_spin.setSuffix(" x r")
+        self.radius_spin.setToolTip("Tube radius scale (the paper's figures double the radius)")
+        self.radius_spin.valueChanged.connect(self.radiusScaleChanged)
+        bar.addWidget(self.radius_spin)
+        self.screenshot_button = QPushButton("Screenshot")
+        self.screenshot_button.clicked.connect(self.screenshotRequested)
+        bar.addWidget(self.screenshot_button)
+        bar.addStretch(1)
+        lay.addLayout(bar)
+        # no MSAA (4x the fill cost on Mesa's llvmpipe) and no 5 Hz auto-render timer: the
+        # view renders when something changed, at most once per event-loop pass
+        self.plotter = QtInteractor(self, multi_samples=0, auto_update=False)
+        self.plotter.set_background(_BACKGROUND)
+        # plain alpha blending with back faces culled on the surface: order-independent
+        # transparency costs extra full-screen passes, several times the render on llvmpipe
+        self.plotter.renderer.SetUseOIT(False)
+        lay.addWidget(self.plotter.interactor, 1)
+        self._surface_actor = None
+        self._mirror_surface_actor = None
+        self._tree = pv.PolyData()
+        self._tree_actor = None
+        self._mirror_tree_actor = None
+        self._root_actor = None
+        self._mirror_matrix = vtkMatrix4x4()
+        self.colour_mode = "territory"
+        self.mirrored = False
+        self.n_updates = 0
+        self.n_renders = 0
+        self._render_queued = False
+        self._closed = False
+
+    # --- tissue, root ---
+    def set_tissue(self, tissue) -> None:
+        for a in (self._surface_actor, self._mirror_surface_actor):
+            if a is not None:
+                self.plotter.remove_actor(a, render=False)
+        surf = tissue_surface(tissue, max_triangles=SURFACE_TRIANGLES)
+        x0 = mirror_plane_x(tissue)
+        m = np.eye(4)
+        m[0, 0], m[0, 3] = -1.0, 2.0 * x0
+        for i in range(4):
+            for j in range(4):
+                self._mirror_matrix.SetElement(i, j, m[i, j])
+        # the surface carries its normals (tissue_surface); phong interpolation uses them
+        kw = dict(color=(0.85, 0.85, 0.88), opacity=0.16, pickable=False, render=False)
+        self._surface_actor = self.plotter.add_mesh(surf, name="tissue", **kw)
+        self._mirror_surface_actor = self.plotter.add_mesh(surf, name="tissue_mirror", **kw)
+        self._mirror_surface_actor.SetUserMatrix(self._mirror_matrix)
+        for a in (self._surface_actor, self._mirror_surface_actor):
+            a.GetProperty().BackfaceCullingOn()
+            a.GetProperty().SetInterpolationToPhong()
+        self._mirror_surface_actor.SetVisibility(self.mirrored)
+        self.clear_tree()
+        self.view_bottom()
+
+    def set_root(self, root_mm) -> None:
+        if self._root_actor is not None:
+            self.plotter.remove_actor(self._root_actor, render=False)
+            self._root_actor = None
+        if root_mm is not None:
+            sphere = pv.Sphere(radius=2.0, center=tuple(float(v) for v in root_mm))
+            self._root_actor = self.plotter.add_mesh(
+                sphere, color="white", name="root", render=False
+            )
+        self.request_render()
+
+    # --- the tree ---
+    def clear_tree(self) -> None:
+        for a in (self._tree_actor, self._mirror_tree_actor):
+            if a is not None:
+                self.plotter.remove_actor(a, render=False)
+        self._tree = pv.PolyData()
+        self._tree_actor = self._mirror_tree_actor = None
+        self.request_render()
+
+    def _add_tree_actors(self) -> None:
+        # no smooth_shading: pyvista would put a normals filter between the polydata and the
+        # mapper, rerun on every update; the tubes carry their own normals (TubeNormals)
+        kw = dict(color="white", show_scalar_bar=False, render=False)
+        self._tree_actor = self.plotter.add_mesh(self._tree, name="tree", **kw)
+        self._mirror_tree_actor = self.plotter.add_mesh(self._tree, name="tree_mirror", **kw)
+        for a in (self._tree_actor, self._mirror_tree_actor):
+            a.GetProperty().SetInterpolationToPhong()
+        self._mirror_tree_actor.SetUserMatrix(self._mirror_matrix)
+        self._apply_colours()
+
+    def set_tree_mesh(self, mesh: pv.PolyData) -> None:
+        """Show ``mesh`` (from :func:`~.tree_geometry.tree_mesh`) in place of the last tree."""
+        self._tree.shallow_copy(mesh)
+        if self._tree_actor is None:
+            self._add_tree_actors()
+        else:
+            self._apply_ranges()
+        self._tree.Modified()
+        self.n_updates += 1
+        self.request_render()
+
+    def set_colour_mode(self, mode: str) -> None:
+        if mode not in COLOUR_MODES:
+            raise ValueError(f"colour mode must be one of {COLOUR_MODES}, got {mode!r}")
+        self.colour_mode = mode
+        if self.colour_box.currentText() != mode:
+            self.colour_box.setCurrentText(mode)
+        self._apply_colours()
+        self.request_render()
+
+    def _array_name(self) -> str:
+        return {"territory": "territory", "radius": "log_radius", "order": "order"}[
+            self.colour_mode
+        ]
+
+    def _apply_colours(self) -> None:
+        if self._tree_actor is None:
+            return
+        for actor, mirror in ((self._tree_actor, False), (self._mirror_tree_actor, True)):
+            mapper = actor.GetMapper()
+            mapper.SetScalarModeToUsePointFieldData()
+            mapper.SelectColorArray(self._array_name())
+            mapper.ScalarVisibilityOn()
+            mapper.SetColorModeToMapScalars()
+            mapper.SetInterpolateScalarsBeforeMapping(False)
+            if self.colour_mode == "territory":
+                lut = _territory_lut(MIRROR_TERRITORY_RGB if mirror else TERRITORY_RGB)
+            else:
+                lut = _cmap_lut("viridis" if self.colour_mode == "radius" else "plasma")
+            mapper.SetLookupTable(lut)
+            mapper.SetUseLookupTableScalarRange(self.colour_mode == "territory")
+            actor.SetVisibility(not mirror or self.mirrored)
+        self._apply_ranges()
+
+    def _apply_ranges(self) -> None:
+        if self._tree_actor is None or self.colour_mode == "territory":
+            return
+        name = self._array_name()
+        if self._tree.n_points and name in self._tree.point_data:
+            a = self._tree.point_data[name]
+            lo, hi = float(np.min(a)), float(np.max(a))
+        else:
+            lo, hi = 0.0, 1.0
+        for actor in (self._tree_actor, self._mirror_tree_actor):
+            actor.GetMapper().SetScalarRange(lo, max(hi, lo + 1e-9))
+
+    def set_mirrored(self, on: bool) -> None:
+        self.mirrored = bool(on)
+        if self.mirror_box.isChecked() != self.mirrored:
+            self.mirror_box.setChecked(self.mirrored)
+        for a in (self._mirror_surface_actor, self._mirror_tree_actor):
+            if a is not None:
+                a.SetVisibility(self.mirrored)
+        self.plotter.reset_camera(render=False)
+        self.request_render()
+
+    # --- camera ---
+    def set_camera(self, name: str) -> None:
+        direction, up = CAMERA_VIEWS[name]
+        self.plotter.view_vector(direction, viewup=up, render=False)
+        self.plotter.reset_camera(render=False)
+        self.request_render()
+
+    def view_bottom(self) -> None:
+        self.set_camera("bottom")
+
+    def view_side(self) -> None:
+        self.set_camera("side")
+
+    def view_top(self) -> None:
+        self.set_camera("top")
+
+    # --- pictures and state ---
+    def screenshot(self, path=None) -> np.ndarray:
+        """Render and return the view as (H, W, 3) uint8; also write a PNG when ``path``."""
+        self._render_now()
+        img = self.plotter.screenshot(filename=None, return_img=True)
+        if path is not None:
+            from PIL import Image
+
+            Image.fromarray(img).save(str(path))
+        return img
+
+    def world_to_pixel(self, xyz) -> tuple[float, float]:
+        """(column, row) of world point ``xyz`` in :meth:`screenshot` images."""
+        ren = self.plotter.renderer
+        ren.SetWorldPoint(float(xyz[0]), float(xyz[1]), float(xyz[2]), 1.0)
+        ren.WorldToDisplay()
+        x, y, _ = ren.GetDisplayPoint()
+        h = self.plotter.window_size[1]
+        return float(x), float(h - 1 - y)
+
+    def view_state(self) -> dict:
+        cam = self.plotter.camera
+        return {
+            "colour_by": self.colour_mode,
+            "mirrored": self.mirrored,
+            "radius_scale": self.radius_spin.value(),
+            "camera": {
+                "position": list(cam.position),
+                "focal_point": list(cam.focal_point),
+                "up": list(cam.up),
+            },
+        }
+
+    def restore_view_state(self, state: dict) -> None:
+        if state.get("colour_by") in COLOUR_MODES:
+            self.set_colour_mode(state["colour_by"])
+        if "mirrored" in state:
+            self.set_mirrored(bool(state["mirrored"]))
+        if "radius_scale" in state:
+            self.radius_spin.setValue(float(state["radius_scale"]))
+        cam = state.get("camera")
+        if cam:
+            self.plotter.camera.position = cam["position"]
+            self.plotter.camera.focal_point = cam["focal_point"]
+            self.plotter.camera.up = cam["up"]
+            self.request_render()
+
+    # --- rendering ---
+    def request_render(self) -> None:
+        """Render once the event loop is free (many changes in one pass: one render)."""
+        if not self._render_queued and not self._closed:
+            self._render_queued = True
+            QTimer.singleShot(0, self._render_now)
+
+    def _render_now(self) -> None:
+        self._render_queued = False
+        if not self._closed:
+            self.plotter.render()
+            self.n_renders += 1
+
+    def close_plotter(self) -> None:
+        """Release the render window (call before the widget goes away)."""
+        self._closed = True
+        self.plotter.close()
