@@ -53,7 +53,7 @@ class AnnealJob:
 class AnnealUpdate:
     """One message from the worker to the GUI thread (copies only)."""
 
-    phase: str  # "starting", "running", "stopped", "finished"
+    phase: str  # "starting", "running", "saving" (after Stop), "stopped", "finished"
     report: object | None = None  # ChunkReport
     tree: object | None = None  # TreeSnapshot of the best tree
     mesh: object | None = None  # pyvista.PolyData of the best tree
@@ -114,6 +114,7 @@ def anneal_updates(job: AnnealJob):
                 last_mesh, last_best_step = now, report.best_step
             command = yield upd
             if command == "stop":
+                yield AnnealUpdate("saving", report=report, run_dir=run_path)
                 notes = []
                 ok = True
                 if rundir is not None:

@@ -76,7 +76,7 @@ class InputActions(QObject):
         with self._guard("Opening the demo"):
             demo = load_demo()
             self.doc.set_tissue(demo.tissue, {"kind": "demo"}, root_mm=demo.root_mm)
-            self.doc.set_angiogram(demo.angiogram, "demo")
+            self.doc.set_angiogram(demo.angiogram, None)  # comes with the demo: no path
             if self.doc.params.to_dict() == Params().to_dict():
                 self.w.form.select_preset("quick-preview")  # a first look within a minute
             self.w.notifier.status(
@@ -192,7 +192,7 @@ class InputActions(QObject):
         elif kind is not None:
             if not self.open_tissue(src.get("paths", []), kind=kind):
                 return
-        if s.angiogram and s.angiogram != "demo":
+        if s.angiogram:
             self.open_angiogram(s.angiogram)
         self.w.form.set_params(s.params_object())
         self.w.run_panel.seed_spin.setValue(int(s.seed))

@@ -71,6 +71,7 @@ class MainWindow(QMainWindow):
         self.tree_values: dict = {}
         self._origin: dict | None = None  # what the open run directory was started with
         self._warned: set[str] = set()
+        self._inspect_stale = False
         self._stall_start = None
 
         self.slices = OrthoViewer(self.doc)
@@ -134,6 +135,7 @@ class MainWindow(QMainWindow):
         self.view3d.screenshotRequested.connect(self.exports.screenshot_dialog)
         self.view3d.radiusScaleChanged.connect(self._on_radius_scale)
         self.inspect.refreshRequested.connect(self.analyse_current_tree)
+        self.tabs.currentChanged.connect(self._on_tab)
 
     def _show_status(self, text: str) -> None:
         self.statusBar().showMessage(text, 15000)
@@ -272,9 +274,11 @@ class MainWindow(QMainWindow):
             else:
                 self._warned.add(key)
                 self.notifier.warning("Saving the run", note)
+        if upd.phase == "saving":
+            self.run_panel.show_done("Stopped; saving the run directory...")
         if upd.phase in ("stopped", "finished"):
             self.plots.redraw_all()
-            self.analyse_current_tree()
+            self._tree_settled()
             if not upd.saved:
                 self.notifier.warning(
                     "The run is not saved",
@@ -296,9 +300,7 @@ class MainWindow(QMainWindow):
         try:
             out = new_run_path(Path(folder), self.doc.tissue.name)
             rd = create_run(out, ann.tissue, ann.root_mm, ann.params, ann.seed)
-            rd.checkpoint(ann)
-            if ann.done:
-                rd.finish(ann)
+            rd.finish(ann)
         except USER_ERRORS as e:
             self.notifier.user_error("Saving the run", e)
             return None
@@ -311,13 +313,25 @@ class MainWindow(QMainWindow):
         mesh, values = self.recipe(tree)
         self.tree, self.tree_values = tree, values
         self.view3d.set_tree_mesh(mesh)
-        self.analyse_current_tree()
+        self._tree_settled()
+
+    def _tree_settled(self) -> None:
+        """A tree that will stay a while (stopped, finished, opened): inspect it, now if the
+        Inspect tab is showing, else when it is next shown (the analysis takes seconds)."""
+        self._inspect_stale = True
+        if self.tabs.currentWidget() is self.inspect:
+            self.analyse_current_tree()
+
+    def _on_tab(self, index: int) -> None:
+        if self.tabs.widget(index) is self.inspect and self._inspect_stale:
+            self.analyse_current_tree()
 
     def analyse_current_tree(self) -> None:
         """Fill the Inspect tab for the tree shown (in a worker thread)."""
         if self.tree is None:
             self.notifier.status("No tree yet: start an anneal or open a run directory")
             return
+        self._inspect_stale = False
         self.inspect.show_tree(self.tree, self.doc.tissue, self.doc.params, self.doc.seed)
 
     def set_origin(self, params: dict, seed: int, root_mm, finished: bool) -> None:

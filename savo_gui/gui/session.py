@@ -89,7 +89,8 @@ def load_session(path) -> Session:
         if not isinstance(s.tissue, dict) or "kind" not in s.tissue:
             raise SessionError(f'{path}: "tissue" must say its kind, e.g. {{"kind": "demo"}}')
         s.tissue = dict(s.tissue)
-        s.tissue["paths"] = [_resolve(p, base) for p in s.tissue.get("paths", [])]
+        if "paths" in s.tissue:
+            s.tissue["paths"] = [_resolve(p, base) for p in s.tissue["paths"]]
     s.angiogram = _resolve(s.angiogram, base)
     s.run_dir = _resolve(s.run_dir, base)
     if s.root_mm is not None:

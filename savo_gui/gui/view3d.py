@@ -43,7 +43,7 @@ COLOUR_MODES = ("territory", "radius", "order")
 #: name -> (direction from the focal point to the camera, view-up), RAS world axes
 CAMERA_VIEWS = {
     "bottom": ((0.0, 0.0, -1.0), (0.0, 1.0, 0.0)),
-    "side": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),
+    "side": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),  # from the hemisphere's lateral side
     "top": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
 }
 _BACKGROUND = (0.13, 0.14, 0.16)
@@ -130,6 +130,7 @@ class TreeView3D(QWidget):
         self._mirror_tree_actor = None
         self._root_actor = None
         self._mirror_matrix = vtkMatrix4x4()
+        self._lateral_sign = -1.0
         self.colour_mode = "territory"
         self.mirrored = False
         self.n_updates = 0
@@ -144,6 +145,9 @@ class TreeView3D(QWidget):
                 self.plotter.remove_actor(a, render=False)
         surf = tissue_surface(tissue, max_triangles=SURFACE_TRIANGLES)
         x0 = mirror_plane_x(tissue)
+        # a left hemisphere (below the mid-plane in x) is seen from the left, -x
+        centre_x = float(np.mean(tissue.voxel_to_world_mm(np.argwhere(tissue.mask))[:, 0]))
+        self._lateral_sign = -1.0 if centre_x < x0 else 1.0
         m = np.eye(4)
         m[0, 0], m[0, 3] = -1.0, 2.0 * x0
         for i in range(4):
@@ -260,7 +264,10 @@ class TreeView3D(QWidget):
 
     # --- camera ---
     def set_camera(self, name: str) -> None:
+        """One of :data:`CAMERA_VIEWS`; "side" looks at the hemisphere's lateral face."""
         direction, up = CAMERA_VIEWS[name]
+        if name == "side":
+            direction = (self._lateral_sign, 0.0, 0.0)
         self.plotter.view_vector(direction, viewup=up, render=False)
         self.plotter.reset_camera(render=False)
         self.request_render()

@@ -1,0 +1,92 @@
+"""Inspect and export the tree of a reopened run: each export writes a file that reads back
+as what it claims, through the same io functions as ``savo export``; the Inspect tab shows the
+morphometry beside BraVa, the paper's figures and the territory volumes."""
+
+from __future__ import annotations
+
+import nibabel as nib
+import numpy as np
+import pytest
+import pyvista as pv
+from gui_helpers import hue_mask
+from PIL import Image
+
+from savo_gui.gui.view3d import TERRITORY_RGB
+from savo_gui.io.morphometry_csv import read_csv_table
+from savo_gui.io.swc import read_swc
+
+
+@pytest.fixture
+def run_window(window, finished_run, qtbot):
+    assert window.inputs.open_run_dir(finished_run), window.notifier.texts()
+    return window
+
+
+def test_opening_a_finished_run_shows_its_tree(run_window, finished_run):
+    w = run_window
+    assert w.tree is not None and w.tree.n_nodes == 2 * 256
+    assert w.doc.run_dir == finished_run
+    assert not w.resumable()  # finished: Start makes a new run
+    assert w.run_panel.start_button.text() == "Start"
+    assert "finished at step 300,000" in w.notifier.texts("status")
+
+
+def test_exports_write_files_that_read_back(run_window, tmp_path):
+    w = run_window
+    tree = w.tree
+    (swc,) = w.exports.export("swc", tmp_path / "tree.swc")
+    assert read_swc(swc).n_nodes == tree.n_nodes
+    (vtp,) = w.exports.export("vtp", tmp_path / "tree.vtp")
+    mesh = pv.read(vtp)
+    assert {"territory", "mddso", "strahler", "radius_mm"} <= set(mesh.cell_data.keys())
+    assert set(np.unique(mesh.cell_data["territory"])) <= {0, 1, 2, 3}
+    seg_csv, ord_csv = w.exports.export("csv", tmp_path / "morph.csv")
+    segs = read_csv_table(seg_csv)
+    assert len(segs["segment"]) == mesh.n_cells
+    assert np.all(np.diff(read_csv_table(ord_csv)["order"]) > 0)
+    (nii,) = w.exports.export("nifti", tmp_path / "territories.nii.gz")
+    img = nib.load(nii)
+    lab = np.asarray(img.dataobj)
+    np.testing.assert_allclose(img.affine, w.doc.tissue.affine)
+    assert set(np.unique(lab)) == {0, 1, 2, 3}
+    assert np.array_equal(lab > 0, w.doc.tissue.mask)
+    pov, ini = w.exports.export("povray", tmp_path / "scene.pov")
+    text = pov.read_text()
+    assert "camera" in text and text.count("cylinder") >= tree.n_nodes - 1
+    assert "Input_File_Name=scene.pov" in ini.read_text()
+    w.view3d.view_side()
+    (png,) = w.exports.export("png", tmp_path / "view.png")
+    pic = np.asarray(Image.open(png).convert("RGB"))
+    assert pic.shape[:2] == tuple(w.view3d.plotter.window_size[::-1])
+    np.testing.assert_array_equal(pic, w.view3d.screenshot())  # the view, as shown
+    assert hue_mask(pic, TERRITORY_RGB[0]).sum() > 100  # the largest territory's colour
+    written = w.notifier.texts("status")
+    assert str(png) in written and str(nii) in written
+
+
+def test_an_export_into_an_unwritable_folder_reports_and_carries_on(run_window, tmp_path):
+    w = run_window
+    assert w.exports.export("swc", "/sys/savo-export/tree.swc") == []
+    assert w.exports.export("png", "/sys/savo-export/view.png") == []
+    errors = w.notifier.texts("error")
+    assert "Export SWC" in errors and "Save 3-D screenshot" in errors
+    assert "/sys/savo-export" in errors
+    (swc,) = w.exports.export("swc", tmp_path / "ok.swc")
+    assert swc.is_file()
+
+
+def test_inspect_tab_shows_morphometry_beside_brava_and_territories(run_window, qtbot):
+    w = run_window
+    w.tabs.setCurrentWidget(w.inspect)
+    qtbot.waitUntil(lambda: w.inspect.result is not None and not w.inspect.busy, timeout=120_000)
+    res = w.inspect.result
+    tab = w.inspect.territory_table
+    assert tab.rowCount() == 3
+    vol = sum(float(tab.item(r, 3).text()) for r in range(3))
+    assert vol == pytest.approx(w.doc.tissue.grey_ml + w.doc.tissue.white_ml, rel=0.01)
+    flows = [float(tab.item(r, 2).text()) for r in range(3)]
+    assert flows == sorted(flows, reverse=True)
+    series = [w.inspect.series_box.itemText(i) for i in range(w.inspect.series_box.count())]
+    assert series[0] == "generated" and any(s.startswith("BraVa") for s in series)
+    assert w.inspect.order_table.rowCount() == len(res.comparison.raw.table.orders)
+    assert set(w.inspect.canvases) == {"radius", "ratio_large", "ratio_small", "length", "gamma"}
