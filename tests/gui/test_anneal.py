@@ -65,7 +65,7 @@ def test_quick_preview_anneal_shows_the_tree_in_territory_colours(demo_window, q
         assert np.mean(hits) > 0.5, f"territory {t}: its colour is on {np.mean(hits):.0%}"
         ys, xs = np.nonzero(mask)
         centre[t] = (np.array([xs.mean(), ys.mean()]), mine.mean(axis=0))
-    for t, (seen, drawn) in centre.items():
+    for t, (seen, _drawn) in centre.items():
         dists = {u: np.hypot(*(seen - d)) for u, (_s, d) in centre.items()}
         assert min(dists, key=dists.get) == t, (t, dists)
 
