@@ -52,10 +52,11 @@ def params_from_args(args) -> Params:
         if "=" not in item:
             raise ParamError(f"--set expects NAME=VALUE, got {item!r}")
         k, v = item.split("=", 1)
+        v = v.strip()
         try:
             over[k.strip()] = float(v) if any(c in v for c in ".eE") else int(v)
-        except ValueError as e:
-            raise ParamError(f"--set {k}: not a number: {v!r}") from e
+        except ValueError:
+            over[k.strip()] = v  # a named choice, e.g. init_topology=swaps
     return Params.from_dict(over, base=base)
 
 

@@ -36,6 +36,7 @@ from .state import (
     new_cache,
 )
 from .tissue import Tissue
+from .topology import stationary_topology
 
 __all__ = [
     "Annealer",
@@ -184,7 +185,10 @@ class Annealer:
         n_end = self.n_end
         rng = new_state(np.random.SeedSequence([self.seed, 0x5A70]))
         gen = np.random.default_rng(np.random.SeedSequence([self.seed, 0x1417]))
-        tree = maximally_asymmetric_tree(n_end)
+        if p.init_topology == "swaps":
+            tree = maximally_asymmetric_tree(n_end)  # (1) the paper's chain, swapped in (4)
+        else:
+            tree = stationary_topology(n_end, rng)  # (1) + (4) in one exact draw
         n = tree.parent.size
         tree.pos[0] = self.root_mm * 1e-3
         # (2) bifurcations at random places in the tissue's bounding box (world axes)
@@ -207,9 +211,10 @@ class Annealer:
         jitter = gen.random((n_end, 3)) - 0.5
         tree.pos[n_end:] = self.tissue.voxel_to_world_mm(tis[pick] + jitter * 0.999999) * 1e-3
         # (4) randomise the topology
-        n_swaps = int(round(p.init_swaps_per_node * (n - 1)))
         t0 = time.perf_counter()
-        K.random_swaps(tree, rng, n_swaps)
+        if p.init_topology == "swaps":
+            n_swaps = int(round(p.init_swaps_per_node * (n - 1)))
+            K.random_swaps(tree, rng, n_swaps)
         self.init_seconds = time.perf_counter() - t0
         self.tree = tree
         self.cache = new_cache(n, self.tissue.shape)

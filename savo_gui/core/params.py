@@ -119,9 +119,16 @@ class Params:
     w_swap: float = _f(0.2, "Weight: swap the parents of two nodes (paper: 0.2)", lo=0.0)
 
     # --- initialisation (Outline of the algorithm) ---
+    init_topology: str = _f(
+        "stationary",
+        "How the initial topology is randomised: 'stationary' draws it exactly from the limit "
+        "of the paper's swap randomisation (O(N), docs/choices.md); 'swaps' applies "
+        "init_swaps_per_node x N random swaps literally",
+        choices=("stationary", "swaps"),
+    )
     init_swaps_per_node: float = _f(
         1000.0,
-        "Random swaps per node when randomising the initial topology (paper: 1000 x N)",
+        "Random swaps per node when init_topology is 'swaps' (paper: 1000 x N)",
         lo=0.0,
     )
 
@@ -155,6 +162,10 @@ class Params:
         for f in fields(self):
             v = getattr(self, f.name)
             md = f.metadata
+            if md.get("choices"):
+                if v not in md["choices"]:
+                    out[f.name] = f"must be one of {', '.join(map(str, md['choices']))}, got {v!r}"
+                continue
             want_int = f.type in (int, "int")
             if isinstance(v, bool) or not isinstance(v, int | float):
                 out[f.name] = f"must be a number, got {v!r}"
