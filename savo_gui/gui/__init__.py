@@ -1,1 +1,27 @@
-"""gui layer (see docs/architecture.md)."""
+"""gui layer: the SAVO Studio desktop application (Qt via PySide6, 3-D via pyvistaqt).
+
+A tour, model first (as napari keeps models apart from its Qt views):
+
+* :mod:`.document` - the open document (tissue, angiogram, root, parameters, run directory)
+  with signals, and the undoable root command. Views observe it and change it only through
+  its methods.
+* :mod:`.slicing` (no Qt), :mod:`.slice_view`, :mod:`.ortho_view` - three linked orthogonal
+  slice views drawing numpy slices as QImages, orientation labels from the affine.
+* :mod:`.param_form` - the parameter form built from ``Params`` metadata; :mod:`.run_panel`
+  - Start / Pause / Resume / Stop and progress.
+* :mod:`.anneal_worker` (no Qt) and :mod:`.controller` - the engine's chunked annealer in a
+  superqt generator worker; every worker signal goes to a bound slot of a GUI-thread QObject.
+* :mod:`.tree_geometry`, :mod:`.tree_colours` - tube meshes and colour arrays, built in the
+  worker; :mod:`.view3d` - the QtInteractor that swaps them in place; :mod:`.plots` - live
+  matplotlib plots.
+* :mod:`.inspection` (no Qt), :mod:`.inspect_panel` - morphometry beside BraVa, the paper's
+  figures, territory volumes; :mod:`.tree_exports` (no Qt), :mod:`.exports` - the Export
+  menu, through the same io/analysis functions as ``savo export``.
+* :mod:`.inputs`, :mod:`.session`, :mod:`.runs`, :mod:`.settings` - opening files, run
+  directories and sessions; recent files.
+* :mod:`.notifier` - every message and question (dialogs, or recorded for tests), and the
+  excepthook that logs unexpected errors; :mod:`.main_window`, :mod:`.menus`, :mod:`.app` -
+  assembly and the ``savo-gui`` entry point.
+
+The GUI computes nothing of its own: numbers come from core, io and analysis.
+"""

@@ -40,7 +40,7 @@ _GROUPS = {
         "d_small_m", "d_large_m", "w_bif_small", "w_bif_large", "w_term_small", "w_term_large",
         "w_swap",
     ),
-    "Initialisation": ("init_swaps_per_node",),
+    "Initialisation": ("init_topology", "init_swaps_per_node"),
     "Engine bookkeeping": ("checkpoint_every_steps",),
 }  # fmt: skip
 _INVALID_STYLE = "QLineEdit { background: #ffd6d6; border: 1px solid #c00000; }"
@@ -53,7 +53,7 @@ def preset_label(name: str) -> str:
 
 
 def format_value(v) -> str:
-    if isinstance(v, bool):
+    if isinstance(v, bool | str):
         return str(v)
     if isinstance(v, int):
         return f"{v:_d}" if abs(v) >= 100_000 else str(v)
@@ -89,7 +89,7 @@ class ParamForm(QWidget):
     def __init__(self, params: Params | None = None, parent=None):
         super().__init__(parent)
         self._fields = {f.name: f for f in fields(Params)}
-        self.edits: dict[str, QLineEdit] = {}
+        self.edits: dict[str, QLineEdit | QComboBox] = {}
         self.reasons: dict[str, QLabel] = {}
         self.problems: dict[str, str] = {}
         self._params = params or Params()
@@ -154,7 +154,9 @@ class ParamForm(QWidget):
             hi_s = "inf" if hi is None else f"{hi:g}"
             br = "(" if md.get("lo_open") else "["
             lines.append(f"allowed: {br}{lo_s}, {hi_s}]{unit}")
-        lines.append(f"paper default: {format_value(md['default'])}{unit}")
+        if md.get("choices"):
+            lines.append("one of: " + ", ".join(str(c) for c in md["choices"]))
+        lines.append(f"default: {format_value(md['default'])}{unit}")
         return "<br>".join(lines)
 
     def _label_for(self, name: str) -> QLabel:
@@ -169,10 +171,16 @@ class ParamForm(QWidget):
         v.setSpacing(0)
         h = QHBoxLayout()
         h.setContentsMargins(0, 0, 0, 0)
-        edit = QLineEdit()
+        choices = Params.describe(name).get("choices")
+        if choices:
+            edit = QComboBox()
+            edit.addItems([str(c) for c in choices])
+            edit.currentTextChanged.connect(self._on_edited)
+        else:
+            edit = QLineEdit()
+            edit.textEdited.connect(self._on_edited)
         edit.setObjectName(f"param_{name}")
         edit.setToolTip(self._tooltip(name))
-        edit.textEdited.connect(self._on_edited)
         h.addWidget(edit, 1)
         unit = Params.describe(name).get("unit") or ""
         ulab = QLabel(unit)
@@ -201,7 +209,11 @@ class ParamForm(QWidget):
         self._loading = True
         try:
             for name, edit in self.edits.items():
-                edit.setText(format_value(getattr(params, name)))
+                text = format_value(getattr(params, name))
+                if isinstance(edit, QComboBox):
+                    edit.setCurrentText(text)
+                else:
+                    edit.setText(text)
         finally:
             self._loading = False
         self._revalidate()
@@ -234,6 +246,9 @@ class ParamForm(QWidget):
         probs: dict[str, str] = {}
         candidate = copy.copy(self._params)
         for name, edit in self.edits.items():
+            if isinstance(edit, QComboBox):
+                setattr(candidate, name, edit.currentText())
+                continue
             want_int = self._fields[name].type in (int, "int")
             try:
                 setattr(candidate, name, parse_value(edit.text(), want_int))

@@ -1,0 +1,116 @@
+"""How long does the GUI's event loop stall while the anneal runs? (target: under 50 ms)
+
+Opens the main window on the demo, starts an anneal of ``--n-end`` terminals (4096, the
+paper's) and measures, for ``--seconds`` of running, the gaps between ticks of a 5 ms QTimer:
+a gap longer than the interval is time the event loop could not answer the user. The 3-D
+view, the live plots and the progress bar update as they do for a user. Prints the longest
+stall, percentiles, how many stalls exceeded 50 ms and what the anneal did meanwhile.
+
+Run under a display (Xvfb is fine)::
+
+    QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1600x1000x24" \\
+        .venv/bin/python bench/gui_stall.py --seconds 30
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import sys
+import tempfile
+import time
+
+import numpy as np
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    ap.add_argument("--n-end", type=int, default=4096)
+    ap.add_argument("--seconds", type=float, default=30.0, help="time to measure while running")
+    ap.add_argument("--interval-ms", type=float, default=5.0)
+    args = ap.parse_args(argv)
+    os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
+    from PySide6.QtCore import QElapsedTimer, QSettings, QTimer
+    from PySide6.QtWidgets import QApplication
+
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    tmp = tempfile.mkdtemp(prefix="savo-gui-stall-")
+    settings = QSettings(os.path.join(tmp, "settings.ini"), QSettings.Format.IniFormat)
+    from savo_gui.core.params import preset
+    from savo_gui.gui.main_window import MainWindow
+
+    win = MainWindow(settings=settings, interactive=False)
+    win.resize(1500, 950)
+    win.show()
+    if not win.inputs.open_demo():
+        print(win.notifier.texts())
+        return 1
+    win.form.set_params(preset("paper").replace(n_end=args.n_end, steps=10**10))
+    win.run_panel.folder_edit.setText(os.path.join(tmp, "runs"))
+
+    clock = QElapsedTimer()
+    clock.start()
+    ticks: list[float] = []
+    timer = QTimer()
+    timer.setInterval(int(args.interval_ms))
+    timer.timeout.connect(lambda: ticks.append(clock.nsecsElapsed() * 1e-9))
+    timer.start()
+
+    def spin(cond, limit):
+        t0 = time.perf_counter()
+        while not cond() and time.perf_counter() - t0 < limit:
+            app.processEvents()
+            time.sleep(0.0005)
+
+    spin(lambda: False, 1.0)  # settle
+    t_start = clock.nsecsElapsed() * 1e-9
+    win.start_run()
+    spin(lambda: win.controller.state == "running", 600)
+    t_run = clock.nsecsElapsed() * 1e-9
+    r0 = win.controller.last_report
+    u0 = win.view3d.n_updates
+    spin(lambda: False, args.seconds)
+    t_end = clock.nsecsElapsed() * 1e-9
+    r1 = win.controller.last_report
+    u1 = win.view3d.n_updates
+    win.controller.stop()
+    spin(lambda: win.controller.worker is None, 600)
+    timer.stop()
+
+    t = np.asarray(ticks)
+
+    def stalls(a, b):
+        sel = t[(t >= a) & (t <= b)]
+        gaps = np.diff(sel) * 1e3 - args.interval_ms
+        return np.maximum(gaps, 0.0)
+
+    run = stalls(t_run, t_end)
+    start = stalls(t_start, t_run)
+    steps = r1.step - r0.step
+    secs = t_end - t_run
+    print(f"SAVO GUI event-loop stall benchmark: demo hemisphere, N_end = {args.n_end}")
+    print(
+        f"  building the initial tree (worker): {t_run - t_start:.1f} s, longest stall "
+        f"{start.max() if start.size else 0:.1f} ms"
+    )
+    print(
+        f"  running {secs:.1f} s: {steps:,} steps ({steps / secs:,.0f} steps/s with the GUI "
+        f"live), {u1 - u0} 3-D updates ({(u1 - u0) / secs:.1f}/s), "
+        f"{len(win.plots.steps)} plot points"
+    )
+    print(
+        f"  stall (timer gap beyond {args.interval_ms:g} ms): longest {run.max():.1f} ms, "
+        f"p99 {np.percentile(run, 99):.1f} ms, p90 {np.percentile(run, 90):.1f} ms, "
+        f"median {np.median(run):.1f} ms"
+    )
+    print(
+        f"  stalls over 50 ms: {int((run > 50).sum())} of {run.size} ticks; target: longest "
+        f"under 50 ms -> {'met' if run.max() < 50 else 'NOT met'}"
+    )
+    print(f"  machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
+    win.close()
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
