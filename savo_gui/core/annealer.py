@@ -23,8 +23,11 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
+from scipy.spatial import cKDTree
 
 from . import kernels as K
+from . import loop as L
+from .cco import constructive_tree
 from .params import Params
 from .rng import new_state
 from .state import (
@@ -46,9 +49,13 @@ __all__ = [
     "CheckpointError",
     "RootError",
     "MOVE_NAMES",
+    "ALL_MOVE_NAMES",
 ]
 
+#: the paper's move kinds (always reported)
 MOVE_NAMES = ("bif_small", "bif_large", "term_small", "term_large", "swap")
+#: every move kind, as the kernels number them; the options' are reported when their weight > 0
+ALL_MOVE_NAMES = (*MOVE_NAMES, "swap_local", "bif_opt", "term_aim")
 CHECKPOINT_FORMAT = 1
 
 
@@ -114,7 +121,7 @@ class ChunkReport:
     def acceptance(self) -> dict[str, float | None]:
         return {
             k: (self.accepted[k] / self.proposed[k] if self.proposed[k] else None)
-            for k in MOVE_NAMES
+            for k in self.proposed
         }
 
 
@@ -185,6 +192,9 @@ class Annealer:
         n_end = self.n_end
         rng = new_state(np.random.SeedSequence([self.seed, 0x5A70]))
         gen = np.random.default_rng(np.random.SeedSequence([self.seed, 0x1417]))
+        if p.init_tree == "constructive":
+            self._initialise_constructive(rng, gen)
+            return
         if p.init_topology == "swaps":
             tree = maximally_asymmetric_tree(n_end)  # (1) the paper's chain, swapped in (4)
         else:
@@ -216,6 +226,21 @@ class Annealer:
             n_swaps = int(round(p.init_swaps_per_node * (n - 1)))
             K.random_swaps(tree, rng, n_swaps)
         self.init_seconds = time.perf_counter() - t0
+        self._start(tree, rng)
+
+    def _initialise_constructive(self, rng, gen):
+        """Terminals at supply-sphere centres joined CCO-like (savo_gui.core.cco)."""
+        t0 = time.perf_counter()
+        tree, _ = constructive_tree(
+            self.tissue, self.root_mm * 1e-3, self.params, self.grid, self.phys, gen
+        )
+        self.init_seconds = time.perf_counter() - t0
+        self._start(tree, rng)
+
+    def _start(self, tree: TreeArrays, rng):
+        """Set up the caches, sums, neighbour table and schedule of a new run at step 0."""
+        p = self.params
+        n = tree.parent.size
         self.tree = tree
         self.cache = new_cache(n, self.tissue.shape)
         self.best = tree.copy()
@@ -231,6 +256,67 @@ class Annealer:
         self.fs[K.F_BCW : K.F_BCO + 1] = self.fs[K.F_CW : K.F_CO + 1]
         self.xs[K.X_BCS] = self.xs[K.X_CS]
         self.xs[K.X_BSTEP] = 0
+        self.knn = self._neighbours() if p.w_swap_local > 0 else _NO_KNN
+        self.probe = None
+        if p.t_schedule == "measured":
+            self._measure_schedule()
+
+    # ------------------------------------------------------------------ options' state
+    def _neighbours(self) -> np.ndarray:
+        """Each node's ``knn_k`` nearest other nodes (not the inlet), from the current positions.
+
+        Row 0 (the inlet) is unused. Ties are broken by scipy's kd-tree deterministically."""
+        k = min(self.params.knn_k, self.tree.parent.size - 2)
+        pts = self.tree.pos[1:]
+        _, idx = cKDTree(pts).query(pts, k=k + 1)
+        idx = np.asarray(idx).reshape(len(pts), k + 1)
+        table = np.zeros((self.tree.parent.size, k), np.int32)
+        own = np.arange(len(pts))[:, None]
+        for r in range(len(pts)):  # drop the node itself wherever the kd-tree listed it
+            row = idx[r][idx[r] != own[r]][:k]
+            table[r + 1] = row + 1
+        return table
+
+    @property
+    def knn_rebuild_every(self) -> int:
+        """Steps between rebuilds of the local-swap neighbour table (0: no table)."""
+        if self.params.w_swap_local <= 0:
+            return 0
+        return max(1, int(round(self.params.knn_rebuild_steps_per_node * self.n_end)))
+
+    def _measure_schedule(self):
+        """T_init from the run's own pumping-move cost changes, then geometric cooling to
+        ``t_final_ratio`` T_init over the run (``Params.t_schedule = "measured"``).
+
+        ``t_probe_moves`` proposals of the non-terminal move kinds (by their weights) are
+        evaluated on the initial tree and never kept, with an RNG of their own; T_init is the
+        temperature at which the median uphill change is accepted with probability
+        ``t_init_accept``: ``T_init = -median(dC > 0) / ln(t_init_accept)`` (Kirkpatrick,
+        Gelatt & Vecchi 1983 heat until most moves are accepted; White 1984 and Johnson et al.
+        1989 set T_init from the spread of the cost changes).
+        """
+        p = self.params
+        w = np.asarray(p.kind_weights)
+        pumping = w.sum() - w[K.TERM_SMALL] - w[K.TERM_LARGE] - w[K.TERM_AIM]
+        if pumping <= 0:
+            raise ValueError(
+                "t_schedule 'measured' needs a move kind that changes the pumping cost "
+                "(a bifurcation move or a swap) with a weight above 0"
+            )
+        dc = np.empty(p.t_probe_moves)
+        prng = new_state(np.random.SeedSequence([self.seed, 0x7E3]))
+        L.probe_deltas(
+            self.tree, self.grid, self.cache, self.phys.tables, self.phys.ps, prng, self.knn,
+            self.n_end, p.t_probe_moves, dc,
+        )  # fmt: skip
+        up = dc[np.isfinite(dc) & (dc > 0)]
+        if up.size == 0:
+            raise ValueError("no uphill pumping move among the probes: cannot set T_init")
+        med = float(np.median(up))
+        t0 = -med / np.log(p.t_init_accept)
+        self.probe = {"uphill_median": med, "uphill_fraction": up.size / dc.size, "t_init": t0}
+        self.fs[K.F_T] = t0
+        self.fs[K.F_ALPHA] = np.exp(np.log(p.t_final_ratio) / p.steps) if p.steps > 0 else 1.0
 
     def _resync(self):
         """Recompute every cache and running sum from scratch (also re-derives nterm)."""
@@ -269,14 +355,16 @@ class Annealer:
     def run(self, n_steps: int) -> ChunkReport:
         """Advance by up to ``n_steps`` (stopping at the schedule's end); report the chunk."""
         t0 = time.perf_counter()
-        prop0 = self.xs[K.X_PROP : K.X_PROP + 5].copy()
-        acc0 = self.xs[K.X_ACC : K.X_ACC + 5].copy()
+        prop0 = self._counts(K.prop_index)
+        acc0 = self._counts(K.acc_index)
         remaining = min(int(n_steps), self.steps_total - self.step)
         every = self.params.checkpoint_every_steps
+        rebuild = self.knn_rebuild_every
         while remaining > 0:
-            to_sync = every - (self.step % every)
-            take = min(remaining, to_sync)
-            K.anneal(
+            take = min(remaining, every - (self.step % every))
+            if rebuild:
+                take = min(take, rebuild - (self.step % rebuild))
+            L.anneal(
                 self.tree,
                 self.grid,
                 self.cache,
@@ -287,17 +375,21 @@ class Annealer:
                 self.best,
                 self.dirty,
                 self.rng,
+                self.knn,
                 take,
                 self.n_end,
             )
             remaining -= take
             if self.step % every == 0:
                 self._resync()
+            if rebuild and self.step % rebuild == 0:
+                self.knn = self._neighbours()
         self._sync_best()
         dt = time.perf_counter() - t0
-        prop = self.xs[K.X_PROP : K.X_PROP + 5] - prop0
-        acc = self.xs[K.X_ACC : K.X_ACC + 5] - acc0
+        prop = self._counts(K.prop_index) - prop0
+        acc = self._counts(K.acc_index) - acc0
         steps = int(prop.sum())
+        shown = [i for i, w in enumerate(self.params.kind_weights) if i < K.N_PAPER_KINDS or w > 0]
         return ChunkReport(
             step=self.step,
             steps_total=self.steps_total,
@@ -305,12 +397,15 @@ class Annealer:
             current=self.current_costs(),
             best=self.best_costs(),
             best_step=int(self.xs[K.X_BSTEP]),
-            proposed=dict(zip(MOVE_NAMES, (int(x) for x in prop))),
-            accepted=dict(zip(MOVE_NAMES, (int(x) for x in acc))),
+            proposed={ALL_MOVE_NAMES[i]: int(prop[i]) for i in shown},
+            accepted={ALL_MOVE_NAMES[i]: int(acc[i]) for i in shown},
             seconds=dt,
             steps_per_second=steps / dt if dt > 0 else 0.0,
             done=self.done,
         )
+
+    def _counts(self, index) -> np.ndarray:
+        return np.array([self.xs[index(k)] for k in range(K.N_KINDS)], np.int64)
 
     def current_costs(self) -> Costs:
         return self._costs(self.fs[K.F_CW], self.fs[K.F_CV], self.fs[K.F_CO], self.xs[K.X_CS])
@@ -337,7 +432,7 @@ class Annealer:
 
     def _sync_best(self):
         """Bring the lazily kept best tree up to date (no effect on the trajectory)."""
-        K.snapshot_best(self.tree, self.best, self.dirty, self.xs)
+        L.snapshot_best(self.tree, self.best, self.dirty, self.xs)
         K.recount_nterm(self.best.parent, self.best.child, self.best.nterm)
 
     def best_tree(self) -> TreeSnapshot:
@@ -374,6 +469,8 @@ class Annealer:
         for name, arr in zip(CacheArrays._fields, self.cache):
             if name != "bcount":  # recomputed exactly (integers) on load
                 d["cache_" + name] = arr
+        if self.knn is not _NO_KNN:
+            d["knn"] = self.knn  # rebuilt only at fixed steps: the table in use is state
         return d
 
     def _restore(self, d: dict):
@@ -381,7 +478,9 @@ class Annealer:
         self.best = TreeArrays(*(np.ascontiguousarray(d["best_" + f]) for f in TreeArrays._fields))
         self.rng = np.ascontiguousarray(d["rng"]).astype(np.uint64)
         self.fs = np.ascontiguousarray(d["fs"]).astype(np.float64)
-        self.xs = np.ascontiguousarray(d["xs"]).astype(np.int64)
+        xs = np.ascontiguousarray(d["xs"]).astype(np.int64)
+        self.xs = np.zeros(K.N_XS, np.int64)  # checkpoints before the options hold 17
+        self.xs[: xs.size] = xs
         self.dirty = np.ascontiguousarray(d["dirty"]).astype(np.int32)
         n = self.tree.parent.size
         self.cache = new_cache(n, self.tissue.shape)
@@ -392,6 +491,16 @@ class Annealer:
         for v in range(self.n_end, n):
             x, y, z = self.tree.pos[v]
             K.sphere_add(self.grid, self.cache.bcount, x, y, z, self.cache.term_r[v], 1)
+        if self.params.w_swap_local > 0:
+            if "knn" not in d:
+                raise CheckpointError(
+                    "checkpoint has no neighbour table but the parameters use local swaps "
+                    "(w_swap_local > 0): it was written with other parameters"
+                )
+            self.knn = np.ascontiguousarray(d["knn"]).astype(np.int32)
+        else:
+            self.knn = _NO_KNN
+        self.probe = None
         self.init_seconds = 0.0
 
     def save_checkpoint(self, path) -> Path:
@@ -494,6 +603,10 @@ def check_tree_invariants(parent, child, nterm, n_end) -> None:
     assert np.array_equal(cnt, nterm), "terminal counts (flows) inconsistent"
     ch = child[bif]
     assert np.array_equal(nterm[bif], nterm[ch[:, 0]] + nterm[ch[:, 1]]), "flow conservation"
+
+
+#: the neighbour table passed to the loop when local swaps are off
+_NO_KNN = np.zeros((1, 1), np.int32)
 
 
 def _digest(labels: np.ndarray) -> bytes:

@@ -1,4 +1,4 @@
-"""Numba kernels of the SAVO engine: geometry, incremental cost changes, moves and the loop.
+"""Numba kernels of the SAVO engine: geometry, incremental cost changes and the paper's moves.
 
 Data travel in three NamedTuples of contiguous arrays (see :mod:`savo_gui.core.state`):
 
@@ -17,7 +17,8 @@ Physics lives in tables indexed by a segment's downstream terminal count n (``ph
 
 Node 0 is the fixed inlet; nodes 1 .. N_end-1 are bifurcations and N_end .. 2 N_end-1 terminals.
 Every kernel here has a plain-numpy twin in :mod:`savo_gui.core.reference` that tests compare
-it with.
+it with. The Metropolis loop is :func:`savo_gui.core.loop.anneal`; the proposals beyond the
+paper's are in :mod:`savo_gui.core.moves`.
 """
 
 from __future__ import annotations
@@ -27,25 +28,48 @@ import math
 import numpy as np
 
 from ._config import njit_helper, njit_kernel
-from .rng import randbelow, uniform
+from .rng import randbelow
 
-# move kinds, in the order of Params.move_weights
+# move kinds: the paper's five, in the order of Params.move_weights, then the options' (see
+# savo_gui.core.moves); every kind has its own weight, and the options' weights are 0 in the paper
 BIF_SMALL, BIF_LARGE, TERM_SMALL, TERM_LARGE, SWAP = 0, 1, 2, 3, 4
-N_KINDS = 5
+SWAP_LOCAL, BIF_OPT, TERM_AIM = 5, 6, 7
+N_PAPER_KINDS = 5
+N_KINDS = 8
 
 # float scalars of the annealer state (array ``fs``)
 F_T, F_ALPHA, F_CW, F_CV, F_CO, F_BCW, F_BCV, F_BCO = range(8)
 N_FS = 8
 # integer scalars of the annealer state (array ``xs``)
 X_STEP, X_CS, X_BCS, X_BSTEP, X_ATBEST, X_STEPS_TOTAL = range(6)
-X_PROP = 6  # 5 proposal counters follow
+X_PROP = 6  # 5 proposal counters follow (the paper's kinds)
 X_ACC = 11  # 5 acceptance counters follow
 X_NDIRTY = 16  # nodes changed since the best snapshot was last brought up to date
-N_XS = 17
+X_PROP2 = 17  # proposal counters of the kinds beyond the paper's follow, then acceptances
+X_ACC2 = X_PROP2 + N_KINDS - N_PAPER_KINDS
+N_XS = X_ACC2 + N_KINDS - N_PAPER_KINDS
 # physical scalars (array ``ps``)
 P_AWV, P_AO, P_AS, P_DSMALL, P_DLARGE, P_RGREY, P_RWHITE = range(7)
-P_CUMW = 7  # 5 cumulative move weights follow
-N_PS = 12
+P_CUMW = 7  # N_KINDS cumulative move weights follow
+P_RELAX = P_CUMW + N_KINDS  # 1.0: swaps move the bifurcations they touch to their Fermat points
+P_AIM_REACH = P_RELAX + 1  # aimed terminal moves look this many sphere radii around
+N_PS = P_AIM_REACH + 1
+
+
+@njit_helper
+def prop_index(kind):
+    """Index in ``xs`` of the proposal counter of a move kind."""
+    if kind < N_PAPER_KINDS:
+        return X_PROP + kind
+    return X_PROP2 + kind - N_PAPER_KINDS
+
+
+@njit_helper
+def acc_index(kind):
+    """Index in ``xs`` of the acceptance counter of a move kind."""
+    if kind < N_PAPER_KINDS:
+        return X_ACC + kind
+    return X_ACC2 + kind - N_PAPER_KINDS
 
 
 # ---------------------------------------------------------------------------------------------
@@ -600,175 +624,6 @@ def commit_swap(tree, cache, a, b, out):
     cache.seg_d6[a] = out[4]
     cache.seg_len[b] = out[5]
     cache.seg_d6[b] = out[6]
-
-
-# ---------------------------------------------------------------------------------------------
-# the annealing loop
-# ---------------------------------------------------------------------------------------------
-@njit_helper
-def _mark(dirty, xs, v):
-    """Note that node v's parent, children or position changed (see _snapshot)."""
-    if dirty[v] == 0:
-        dirty[v] = 1
-        dirty[dirty.shape[0] // 2 + xs[X_NDIRTY]] = v
-        xs[X_NDIRTY] += 1
-
-
-@njit_helper
-def _snapshot(tree, best, dirty, xs):
-    """Bring ``best`` up to date with the current tree, copying only the changed nodes.
-
-    ``dirty`` is int32[2N]: flags in the first half, the list of flagged nodes in the second.
-    ``best.nterm`` is not maintained here (recount it from the topology when reading).
-    """
-    half = dirty.shape[0] // 2
-    for ii in range(xs[X_NDIRTY]):
-        v = dirty[half + ii]
-        best.parent[v] = tree.parent[v]
-        best.child[v, 0] = tree.child[v, 0]
-        best.child[v, 1] = tree.child[v, 1]
-        best.pos[v, 0] = tree.pos[v, 0]
-        best.pos[v, 1] = tree.pos[v, 1]
-        best.pos[v, 2] = tree.pos[v, 2]
-        dirty[v] = 0
-    xs[X_NDIRTY] = 0
-
-
-@njit_kernel
-def snapshot_best(tree, best, dirty, xs):
-    """If the current state is the best (lazily recorded), copy it into ``best``."""
-    if xs[X_ATBEST]:
-        _snapshot(tree, best, dirty, xs)
-
-
-@njit_kernel
-def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, n_steps, n_end):
-    """Run up to n_steps Metropolis steps (paper, Outline of the algorithm, steps 1-6).
-
-    The state (tree, caches, running per-term sums ``fs``, counters ``xs``, RNG) is updated in
-    place. The best state is recorded lazily: ``xs[X_ATBEST]`` says the current state is the
-    best seen, and it is copied into ``best`` only when an uphill move is accepted from it (or
-    by :func:`snapshot_best`). Returns the number of steps done.
-    """
-    n = tree.parent.shape[0]
-    n_bif = n_end - 1
-    out = np.empty(9)
-    a_wv = ps[P_AWV]
-    a_o = ps[P_AO]
-    a_s = ps[P_AS]
-    done = 0
-    while done < n_steps and xs[X_STEP] < xs[X_STEPS_TOTAL]:
-        temp = fs[F_T]
-        u = uniform(rng)
-        kind = SWAP
-        for kk in range(N_KINDS):
-            if u < ps[P_CUMW + kk]:
-                kind = kk
-                break
-        xs[X_PROP + kind] += 1
-        ds = 0
-        accepted = False
-        a = -1
-        b = -1
-        nx = 0.0
-        ny = 0.0
-        nz = 0.0
-        nr = 0.0
-        feasible = True
-        if kind == SWAP:
-            while True:
-                a = 1 + randbelow(rng, n - 1)
-                b = 1 + randbelow(rng, n - 1)
-                if valid_pair(tree.parent, tree.nterm, a, b):
-                    break
-            eval_swap(tree, grid, cache, phys, a, b, out)
-        else:
-            if kind == BIF_SMALL or kind == BIF_LARGE:
-                v = 1 + randbelow(rng, n_bif)
-            else:
-                v = n_end + randbelow(rng, n_end)
-            d = ps[P_DSMALL] if (kind == BIF_SMALL or kind == TERM_SMALL) else ps[P_DLARGE]
-            nx = tree.pos[v, 0] + d * (2.0 * uniform(rng) - 1.0)
-            ny = tree.pos[v, 1] + d * (2.0 * uniform(rng) - 1.0)
-            nz = tree.pos[v, 2] + d * (2.0 * uniform(rng) - 1.0)
-            a = v
-            if kind == BIF_SMALL or kind == BIF_LARGE:
-                feasible = in_box(grid, nx, ny, nz)
-            else:
-                lab = label_at(grid, nx, ny, nz)
-                feasible = lab > 0
-                if feasible:
-                    nr = terminal_radius(ps, lab)
-            if feasible:
-                eval_node_move(tree, grid, cache, phys, v, nx, ny, nz, out)
-                if kind == TERM_SMALL or kind == TERM_LARGE:
-                    ds = sphere_move_delta(
-                        grid,
-                        cache.bcount,
-                        tree.pos[v, 0],
-                        tree.pos[v, 1],
-                        tree.pos[v, 2],
-                        cache.term_r[v],
-                        nx,
-                        ny,
-                        nz,
-                        nr,
-                    )
-        if feasible:
-            dcost = a_wv * (out[0] + out[1]) + a_o * out[2] + a_s * ds
-            if dcost <= 0.0:
-                accepted = True
-            elif temp > 0.0:
-                accepted = uniform(rng) < math.exp(-dcost / temp)
-            if accepted:
-                if dcost > 0.0 and xs[X_ATBEST]:
-                    _snapshot(tree, best, dirty, xs)
-                    xs[X_ATBEST] = 0
-                if kind == SWAP:
-                    _mark(dirty, xs, a)
-                    _mark(dirty, xs, b)
-                    _mark(dirty, xs, tree.parent[a])
-                    _mark(dirty, xs, tree.parent[b])
-                    commit_swap(tree, cache, a, b, out)
-                else:
-                    _mark(dirty, xs, a)
-                    if kind == TERM_SMALL or kind == TERM_LARGE:
-                        v = a
-                        sphere_add(
-                            grid,
-                            cache.bcount,
-                            tree.pos[v, 0],
-                            tree.pos[v, 1],
-                            tree.pos[v, 2],
-                            cache.term_r[v],
-                            -1,
-                        )
-                        sphere_add(grid, cache.bcount, nx, ny, nz, nr, 1)
-                        cache.term_r[v] = nr
-                    commit_node_move(tree, cache, a, nx, ny, nz, out)
-                fs[F_CW] += out[0]
-                fs[F_CV] += out[1]
-                fs[F_CO] += out[2]
-                xs[X_CS] += ds
-                xs[X_ACC + kind] += 1
-                # new best? compare term by term, then weight (a single total cannot resolve
-                # A_wv C_w beside A_s C_s in float64)
-                diff = (
-                    a_wv * ((fs[F_CW] - fs[F_BCW]) + (fs[F_CV] - fs[F_BCV]))
-                    + a_o * (fs[F_CO] - fs[F_BCO])
-                    + a_s * (xs[X_CS] - xs[X_BCS])
-                )
-                if diff < 0.0:
-                    fs[F_BCW] = fs[F_CW]
-                    fs[F_BCV] = fs[F_CV]
-                    fs[F_BCO] = fs[F_CO]
-                    xs[X_BCS] = xs[X_CS]
-                    xs[X_BSTEP] = xs[X_STEP] + 1
-                    xs[X_ATBEST] = 1
-        fs[F_T] = temp * fs[F_ALPHA]
-        xs[X_STEP] += 1
-        done += 1
-    return done
 
 
 # ---------------------------------------------------------------------------------------------

@@ -118,6 +118,70 @@ class Params:
     )
     w_swap: float = _f(0.2, "Weight: swap the parents of two nodes (paper: 0.2)", lo=0.0)
 
+    # --- moves beyond the paper (options, weight 0 = off; docs/quality.md gives the reasons) ---
+    w_swap_local: float = _f(
+        0.0,
+        "Weight: swap the parents of a node and of one of its knn_k nearest nodes (not in the "
+        "paper; a swap of two random nodes of a large tree is almost always rejected)",
+        lo=0.0,
+    )
+    w_bif_opt: float = _f(
+        0.0,
+        "Weight: move a bifurcation a random fraction of the way to the point minimising its "
+        "three segments' pumping + volume cost, the weighted Fermat point (not in the paper)",
+        lo=0.0,
+    )
+    w_term_aim: float = _f(
+        0.0,
+        "Weight: move a terminal next to an unsupplied tissue voxel within aim_reach sphere "
+        "radii of it (not in the paper)",
+        lo=0.0,
+    )
+    swap_relax: str = _f(
+        "off",
+        "'fermat': every swap also moves the bifurcations it rewires to their Fermat points "
+        "before Metropolis judges it (undone exactly if rejected); 'off': the paper's swap",
+        choices=("off", "fermat"),
+    )
+    knn_k: int = _f(12, "Nearest nodes a local swap chooses its second node from", lo=1, hi=256)
+    knn_rebuild_steps_per_node: float = _f(
+        250.0,
+        "The nearest-node table of local swaps is rebuilt every this many steps per terminal",
+        lo=1.0,
+    )
+    aim_reach: float = _f(
+        2.0,
+        "Aimed terminal moves look for unsupplied voxels within this many sphere radii",
+        lo=1.0,
+        hi=10.0,
+    )
+
+    # --- temperature schedule beyond the paper ---
+    t_schedule: str = _f(
+        "paper",
+        "'paper': T falls geometrically from t_init to t_final; 'measured': T_init is set from "
+        "the run's own pumping-move cost changes (t_init_accept) and T falls geometrically to "
+        "t_final_ratio x T_init (t_init, t_final unused)",
+        choices=("paper", "measured"),
+    )
+    t_init_accept: float = _f(
+        0.5,
+        "Measured schedule: T_init makes the median uphill pumping move of the initial tree "
+        "accepted with this probability (T_init = -median(dC+) / ln p)",
+        lo=0.0,
+        lo_open=True,
+        hi=0.999,
+    )
+    t_final_ratio: float = _f(
+        1e-6, "Measured schedule: T_final / T_init", lo=0.0, lo_open=True, hi=1.0
+    )
+    t_probe_moves: int = _f(
+        4000,
+        "Measured schedule: pumping moves proposed (and not kept) to measure the cost changes",
+        lo=10,
+        hi=10_000_000,
+    )
+
     # --- initialisation (Outline of the algorithm) ---
     init_topology: str = _f(
         "stationary",
@@ -130,6 +194,22 @@ class Params:
         1000.0,
         "Random swaps per node when init_topology is 'swaps' (paper: 1000 x N)",
         lo=0.0,
+    )
+    init_tree: str = _f(
+        "random",
+        "'random': the paper's initial tree (random topology, random positions); "
+        "'constructive': terminals at supply-sphere centres of the tissue, joined one by one "
+        "where each adds the least cost (CCO-like), then annealed (init_topology unused)",
+        choices=("random", "constructive"),
+    )
+    cco_candidates: int = _f(
+        40, "Constructive tree: nearest segments tried for each new terminal", lo=1, hi=4096
+    )
+    init_lloyd_iterations: int = _f(
+        12,
+        "Constructive tree: Lloyd iterations placing the terminals at supply-sphere centres",
+        lo=0,
+        hi=1000,
     )
 
     # --- engine bookkeeping (not in the paper; do not change results) ---
@@ -186,13 +266,7 @@ class Params:
         if not out:
             if self.t_final > self.t_init:
                 out["t_final"] = f"must not exceed t_init ({self.t_init:g}), got {self.t_final:g}"
-            wsum = (
-                self.w_bif_small
-                + self.w_bif_large
-                + self.w_term_small
-                + self.w_term_large
-                + self.w_swap
-            )
+            wsum = sum(self.kind_weights)
             if wsum <= 0:
                 out["w_swap"] = "the move weights must not all be zero"
             if self.a_wv == 0 and self.a_o == 0 and self.a_s == 0:
@@ -204,9 +278,9 @@ class Params:
         if probs:
             lines = "; ".join(f"{k} {v}" for k, v in probs.items())
             raise ParamError(f"invalid parameters: {lines}")
-        self.n_end = int(self.n_end)
-        self.steps = int(self.steps)
-        self.checkpoint_every_steps = int(self.checkpoint_every_steps)
+        for f in fields(self):
+            if f.type in (int, "int"):
+                setattr(self, f.name, int(getattr(self, f.name)))
         return self
 
     # --- derived quantities ---
@@ -219,6 +293,13 @@ class Params:
             self.w_term_large,
             self.w_swap,
         )
+
+    @property
+    def kind_weights(self) -> tuple[float, ...]:
+        """Weights of every move kind as the kernels number them: the paper's five
+        (:attr:`move_weights`), then the options' (local swap, Fermat move, aimed terminal
+        move)."""
+        return (*self.move_weights, self.w_swap_local, self.w_bif_opt, self.w_term_aim)
 
     @property
     def alpha(self) -> float:

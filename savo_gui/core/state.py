@@ -108,9 +108,11 @@ def make_physics(tissue: Tissue, params: Params) -> Physics:
     over = r > p.r_ex_m
     r_grey = (3.0 * f_term / (4.0 * math.pi * p.q_grey_per_s)) ** (1.0 / 3.0)
     r_white = (3.0 * f_term / (4.0 * math.pi * p.q_white_per_s)) ** (1.0 / 3.0)
-    wts = np.asarray(p.move_weights, dtype=np.float64)
-    cum = np.cumsum(wts) / wts.sum()
-    cum[-1] = 1.0 + 1e-12  # a uniform draw in [0, 1) always lands in some bin
+    wts = np.asarray(p.kind_weights, dtype=np.float64)
+    cum = np.cumsum(wts)
+    cum /= cum[-1]  # the paper's five alone: bit for bit the paper's table
+    # a uniform draw in [0, 1) always lands in the bin of some kind with a weight above 0
+    cum[np.flatnonzero(wts > 0)[-1] :] = 1.0 + 1e-12
     ps = np.zeros(K.N_PS)
     ps[K.P_AWV] = p.a_wv
     ps[K.P_AO] = p.a_o
@@ -119,7 +121,9 @@ def make_physics(tissue: Tissue, params: Params) -> Physics:
     ps[K.P_DLARGE] = p.d_large_m
     ps[K.P_RGREY] = r_grey
     ps[K.P_RWHITE] = r_white
-    ps[K.P_CUMW : K.P_CUMW + 5] = cum
+    ps[K.P_CUMW : K.P_CUMW + K.N_KINDS] = cum
+    ps[K.P_RELAX] = 1.0 if p.swap_relax == "fermat" else 0.0
+    ps[K.P_AIM_REACH] = p.aim_reach
     tables = PhysTables(np.ascontiguousarray(w), np.ascontiguousarray(v), over.copy())
     return Physics(f_root, f_term, eps, r_grey, r_white, tables, ps)
 

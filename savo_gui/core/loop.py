@@ -1,0 +1,364 @@
+"""The annealing loop (paper, Outline of the algorithm, optimisation steps 1-6), in numba.
+
+One kernel, :func:`anneal`, runs Metropolis steps on the arrays of
+:mod:`savo_gui.core.state`, drawing each proposal from the move kinds of
+:mod:`savo_gui.core.kernels` (the paper's) and :mod:`savo_gui.core.moves` (options, weight 0
+in the paper preset, which then draws exactly the random numbers it always did).
+
+The best state is recorded lazily with dirty-node tracking (:func:`_snapshot`).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from ._config import njit_helper, njit_kernel
+from .kernels import (
+    BIF_OPT,
+    BIF_SMALL,
+    F_ALPHA,
+    F_BCO,
+    F_BCV,
+    F_BCW,
+    F_CO,
+    F_CV,
+    F_CW,
+    F_T,
+    N_KINDS,
+    P_AIM_REACH,
+    P_AO,
+    P_AS,
+    P_AWV,
+    P_CUMW,
+    P_DLARGE,
+    P_DSMALL,
+    P_RELAX,
+    SWAP,
+    SWAP_LOCAL,
+    TERM_AIM,
+    TERM_LARGE,
+    TERM_SMALL,
+    X_ATBEST,
+    X_BCS,
+    X_BSTEP,
+    X_CS,
+    X_NDIRTY,
+    X_STEP,
+    X_STEPS_TOTAL,
+    acc_index,
+    commit_node_move,
+    commit_swap,
+    eval_node_move,
+    eval_swap,
+    in_box,
+    label_at,
+    prop_index,
+    sphere_add,
+    sphere_move_delta,
+    terminal_radius,
+    valid_pair,
+)
+from .moves import (
+    N_SAVE,
+    aim_at_uncovered,
+    fermat_point,
+    pick_local_pair,
+    swap_relax_apply,
+    swap_relax_undo,
+)
+from .rng import randbelow, uniform
+
+__all__ = ["anneal", "snapshot_best", "probe_deltas"]
+
+
+@njit_helper
+def _mark(dirty, xs, v):
+    """Note that node v's parent, children or position changed (see _snapshot)."""
+    if dirty[v] == 0:
+        dirty[v] = 1
+        dirty[dirty.shape[0] // 2 + xs[X_NDIRTY]] = v
+        xs[X_NDIRTY] += 1
+
+
+@njit_helper
+def _snapshot(tree, best, dirty, xs):
+    """Bring ``best`` up to date with the current tree, copying only the changed nodes.
+
+    ``dirty`` is int32[2N]: flags in the first half, the list of flagged nodes in the second.
+    ``best.nterm`` is not maintained here (recount it from the topology when reading).
+    """
+    half = dirty.shape[0] // 2
+    for ii in range(xs[X_NDIRTY]):
+        v = dirty[half + ii]
+        best.parent[v] = tree.parent[v]
+        best.child[v, 0] = tree.child[v, 0]
+        best.child[v, 1] = tree.child[v, 1]
+        best.pos[v, 0] = tree.pos[v, 0]
+        best.pos[v, 1] = tree.pos[v, 1]
+        best.pos[v, 2] = tree.pos[v, 2]
+        dirty[v] = 0
+    xs[X_NDIRTY] = 0
+
+
+@njit_kernel
+def snapshot_best(tree, best, dirty, xs):
+    """If the current state is the best (lazily recorded), copy it into ``best``."""
+    if xs[X_ATBEST]:
+        _snapshot(tree, best, dirty, xs)
+
+
+@njit_helper
+def _pick_kind(ps, u):
+    for kk in range(N_KINDS):
+        if u < ps[P_CUMW + kk]:
+            return kk
+    return SWAP
+
+
+@njit_kernel
+def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, knn, n_steps, n_end):
+    """Run up to n_steps Metropolis steps (paper, Outline of the algorithm, steps 1-6).
+
+    The state (tree, caches, running per-term sums ``fs``, counters ``xs``, RNG) is updated in
+    place. The best state is recorded lazily: ``xs[X_ATBEST]`` says the current state is the
+    best seen, and it is copied into ``best`` only when an uphill move is accepted from it (or
+    by :func:`snapshot_best`). ``knn`` (int32[N, k]) lists each node's nearest nodes for local
+    swaps (unused, and may be any int32[1, 1], when their weight is 0). Returns the number of
+    steps done.
+    """
+    n = tree.parent.shape[0]
+    n_bif = n_end - 1
+    out = np.empty(9)
+    sav = np.empty(N_SAVE)
+    nodes = np.zeros(4, np.int64)
+    a_wv = ps[P_AWV]
+    a_o = ps[P_AO]
+    a_s = ps[P_AS]
+    relax = ps[P_RELAX] > 0.0
+    done = 0
+    while done < n_steps and xs[X_STEP] < xs[X_STEPS_TOTAL]:
+        temp = fs[F_T]
+        kind = _pick_kind(ps, uniform(rng))
+        xs[prop_index(kind)] += 1
+        is_swap = kind == SWAP or kind == SWAP_LOCAL
+        is_term = kind == TERM_SMALL or kind == TERM_LARGE or kind == TERM_AIM
+        ds = 0
+        accepted = False
+        tentative = False
+        a = -1
+        b = -1
+        nx = 0.0
+        ny = 0.0
+        nz = 0.0
+        nr = 0.0
+        feasible = True
+        dcw = 0.0
+        dcv = 0.0
+        dco = 0.0
+        if is_swap:
+            if kind == SWAP:
+                while True:
+                    a = 1 + randbelow(rng, n - 1)
+                    b = 1 + randbelow(rng, n - 1)
+                    if valid_pair(tree.parent, tree.nterm, a, b):
+                        break
+            else:
+                a, b = pick_local_pair(tree, knn, rng, n)
+                feasible = a > 0
+            if feasible:
+                if relax and tree.parent[a] != tree.parent[b]:
+                    # compound move, applied now and undone below if rejected; the best state
+                    # must be brought up to date first (the lazy snapshot needs the old state)
+                    if xs[X_ATBEST]:
+                        _snapshot(tree, best, dirty, xs)
+                    dcw, dcv, dco = swap_relax_apply(
+                        tree, grid, cache, phys, a, b, n_end, out, sav, nodes
+                    )
+                    tentative = True
+                else:
+                    eval_swap(tree, grid, cache, phys, a, b, out)
+                    dcw = out[0]
+                    dcv = out[1]
+                    dco = out[2]
+        else:
+            if is_term:
+                v = n_end + randbelow(rng, n_end)
+            else:
+                v = 1 + randbelow(rng, n_bif)
+            a = v
+            if kind == BIF_OPT:
+                fx, fy, fz = fermat_point(tree, phys, v)
+                lam = 1.0 - uniform(rng)
+                nx = tree.pos[v, 0] + lam * (fx - tree.pos[v, 0])
+                ny = tree.pos[v, 1] + lam * (fy - tree.pos[v, 1])
+                nz = tree.pos[v, 2] + lam * (fz - tree.pos[v, 2])
+            elif kind == TERM_AIM:
+                found, nx, ny, nz = aim_at_uncovered(
+                    grid,
+                    cache.bcount,
+                    rng,
+                    tree.pos[v, 0],
+                    tree.pos[v, 1],
+                    tree.pos[v, 2],
+                    cache.term_r[v],
+                    ps[P_AIM_REACH],
+                )
+                feasible = found
+            else:
+                d = ps[P_DSMALL] if (kind == BIF_SMALL or kind == TERM_SMALL) else ps[P_DLARGE]
+                nx = tree.pos[v, 0] + d * (2.0 * uniform(rng) - 1.0)
+                ny = tree.pos[v, 1] + d * (2.0 * uniform(rng) - 1.0)
+                nz = tree.pos[v, 2] + d * (2.0 * uniform(rng) - 1.0)
+            if feasible:
+                if is_term:
+                    lab = label_at(grid, nx, ny, nz)
+                    feasible = lab > 0
+                    if feasible:
+                        nr = terminal_radius(ps, lab)
+                else:
+                    feasible = in_box(grid, nx, ny, nz)
+            if feasible:
+                eval_node_move(tree, grid, cache, phys, v, nx, ny, nz, out)
+                dcw = out[0]
+                dcv = out[1]
+                dco = out[2]
+                if is_term:
+                    ds = sphere_move_delta(
+                        grid,
+                        cache.bcount,
+                        tree.pos[v, 0],
+                        tree.pos[v, 1],
+                        tree.pos[v, 2],
+                        cache.term_r[v],
+                        nx,
+                        ny,
+                        nz,
+                        nr,
+                    )
+        if feasible:
+            dcost = a_wv * (dcw + dcv) + a_o * dco + a_s * ds
+            if dcost <= 0.0:
+                accepted = True
+            elif temp > 0.0:
+                accepted = uniform(rng) < math.exp(-dcost / temp)
+            if accepted:
+                if tentative:
+                    if dcost > 0.0:
+                        xs[X_ATBEST] = 0  # snapshot taken before the move was applied
+                    for kk in range(4):
+                        _mark(dirty, xs, nodes[kk])
+                else:
+                    if dcost > 0.0 and xs[X_ATBEST]:
+                        _snapshot(tree, best, dirty, xs)
+                        xs[X_ATBEST] = 0
+                    if is_swap:
+                        _mark(dirty, xs, a)
+                        _mark(dirty, xs, b)
+                        _mark(dirty, xs, tree.parent[a])
+                        _mark(dirty, xs, tree.parent[b])
+                        commit_swap(tree, cache, a, b, out)
+                    else:
+                        _mark(dirty, xs, a)
+                        if is_term:
+                            v = a
+                            sphere_add(
+                                grid,
+                                cache.bcount,
+                                tree.pos[v, 0],
+                                tree.pos[v, 1],
+                                tree.pos[v, 2],
+                                cache.term_r[v],
+                                -1,
+                            )
+                            sphere_add(grid, cache.bcount, nx, ny, nz, nr, 1)
+                            cache.term_r[v] = nr
+                        commit_node_move(tree, cache, a, nx, ny, nz, out)
+                fs[F_CW] += dcw
+                fs[F_CV] += dcv
+                fs[F_CO] += dco
+                xs[X_CS] += ds
+                xs[acc_index(kind)] += 1
+                # new best? compare term by term, then weight (a single total cannot resolve
+                # A_wv C_w beside A_s C_s in float64)
+                diff = (
+                    a_wv * ((fs[F_CW] - fs[F_BCW]) + (fs[F_CV] - fs[F_BCV]))
+                    + a_o * (fs[F_CO] - fs[F_BCO])
+                    + a_s * (xs[X_CS] - xs[X_BCS])
+                )
+                if diff < 0.0:
+                    fs[F_BCW] = fs[F_CW]
+                    fs[F_BCV] = fs[F_CV]
+                    fs[F_BCO] = fs[F_CO]
+                    xs[X_BCS] = xs[X_CS]
+                    xs[X_BSTEP] = xs[X_STEP] + 1
+                    xs[X_ATBEST] = 1
+            elif tentative:
+                swap_relax_undo(tree, cache, a, b, sav, nodes)
+        fs[F_T] = temp * fs[F_ALPHA]
+        xs[X_STEP] += 1
+        done += 1
+    return done
+
+
+@njit_kernel
+def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
+    """Weighted cost changes ``A_wv dC_wv + A_o dC_o`` of ``n_probe`` proposals of the pumping
+    moves (every kind but the terminal moves, by their weights), evaluated and never kept.
+
+    Draws from its own ``rng``. The tree and running sums are unchanged afterwards (compound
+    moves are applied and undone exactly). Infeasible proposals give NaN. Used to set the
+    initial temperature from the run itself (see ``Params.t_schedule``).
+    """
+    n = tree.parent.shape[0]
+    out = np.empty(9)
+    sav = np.empty(N_SAVE)
+    nodes = np.zeros(4, np.int64)
+    relax = ps[P_RELAX] > 0.0
+    a_wv = ps[P_AWV]
+    a_o = ps[P_AO]
+    for it in range(n_probe):
+        # draw a kind among the non-terminal ones, keeping their relative weights
+        while True:
+            kind = _pick_kind(ps, uniform(rng))
+            if kind != TERM_SMALL and kind != TERM_LARGE and kind != TERM_AIM:
+                break
+        out_dc[it] = np.nan
+        if kind == SWAP or kind == SWAP_LOCAL:
+            if kind == SWAP:
+                while True:
+                    a = 1 + randbelow(rng, n - 1)
+                    b = 1 + randbelow(rng, n - 1)
+                    if valid_pair(tree.parent, tree.nterm, a, b):
+                        break
+            else:
+                a, b = pick_local_pair(tree, knn, rng, n)
+                if a < 0:
+                    continue
+            if relax and tree.parent[a] != tree.parent[b]:
+                dcw, dcv, dco = swap_relax_apply(
+                    tree, grid, cache, phys, a, b, n_end, out, sav, nodes
+                )
+                swap_relax_undo(tree, cache, a, b, sav, nodes)
+            else:
+                eval_swap(tree, grid, cache, phys, a, b, out)
+                dcw, dcv, dco = out[0], out[1], out[2]
+        else:
+            v = 1 + randbelow(rng, n_end - 1)
+            if kind == BIF_OPT:
+                fx, fy, fz = fermat_point(tree, phys, v)
+                lam = 1.0 - uniform(rng)
+                nx = tree.pos[v, 0] + lam * (fx - tree.pos[v, 0])
+                ny = tree.pos[v, 1] + lam * (fy - tree.pos[v, 1])
+                nz = tree.pos[v, 2] + lam * (fz - tree.pos[v, 2])
+            else:
+                d = ps[P_DSMALL] if kind == BIF_SMALL else ps[P_DLARGE]
+                nx = tree.pos[v, 0] + d * (2.0 * uniform(rng) - 1.0)
+                ny = tree.pos[v, 1] + d * (2.0 * uniform(rng) - 1.0)
+                nz = tree.pos[v, 2] + d * (2.0 * uniform(rng) - 1.0)
+            if not in_box(grid, nx, ny, nz):
+                continue
+            eval_node_move(tree, grid, cache, phys, v, nx, ny, nz, out)
+            dcw, dcv, dco = out[0], out[1], out[2]
+        out_dc[it] = a_wv * (dcw + dcv) + a_o * dco
