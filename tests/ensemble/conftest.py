@@ -70,9 +70,10 @@ def _stop(proc: subprocess.Popen):
         pass
 
 
-@pytest.fixture
-def external_cluster(tmp_path):
+@pytest.fixture(scope="module")
+def external_cluster(tmp_path_factory):
     """``dask scheduler`` and two ``dask worker`` processes on 127.0.0.1; yields the address."""
+    tmp_path = tmp_path_factory.mktemp("cluster")
     procs: list[subprocess.Popen] = []
     logs = []
     sched_file = tmp_path / "scheduler.json"
