@@ -23,6 +23,7 @@ from PySide6.QtWidgets import (
     QVBoxLayout,
     QWidget,
 )
+from superqt.utils import create_worker
 
 from savo_gui.core.annealer import Annealer
 
@@ -41,7 +42,7 @@ from .run_panel import RunPanel
 from .runs import create_run, new_run_path, resume_run
 from .settings import AppSettings
 from .tree_colours import MeshRecipe
-from .view3d import TreeView3D
+from .view3d import TreeView3D, next_live_level
 
 __all__ = ["MainWindow"]
 
@@ -72,6 +73,8 @@ class MainWindow(QMainWindow):
         self._origin: dict | None = None  # what the open run directory was started with
         self._warned: set[str] = set()
         self._inspect_stale = False
+        self._detail_tree = None
+        self._shown_level: int | None = None
         self._stall_start = None
 
         self.slices = OrthoViewer(self.doc)
@@ -248,6 +251,7 @@ class MainWindow(QMainWindow):
         self._update_start()
         if state == "paused":
             self.notifier.status("Paused")
+            self._full_detail()
         elif state == "stopped":
             self.notifier.status("Stopped; the run directory holds a checkpoint to resume from")
         elif state == "finished":
@@ -263,6 +267,14 @@ class MainWindow(QMainWindow):
             self.plots.append(upd.report)
             self.run_panel.show_report(upd.report)
         if upd.mesh is not None:
+            level = upd.extras.get("live_level")
+            if level is not None and self._shown_level is not None:
+                # keep the live view within its render budget (the worker reads this)
+                self.recipe.live_level = next_live_level(
+                    self._shown_level, self.view3d.last_render_ms
+                )
+            self._shown_level = level
+            self.view3d.show_detail(level)
             self.view3d.set_tree_mesh(upd.mesh)
         if upd.tree is not None:
             self.tree = upd.tree
@@ -286,6 +298,24 @@ class MainWindow(QMainWindow):
                     "behind. The anneal is kept in memory: use File > Save run as... to "
                     "write it to another folder.",
                 )
+
+    def _full_detail(self) -> None:
+        """While paused, replace the live (level-of-detail) mesh by full tubes, built off the
+        GUI thread."""
+        if self.tree is None:
+            return
+        w = create_worker(
+            self.recipe, self.tree, live=False, _start_thread=False, _ignore_errors=True
+        )
+        w.returned.connect(self._on_full_detail)
+        self._detail_tree = self.tree
+        w.start()
+
+    def _on_full_detail(self, result) -> None:
+        if self.controller.state == "paused" and self.tree is self._detail_tree:
+            self._shown_level = None
+            self.view3d.show_detail(None)
+            self.view3d.set_tree_mesh(result[0])
 
     def _on_failed(self, exc: Exception) -> None:
         self.notifier.user_error("The anneal could not run", exc)

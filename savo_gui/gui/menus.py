@@ -9,7 +9,9 @@ from __future__ import annotations
 from functools import partial
 
 from PySide6.QtGui import QAction, QKeySequence
-from PySide6.QtWidgets import QMenu, QMessageBox
+from PySide6.QtWidgets import QMenu
+
+from savo_gui import __version__
 
 from .inputs import TISSUE_KINDS
 
@@ -152,13 +154,8 @@ def _show_notices(w) -> None:
 
 
 def _about(w) -> None:
-    from savo_gui import __version__
-
-    text = (
+    w.notifier.info(
+        "About SAVO Studio",
         f"SAVO Studio {__version__}\n\nSimulated Annealing Vascular Optimisation of the "
-        "cerebral arteries (Keelan, Chung & Hague)."
+        "cerebral arteries (Keelan, Chung & Hague).",
     )
-    if w.notifier.interactive:
-        QMessageBox.about(w, "About SAVO Studio", text)
-    else:
-        w.notifier.info("About", text)

@@ -14,7 +14,7 @@ from savo_gui.analysis.strahler import strahler_order
 from savo_gui.analysis.territories import split_territories
 from savo_gui.analysis.tree import VascularTree
 
-from .tree_geometry import tree_mesh
+from .tree_geometry import live_detail, tree_mesh
 
 __all__ = ["to_vascular_tree", "node_colour_values", "MeshRecipe", "N_TERRITORIES"]
 
@@ -55,24 +55,28 @@ class MeshRecipe:
     """How the worker builds tree meshes; the GUI thread may change the attributes any time.
 
     Calling the recipe with a snapshot returns ``(mesh, extras)``, extras holding the
-    per-node territory and order arrays. ``live=True`` (the running anneal) draws segments
-    feeding at most ``live_lod_terminals`` terminals as lines (see
-    :func:`~.tree_geometry.tree_mesh`); ``live=False`` gives full tubes.
+    per-node territory and order arrays. ``live=True`` (the running anneal) uses detail level
+    ``live_level`` (:func:`~.tree_geometry.live_detail`), which the window raises or lowers to
+    keep each render of the live view within its time budget; ``live=False`` gives every
+    vessel as a tube.
     """
 
-    def __init__(self, radius_scale: float = 2.0, n_sides: int = 8, live_lod_terminals: int = 8):
+    def __init__(self, radius_scale: float = 2.0, n_sides: int = 8):
         self.radius_scale = float(radius_scale)
         self.n_sides = int(n_sides)
-        self.live_lod_terminals = int(live_lod_terminals)
+        self.live_level = 0
 
     def __call__(self, snapshot, live: bool = False):
         values = node_colour_values(snapshot)
+        lines_up_to, hide_up_to = live_detail(self.live_level) if live else (0, 0)
         mesh = tree_mesh(
             snapshot,
             territory=values["territory"],
             order=values["order"],
             radius_scale=self.radius_scale,
             n_sides=self.n_sides,
-            lod_terminals=self.live_lod_terminals if live else 0,
+            lines_up_to=lines_up_to,
+            hide_up_to=hide_up_to,
         )
+        values["live_level"] = self.live_level if live else None
         return mesh, values

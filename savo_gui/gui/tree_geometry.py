@@ -12,7 +12,14 @@ import numpy as np
 import pyvista as pv
 from vtkmodules.vtkFiltersCore import vtkTubeFilter
 
-__all__ = ["segment_lines", "tube_mesh", "tree_mesh", "tissue_surface", "mirror_plane_x"]
+__all__ = [
+    "segment_lines",
+    "tube_mesh",
+    "tree_mesh",
+    "live_detail",
+    "tissue_surface",
+    "mirror_plane_x",
+]
 
 
 def segment_lines(
@@ -71,17 +78,19 @@ def tree_mesh(
     order: np.ndarray | None = None,
     radius_scale: float = 1.0,
     n_sides: int = 8,
-    lod_terminals: int = 0,
+    lines_up_to: int = 0,
+    hide_up_to: int = 0,
 ) -> pv.PolyData:
     """Tube mesh of a :class:`~savo_gui.core.annealer.TreeSnapshot` with colour arrays.
 
     ``territory`` (per node, 0 for the trunk) and ``order`` (per node) come from the analysis
     layer; missing ones are filled with 0 so the mesh always carries every array.
 
-    ``lod_terminals`` > 0 draws the segments feeding at most that many terminals as lines
-    instead of tubes (one polydata holding both): most of a tree's segments are its thinnest,
-    a pixel or two wide on screen, and their tubes are most of the triangles. The live view
-    uses this; pictures and paused views use full tubes (0).
+    Level of detail, for the live view (pictures use the defaults, every segment a tube):
+    segments feeding at most ``hide_up_to`` terminals are left out, those feeding at most
+    ``lines_up_to`` are drawn as lines instead of tubes (one polydata holds both). Most of a
+    tree's segments are its thinnest, a pixel or two wide on screen, and most of the
+    triangles and pixels drawn are theirs.
     """
     n = len(tree.parent)
     arrays = {
@@ -90,16 +99,18 @@ def tree_mesh(
         "log_radius": np.log10(np.maximum(np.asarray(tree.radius_mm, dtype=float), 1e-6)),
     }
     parent = np.asarray(tree.parent)
-    if lod_terminals <= 0:
+    nterm = np.asarray(tree.n_terminals)
+    if lines_up_to <= 0 and hide_up_to <= 0:
         lines = segment_lines(tree.pos_mm, parent, tree.radius_mm, arrays)
         return tube_mesh(lines, radius_scale=radius_scale, n_sides=n_sides)
-    thin = np.asarray(tree.n_terminals) <= lod_terminals
+    as_tube = nterm > max(lines_up_to, hide_up_to)
+    as_line = ~as_tube & (nterm > hide_up_to)
     tubes = tube_mesh(
-        segment_lines(tree.pos_mm, np.where(thin, -1, parent), tree.radius_mm, arrays),
+        segment_lines(tree.pos_mm, np.where(as_tube, parent, -1), tree.radius_mm, arrays),
         radius_scale=radius_scale,
         n_sides=n_sides,
     )
-    hair = segment_lines(tree.pos_mm, np.where(thin, parent, -1), tree.radius_mm, arrays)
+    hair = segment_lines(tree.pos_mm, np.where(as_line, parent, -1), tree.radius_mm, arrays)
     if hair.n_cells == 0:
         return tubes
     if tubes.n_cells == 0:
@@ -108,6 +119,13 @@ def tree_mesh(
         if name not in hair.point_data:
             tubes.point_data.remove(name)
     return tubes.merge(hair, merge_points=False)
+
+
+def live_detail(level: int) -> tuple[int, int]:
+    """(lines_up_to, hide_up_to) of live detail ``level`` (0 = every vessel drawn, thin ones
+    as lines; each level up doubles both thresholds)."""
+    level = max(0, int(level))
+    return 8 * 2**level, (0 if level == 0 else 2 ** (level - 1))
 
 
 def tissue_surface(

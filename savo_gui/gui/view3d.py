@@ -9,6 +9,8 @@ to the whole brain (a second actor with a reflection matrix), costs no geometry.
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 import pyvista as pv
 from matplotlib import colormaps
@@ -29,9 +31,33 @@ from vtkmodules.vtkCommonMath import vtkMatrix4x4
 
 from savo_gui.io.povray import MIRROR_COLOURS, TERRITORY_COLOURS, TRUNK_COLOUR
 
-from .tree_geometry import mirror_plane_x, tissue_surface
+from .tree_geometry import live_detail, mirror_plane_x, tissue_surface
 
-__all__ = ["TreeView3D", "TERRITORY_RGB", "MIRROR_TERRITORY_RGB", "CAMERA_VIEWS", "COLOUR_MODES"]
+__all__ = [
+    "TreeView3D",
+    "TERRITORY_RGB",
+    "MIRROR_TERRITORY_RGB",
+    "CAMERA_VIEWS",
+    "COLOUR_MODES",
+    "next_live_level",
+    "RENDER_BUDGET_MS",
+]
+
+#: the live view aims to render within this (the event loop must not stall for 50 ms)
+RENDER_BUDGET_MS = 25.0
+
+
+def next_live_level(
+    level: int, render_ms: float, budget_ms: float = RENDER_BUDGET_MS, max_level: int = 10
+) -> int:
+    """Detail level for the next live mesh after one at ``level`` took ``render_ms``: up
+    (less drawn) when over budget, down (more drawn) when well under it."""
+    if render_ms > budget_ms:
+        return min(level + 1, max_level)
+    if render_ms < budget_ms / 4 and level > 0:
+        return level - 1
+    return level
+
 
 #: Territory colours as in the paper's figure and the POV-Ray export (io.povray): territories
 #: 1, 2, 3 (by decreasing flow) yellow, green, purple on the grown hemisphere and blue, cyan,
@@ -110,6 +136,12 @@ class TreeView3D(QWidget):
         self.radius_spin.setToolTip("Tube radius scale (the paper's figures double the radius)")
         self.radius_spin.valueChanged.connect(self.radiusScaleChanged)
         bar.addWidget(self.radius_spin)
+        self.detail_label = QLabel("")
+        self.detail_label.setToolTip(
+            "While annealing, the view leaves out the thinnest vessels when drawing them all "
+            "would hold up the window; pause or stop for every vessel as a tube"
+        )
+        bar.addWidget(self.detail_label)
         self.screenshot_button = QPushButton("Screenshot")
         self.screenshot_button.clicked.connect(self.screenshotRequested)
         bar.addWidget(self.screenshot_button)
@@ -135,6 +167,7 @@ class TreeView3D(QWidget):
         self.mirrored = False
         self.n_updates = 0
         self.n_renders = 0
+        self.last_render_ms = 0.0
         self._render_queued = False
         self._closed = False
 
@@ -338,8 +371,20 @@ class TreeView3D(QWidget):
     def _render_now(self) -> None:
         self._render_queued = False
         if not self._closed:
+            t0 = time.perf_counter()
             self.plotter.render()
+            self.last_render_ms = 1e3 * (time.perf_counter() - t0)
             self.n_renders += 1
+
+    def show_detail(self, level: int | None) -> None:
+        """Say in the toolbar how much of the tree the live view draws."""
+        if level is None:
+            self.detail_label.setText("")
+        elif level == 0:
+            self.detail_label.setText("live: every vessel (thinnest as lines)")
+        else:
+            hide = live_detail(level)[1]
+            self.detail_label.setText(f"live: vessels feeding > {hide} terminals")
 
     def close_plotter(self) -> None:
         """Release the render window (call before the widget goes away)."""

@@ -122,7 +122,9 @@ def test_a_corrupt_checkpoint_is_reported_and_the_window_carries_on(window, qtbo
 
 def test_an_unexpected_exception_is_logged_and_reported(window, tmp_path):
     log = tmp_path / "logs" / "savo-gui.log"
+    before = sys.excepthook
     path, uninstall = install_excepthook(window.notifier, log)
+    assert sys.excepthook is not before
     try:
         try:
             raise ZeroDivisionError("a bug")
@@ -134,4 +136,4 @@ def test_an_unexpected_exception_is_logged_and_reported(window, tmp_path):
     assert "Traceback" in text and "ZeroDivisionError: a bug" in text
     err = window.notifier.messages("error")[-1]
     assert err.title == "Unexpected error" and str(log) in err.text
-    assert sys.excepthook is not None and sys.excepthook.__name__ != "hook"
+    assert sys.excepthook is before  # uninstalled
