@@ -1,0 +1,149 @@
+"""The bundle's entry point: which program a name starts, when the kernels are compiled
+first, and the runtime hook that puts numba's cache in the user's cache folder."""
+
+from __future__ import annotations
+
+import json
+import os
+import runpy
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+from conftest import PACKAGING, ROOT
+
+
+@pytest.mark.parametrize(
+    ("argv0", "program"),
+    [
+        ("savo-gui", "gui"),
+        ("/opt/SAVO-Studio/savo-gui", "gui"),
+        ("/home/u/.local/bin/savo-gui", "gui"),
+        ("savo", "cli"),
+        ("/opt/SAVO-Studio/savo", "cli"),
+        ("./anything-else", "cli"),
+    ],
+)
+def test_the_name_the_bundle_is_started_by_picks_gui_or_cli(launcher, argv0, program):
+    assert launcher.program(argv0) == program
+
+
+@pytest.mark.parametrize(
+    ("argv", "warm"),
+    [
+        ([], False),  # savo alone prints its help
+        (["--version"], False),
+        (["--help"], False),
+        (["run", "--help"], False),
+        (["run", "--demo"], True),
+        (["--demo"], True),
+        (["bench"], True),
+    ],
+)
+def test_kernels_are_compiled_first_except_for_calls_that_only_print(
+    launcher, tmp_path, argv, warm
+):
+    assert launcher.needs_warm_up(argv, tmp_path / "no-stamp.json") is warm
+
+
+def test_no_warm_up_once_the_stamp_of_this_executable_exists(launcher, tmp_path, monkeypatch):
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    exe = tmp_path / "savo"
+    exe.write_bytes(b"build 1")
+    stamp = launcher.warm_stamp(str(exe))
+    assert stamp.parent == tmp_path / "cache"
+    assert launcher.needs_warm_up(["run", "--demo"], stamp)
+    launcher._write_stamp(stamp, 12.3)
+    assert not launcher.needs_warm_up(["run", "--demo"], stamp)
+    assert json.loads(stamp.read_text())["seconds"] == 12.3
+
+
+def test_a_new_build_or_another_folder_warms_up_again(launcher, tmp_path, monkeypatch):
+    # numba keys its cache on the executable's content and the kernels' folder
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path / "cache"))
+    a = tmp_path / "a" / "savo"
+    b = tmp_path / "b" / "savo"
+    for exe in (a, b):
+        exe.parent.mkdir()
+        exe.write_bytes(b"build 1")
+    first = launcher.warm_stamp(str(a))
+    assert launcher.warm_stamp(str(b)) != first
+    a.write_bytes(b"build 2, longer")
+    assert launcher.warm_stamp(str(a)) != first
+
+
+def test_skip_variable_turns_the_warm_up_off(launcher, tmp_path, monkeypatch):
+    monkeypatch.setenv("SAVO_SKIP_WARM_UP", "1")
+    assert not launcher.needs_warm_up(["run", "--demo"], tmp_path / "none.json")
+
+
+def _run_hook(monkeypatch, env: dict) -> dict:
+    for key in ("NUMBA_CACHE_DIR", "XDG_CACHE_HOME", "QT_QPA_PLATFORM"):
+        monkeypatch.delenv(key, raising=False)
+    for key, value in env.items():
+        monkeypatch.setenv(key, value)
+    runpy.run_path(str(PACKAGING / "rthooks" / "pyi_rth_savo.py"))
+    return {k: os.environ.get(k) for k in ("NUMBA_CACHE_DIR", "QT_QPA_PLATFORM")}
+
+
+def test_runtime_hook_puts_numbas_cache_in_the_users_cache_folder(monkeypatch, tmp_path):
+    got = _run_hook(monkeypatch, {"XDG_CACHE_HOME": str(tmp_path), "HOME": str(tmp_path)})
+    assert got["NUMBA_CACHE_DIR"] == str(tmp_path / "savo-studio" / "numba")
+    got = _run_hook(monkeypatch, {"HOME": str(tmp_path)})
+    assert got["NUMBA_CACHE_DIR"] == str(tmp_path / ".cache" / "savo-studio" / "numba")
+    assert got["QT_QPA_PLATFORM"] == "xcb"
+
+
+def test_runtime_hook_keeps_what_the_user_set(monkeypatch, tmp_path):
+    got = _run_hook(
+        monkeypatch, {"NUMBA_CACHE_DIR": str(tmp_path / "mine"), "QT_QPA_PLATFORM": "offscreen"}
+    )
+    assert got == {"NUMBA_CACHE_DIR": str(tmp_path / "mine"), "QT_QPA_PLATFORM": "offscreen"}
+
+
+_COUNT_CACHE = """
+import sys, numpy as np
+sys.path.insert(0, {packaging!r})
+import savo_launcher
+from pathlib import Path
+cache = Path({cache!r})
+if sys.argv[1] == "warm":
+    savo_launcher.warm_up()
+else:  # what `savo run --demo` does with the kernels
+    from savo_gui.core.annealer import Annealer
+    from savo_gui.core.params import Params
+    from savo_gui.io.demo import load_demo
+    d = load_demo()
+    ann = Annealer(d.tissue, d.root_mm, Params(n_end=64, steps=10_000), seed=1)
+    while not ann.done:
+        ann.run(5_000)
+print(len(list(cache.rglob("*.nbc"))))
+"""
+
+
+@pytest.mark.slow
+def test_warm_up_compiles_every_kernel_signature_a_demo_run_needs(tmp_path):
+    """After the warm-up, an anneal of the demo adds nothing to numba's cache: the first
+    real run does not compile (what the first-start message promises)."""
+    cache = tmp_path / "numba"
+    script = tmp_path / "count.py"
+    script.write_text(_COUNT_CACHE.format(packaging=str(PACKAGING), cache=str(cache)))
+    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
+
+    def run(what: str) -> int:
+        out = subprocess.run(
+            [sys.executable, str(script), what],
+            env=env,
+            cwd=ROOT,
+            capture_output=True,
+            text=True,
+            timeout=600,
+        )
+        assert out.returncode == 0, out.stderr[-3000:]
+        return int(out.stdout.split()[-1])
+
+    after_warm_up = run("warm")
+    assert after_warm_up > 0
+    assert run("demo") == after_warm_up
+    assert Path(cache).is_dir()
