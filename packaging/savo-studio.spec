@@ -31,8 +31,19 @@ DATA = [
     (ROOT / "resources" / "icons", "resources/icons"),
 ]
 datas = [(str(src), dest) for src, dest in DATA]
-# packages that ask importlib.metadata for their own version at import time
-for dist in ("savo_gui", "pyvista", "pyvistaqt", "superqt", "dask", "distributed", "numba"):
+# SAVO Studio's licence file, when the tree has one (the About dialog shows it)
+for name in ("LICENSE", "LICENSE.txt", "LICENCE", "COPYING"):
+    if (ROOT / name).is_file():
+        datas.append((str(ROOT / name), "."))
+# package metadata: some packages ask importlib.metadata for their own version at import
+# time (pyvistaqt, superqt, dask, distributed); the About dialog lists the versions and the
+# .dist-info folders carry the licence files of what the bundle redistributes
+METADATA = (
+    "savo_gui", "pyvista", "pyvistaqt", "superqt", "dask", "distributed", "numba",
+    "llvmlite", "numpy", "scipy", "matplotlib", "nibabel", "SimpleITK", "vtk",
+    "PySide6-Essentials", "shiboken6",
+)
+for dist in METADATA:
     datas += copy_metadata(dist)
 
 # The subcommands (savo_gui.commands.*) are imported by name at run time, so list them all.
@@ -66,7 +77,7 @@ EXCLUDES = [f"PySide6.{m}" for m in UNUSED_QT] + [
     "vtk", "vtkmodules.all",
     # pyvista's web and notebook back ends
     "trame", "trame_client", "trame_server", "trame_vtk", "trame_vuetify", "pyvista.trame",
-    "pyvista.jupyter", "vtkmodules.web",
+    "vtkmodules.web",
     # GPU back ends of numba (no CUDA here)
     "numba.cuda",
 ]
