@@ -28,6 +28,7 @@ def main(argv=None) -> int:
     ap.add_argument("--n-end", type=int, default=4096)
     ap.add_argument("--seconds", type=float, default=30.0, help="time to measure while running")
     ap.add_argument("--interval-ms", type=float, default=5.0)
+    ap.add_argument("--profile", action="store_true", help="also time the GUI-thread slots")
     args = ap.parse_args(argv)
     os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
     from PySide6.QtCore import QElapsedTimer, QSettings, QTimer
@@ -38,6 +39,8 @@ def main(argv=None) -> int:
     settings = QSettings(os.path.join(tmp, "settings.ini"), QSettings.Format.IniFormat)
     from savo_gui.core.params import preset
     from savo_gui.gui.main_window import MainWindow
+
+    slot_times = _instrument() if args.profile else {}
 
     win = MainWindow(settings=settings, interactive=False)
     win.resize(1500, 950)
@@ -108,8 +111,40 @@ def main(argv=None) -> int:
         f"under 50 ms -> {'met' if run.max() < 50 else 'NOT met'}"
     )
     print(f"  machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
+    for name, v in sorted(slot_times.items(), key=lambda kv: -max(kv[1], default=0)):
+        v = np.asarray(v) * 1e3
+        print(f"  slot {name}: n={v.size} median {np.median(v):.1f} ms, max {v.max():.1f} ms")
     win.close()
     return 0
+
+
+def _instrument() -> dict:
+    """Wrap the GUI-thread slots that do work with timers (diagnostics only)."""
+    import functools
+
+    from savo_gui.gui import main_window, plots, run_panel, view3d
+
+    times: dict[str, list[float]] = {}
+    targets = [
+        (main_window.MainWindow, "_on_update"),
+        (view3d.TreeView3D, "_render_now"),
+        (view3d.TreeView3D, "set_tree_mesh"),
+        (plots.LivePlots, "_tick"),
+        (plots.LivePlots, "append"),
+        (run_panel.RunPanel, "show_report"),
+    ]
+    for cls, name in targets:
+        fn = getattr(cls, name)
+
+        def timed(*a, _fn=fn, _key=f"{cls.__name__}.{name}", **k):
+            t0 = time.perf_counter()
+            try:
+                return _fn(*a, **k)
+            finally:
+                times.setdefault(_key, []).append(time.perf_counter() - t0)
+
+        setattr(cls, name, functools.wraps(fn)(timed))
+    return times
 
 
 if __name__ == "__main__":

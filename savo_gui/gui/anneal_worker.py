@@ -44,7 +44,7 @@ class AnnealJob:
     make_run: Callable[[], tuple]
     build_mesh: Callable | None = None  # (tree snapshot, live=bool) -> (mesh, extras dict)
     chunk_seconds: float = 0.1
-    mesh_seconds: float = 0.2
+    mesh_seconds: float = 0.2  # at most 5 live meshes a second (or build_mesh.min_interval_s)
     checkpoint_seconds: float = 60.0
     first_chunk_steps: int = 2000
 
@@ -105,9 +105,8 @@ def anneal_updates(job: AnnealJob):
                     last_ckpt = now
             upd = AnnealUpdate("running", report=report, notes=notes, run_dir=run_path, saved=saved)
             now = time.perf_counter()
-            if report.done or (
-                now - last_mesh >= job.mesh_seconds and report.best_step != last_best_step
-            ):
+            interval = max(job.mesh_seconds, getattr(job.build_mesh, "min_interval_s", 0.0))
+            if report.done or (now - last_mesh >= interval and report.best_step != last_best_step):
                 upd.tree = annealer.best_tree()
                 if job.build_mesh is not None:
                     upd.mesh, upd.extras = job.build_mesh(upd.tree, live=not report.done)

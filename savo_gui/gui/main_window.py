@@ -42,6 +42,7 @@ from .run_panel import RunPanel
 from .runs import create_run, new_run_path, resume_run
 from .settings import AppSettings
 from .tree_colours import MeshRecipe
+from .tree_geometry import max_live_level
 from .view3d import TreeView3D, next_live_level
 
 __all__ = ["MainWindow"]
@@ -97,7 +98,7 @@ class MainWindow(QMainWindow):
         split = QSplitter(Qt.Orientation.Horizontal)
         split.addWidget(self.slices)
         split.addWidget(self.view3d)
-        split.setSizes([700, 700])
+        split.setSizes([800, 700])
         self.setCentralWidget(split)
         left = QWidget()
         col = QVBoxLayout(left)
@@ -271,8 +272,12 @@ class MainWindow(QMainWindow):
             if level is not None and self._shown_level is not None:
                 # keep the live view within its render budget (the worker reads this)
                 self.recipe.live_level = next_live_level(
-                    self._shown_level, self.view3d.last_render_ms
+                    self._shown_level,
+                    self.view3d.tree_render_ms,
+                    self.view3d.tree_budget_ms,
+                    max_live_level(self.doc.params.n_end),
                 )
+                self.recipe.min_interval_s = max(0.2, 4e-3 * self.view3d.last_render_ms)
             self._shown_level = level
             self.view3d.show_detail(level)
             self.view3d.set_tree_mesh(upd.mesh)

@@ -111,6 +111,9 @@ class OrthoViewer(QWidget):
         col.addWidget(self.root_label)
         col.addStretch(1)
         grid.addWidget(panel, 1, 1)
+        for i in (0, 1):
+            grid.setColumnStretch(i, 1)
+            grid.setRowStretch(i, 1)
 
     # --- model -> view ---
     def _on_tissue(self) -> None:

@@ -73,7 +73,7 @@ class _Canvas(FigureCanvasQTAgg):
 class LivePlots(QWidget):
     """Append :class:`ChunkReport` objects; the plots follow a few times a second."""
 
-    def __init__(self, parent=None, interval_ms: int = 300):
+    def __init__(self, parent=None, interval_ms: int = 400):
         super().__init__(parent)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)

@@ -171,8 +171,11 @@ class SliceView(QWidget):
         p.drawText(r, al.AlignRight | al.AlignVCenter, self._labels.get("right", ""))
         p.drawText(r, al.AlignHCenter | al.AlignTop, self._labels.get("top", ""))
         p.drawText(r, al.AlignHCenter | al.AlignBottom, self._labels.get("bottom", ""))
+        f.setBold(False)
+        f.setPointSize(max(7, f.pointSize() - 2))
+        p.setFont(f)
         p.setPen(QColor(200, 200, 200))
-        p.drawText(r, al.AlignLeft | al.AlignTop, f"{self.name} {self.slice_index}")
+        p.drawText(r, al.AlignLeft | al.AlignTop, f"{self.name}\n{self.slice_index}")
 
     # --- mouse and keys ---
     def _near_root(self, pos: QPointF) -> bool:

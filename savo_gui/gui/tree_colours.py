@@ -65,6 +65,9 @@ class MeshRecipe:
         self.radius_scale = float(radius_scale)
         self.n_sides = int(n_sides)
         self.live_level = 0
+        #: the worker builds live meshes at most this often; the window sets it from the
+        #: render time so that rendering takes at most a quarter of the GUI thread's time
+        self.min_interval_s = 0.2
 
     def __call__(self, snapshot, live: bool = False):
         values = node_colour_values(snapshot)

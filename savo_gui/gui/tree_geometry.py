@@ -17,6 +17,7 @@ __all__ = [
     "tube_mesh",
     "tree_mesh",
     "live_detail",
+    "max_live_level",
     "tissue_surface",
     "mirror_plane_x",
 ]
@@ -119,6 +120,12 @@ def tree_mesh(
         if name not in hair.point_data:
             tubes.point_data.remove(name)
     return tubes.merge(hair, merge_points=False)
+
+
+def max_live_level(n_end: int) -> int:
+    """The highest live detail level for a tree of ``n_end`` terminals: one that still draws
+    the vessels feeding more than n_end / 64 terminals (some 130 of them)."""
+    return max(0, int(np.floor(np.log2(max(n_end, 64) / 64))) + 1)
 
 
 def live_detail(level: int) -> tuple[int, int]:

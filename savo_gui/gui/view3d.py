@@ -47,11 +47,9 @@ __all__ = [
 RENDER_BUDGET_MS = 25.0
 
 
-def next_live_level(
-    level: int, render_ms: float, budget_ms: float = RENDER_BUDGET_MS, max_level: int = 10
-) -> int:
-    """Detail level for the next live mesh after one at ``level`` took ``render_ms``: up
-    (less drawn) when over budget, down (more drawn) when well under it."""
+def next_live_level(level: int, render_ms: float, budget_ms: float, max_level: int) -> int:
+    """Detail level for the next live mesh after the tree at ``level`` took ``render_ms`` to
+    draw: up (less drawn) when over budget, down (more drawn) when well under it."""
     if render_ms > budget_ms:
         return min(level + 1, max_level)
     if render_ms < budget_ms / 4 and level > 0:
@@ -168,6 +166,7 @@ class TreeView3D(QWidget):
         self.n_updates = 0
         self.n_renders = 0
         self.last_render_ms = 0.0
+        self.base_render_ms: float | None = None
         self._render_queued = False
         self._closed = False
 
@@ -375,16 +374,31 @@ class TreeView3D(QWidget):
             self.plotter.render()
             self.last_render_ms = 1e3 * (time.perf_counter() - t0)
             self.n_renders += 1
+            if self._tree_actor is None:  # what the scene costs without a tree
+                b = self.base_render_ms
+                self.base_render_ms = (
+                    self.last_render_ms if b is None else (0.7 * b + 0.3 * self.last_render_ms)
+                )
+
+    @property
+    def tree_render_ms(self) -> float:
+        """The part of the last render's time spent on the tree (beyond the bare scene)."""
+        return max(0.0, self.last_render_ms - (self.base_render_ms or 0.0))
+
+    @property
+    def tree_budget_ms(self) -> float:
+        """What the tree may take of :data:`RENDER_BUDGET_MS` (at least 10 ms)."""
+        return max(10.0, RENDER_BUDGET_MS - (self.base_render_ms or 0.0))
 
     def show_detail(self, level: int | None) -> None:
         """Say in the toolbar how much of the tree the live view draws."""
         if level is None:
             self.detail_label.setText("")
         elif level == 0:
-            self.detail_label.setText("live: every vessel (thinnest as lines)")
+            self.detail_label.setText("live: all vessels")
         else:
             hide = live_detail(level)[1]
-            self.detail_label.setText(f"live: vessels feeding > {hide} terminals")
+            self.detail_label.setText(f"live: > {hide} terminals")
 
     def close_plotter(self) -> None:
         """Release the render window (call before the widget goes away)."""

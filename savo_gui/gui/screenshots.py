@@ -1,0 +1,76 @@
+"""Make the documentation's screenshots of the main window during a demo anneal.
+
+    QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1700x1100x24" \\
+        .venv/bin/python -m savo_gui.gui.screenshots docs/screenshots
+
+Writes ``main-window-annealing.png`` (a quick-preview anneal of the demo, part way),
+``main-window-inspect.png`` (the finished tree: morphometry beside BraVa) and
+``tree-territories-mirrored.png`` (the 3-D view, mirrored to the whole brain, from below).
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+from PySide6.QtCore import QSettings
+from PySide6.QtWidgets import QApplication
+
+from savo_gui.core.params import preset
+
+from .main_window import MainWindow
+
+
+def _spin(app, cond, limit_s: float) -> None:
+    t0 = time.perf_counter()
+    while not cond() and time.perf_counter() - t0 < limit_s:
+        app.processEvents()
+        time.sleep(0.01)
+
+
+def main(argv=None) -> int:
+    ap = argparse.ArgumentParser(description="screenshots of SAVO Studio for the docs")
+    ap.add_argument("out", type=Path)
+    ap.add_argument("--steps", type=int, default=4_000_000)
+    args = ap.parse_args(argv)
+    args.out.mkdir(parents=True, exist_ok=True)
+    app = QApplication.instance() or QApplication(sys.argv[:1])
+    tmp = Path(tempfile.mkdtemp(prefix="savo-shots-"))
+    settings = QSettings(str(tmp / "settings.ini"), QSettings.Format.IniFormat)
+    w = MainWindow(settings=settings, interactive=False)
+    w.resize(1600, 1000)
+    w.show()
+    w.inputs.open_demo()
+    w.form.set_params(preset("quick-preview").replace(steps=args.steps))
+    w.run_panel.folder_edit.setText(str(tmp / "runs"))
+    w.view3d.set_camera("side")
+    w.start_run()
+    half = args.steps // 2
+    _spin(
+        app,
+        lambda: w.controller.last_report is not None and w.controller.last_report.step >= half,
+        600,
+    )
+    _spin(app, lambda: False, 1.5)  # let the plots catch up
+    w.plots.redraw_all()
+    w.grab().save(str(args.out / "main-window-annealing.png"))
+    _spin(app, lambda: w.controller.state == "finished", 600)
+    w.tabs.setCurrentWidget(w.inspect)
+    _spin(app, lambda: w.inspect.result is not None and not w.inspect.busy, 300)
+    w.inspect.tabs.setCurrentIndex(2)  # the paper's figures
+    _spin(app, lambda: False, 1.0)
+    w.grab().save(str(args.out / "main-window-inspect.png"))
+    w.view3d.set_mirrored(True)
+    w.view3d.set_camera("bottom")
+    w.view3d.screenshot(args.out / "tree-territories-mirrored.png")
+    w.close()
+    for p in sorted(args.out.glob("*.png")):
+        print(p)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
