@@ -27,7 +27,7 @@ from ..io.rundir import RunDirectory, RunDirError
 from ..io.volumes import save_labels_nifti
 from .lock import DirectoryLock, LockOwner
 from .member import probe_worker, run_member
-from .spec import SPEC_FILE, TISSUE_FILE, EnsembleError, EnsembleSpec, Member
+from .spec import SPEC_FILE, TISSUE_FILE, EnsembleError, EnsembleSpec, Member, recorded_identity
 from .summary import MemberRow, write_tables
 
 __all__ = ["run_ensemble", "Progress", "EnsembleOutcome", "member_is_finished"]
@@ -123,8 +123,7 @@ def _prepare(spec: EnsembleSpec, out: Path, owner: LockOwner, notes: list[str]):
     locks.append(top)
     spec_path = out / SPEC_FILE
     if spec_path.exists():
-        old = EnsembleSpec.read_toml(spec_path, tissue=None)
-        diff = old.differences(spec)
+        diff = spec.differences(recorded_identity(spec_path))
         if diff:
             raise EnsembleError(
                 f"{out} holds a different ensemble ({'; '.join(diff[:4])}); choose another "

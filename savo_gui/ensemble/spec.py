@@ -37,6 +37,7 @@ __all__ = [
     "parse_seeds",
     "parse_sweeps",
     "tissue_digest",
+    "recorded_identity",
     "SPEC_FILE",
     "TISSUE_FILE",
     "MEMBERS_DIR",
@@ -103,7 +104,8 @@ def parse_sweeps(items) -> dict[str, list]:
     """``["gamma=3.0,3.2", "r_ex_m=5e-5,1.5e-4"]`` -> ``{"gamma": [3.0, 3.2], ...}``.
 
     Names are fields of :class:`~savo_gui.core.params.Params` (SI units, as in ``--set``);
-    whole-number fields (``n_end``, ``steps``, ...) take whole numbers. Values are checked
+    whole-number fields (``n_end``, ``steps``, ...) take whole numbers, named choices
+    (``t_schedule=paper,measured``) their names. Values are checked
     against the parameter's range later, per parameter set (a bad set fails alone).
     """
     sweep: dict[str, list] = {}
@@ -119,8 +121,12 @@ def parse_sweeps(items) -> dict[str, list]:
             )
         if name in sweep:
             raise EnsembleError(f"--sweep {name} is given twice; list all its values in one")
-        want_int = Params.describe(name)["type"] in (int, "int")
-        vals = [_number(name, v.strip(), want_int) for v in values.split(",")]
+        info = Params.describe(name)
+        if info.get("choices"):  # a named choice, e.g. t_schedule=paper,measured
+            vals = [v.strip() for v in values.split(",")]
+        else:
+            want_int = info["type"] in (int, "int")
+            vals = [_number(name, v.strip(), want_int) for v in values.split(",")]
         if len(set(vals)) != len(vals):
             raise EnsembleError(f"--sweep {name}: a value is listed twice")
         sweep[name] = vals
@@ -128,7 +134,7 @@ def parse_sweeps(items) -> dict[str, list]:
 
 
 def _value_label(v) -> str:
-    return str(v) if isinstance(v, int) else repr(float(v))
+    return str(v) if isinstance(v, int | str) else repr(float(v))
 
 
 def tissue_digest(tissue: Tissue) -> str:
@@ -302,9 +308,11 @@ class EnsembleSpec:
             raise EnsembleError(f"{path}: its tissue file does not match tissue_sha256")
         return spec
 
-    def differences(self, other: EnsembleSpec) -> list[str]:
-        """Human-readable reasons why ``other`` is not the same ensemble (empty if it is)."""
-        a, b = self.identity(), other.identity()
+    def differences(self, other: EnsembleSpec | dict) -> list[str]:
+        """Human-readable reasons why ``other`` (a spec, or the identity recorded in an
+        ``ensemble.toml``, see :func:`recorded_identity`) is not this ensemble."""
+        a = self.identity()
+        b = other if isinstance(other, dict) else other.identity()
         out = []
         if a["tissue_sha256"] != b["tissue_sha256"]:
             out.append("the tissue differs")
@@ -315,9 +323,27 @@ class EnsembleSpec:
         if a["sweep"] != b["sweep"]:
             out.append(f"sweep {a['sweep']} vs {b['sweep']}")
         for k in Params.names():
-            if a["params"][k] != b["params"][k]:
-                out.append(f"{k} {a['params'][k]!r} vs {b['params'][k]!r}")
+            if a["params"].get(k) != b["params"].get(k):
+                out.append(f"{k} {a['params'].get(k)!r} vs {b['params'].get(k)!r}")
         return out
+
+
+def recorded_identity(path) -> dict:
+    """The identity (see :meth:`EnsembleSpec.identity`) recorded in an ``ensemble.toml``,
+    with the base parameters completed by today's defaults for names it does not have."""
+    path = Path(path)
+    try:
+        doc = tomllib.loads(path.read_text())
+        ens = doc["ensemble"]
+        return {
+            "seeds": [int(s) for s in ens["seeds"]],
+            "root_mm": [float(v) for v in ens["root_mm"]],
+            "tissue_sha256": str(ens["tissue_sha256"]),
+            "sweep": {k: list(v) for k, v in doc.get("sweep", {}).items()},
+            "params": Params.from_dict(doc["params"]).to_dict(),
+        }
+    except (OSError, tomllib.TOMLDecodeError, KeyError, ParamError, ValueError) as e:
+        raise EnsembleError(f"{path}: unreadable ensemble specification ({e})") from e
 
 
 def _short(seeds: list[int]) -> str:

@@ -5,7 +5,13 @@ from __future__ import annotations
 import pytest
 from conftest import tiny_spec
 
-from savo_gui.ensemble.spec import EnsembleError, EnsembleSpec, parse_seeds, parse_sweeps
+from savo_gui.ensemble.spec import (
+    EnsembleError,
+    EnsembleSpec,
+    parse_seeds,
+    parse_sweeps,
+    recorded_identity,
+)
 
 
 def test_seed_lists_and_ranges_include_both_ends():
@@ -26,6 +32,9 @@ def test_sweeps_keep_order_and_types():
     assert sw["gamma"] == [3.0, 3.2, 3.4]
     assert sw["r_ex_m"] == [5e-5, 1.5e-4]
     assert sw["n_end"] == [16, 32] and all(type(v) is int for v in sw["n_end"])
+    assert parse_sweeps(["init_topology=stationary,swaps"]) == {
+        "init_topology": ["stationary", "swaps"]
+    }
 
 
 @pytest.mark.parametrize(
@@ -57,6 +66,10 @@ def test_members_are_sets_times_seeds_with_readable_folders(small_tissue):
     assert m.params.gamma == 3.2 and m.params.r_ex_m == 5e-5 and m.params.n_end == 24
     assert m.relpath == "members/gamma=3.2,r_ex_m=5e-05/seed-0000"
     assert [m.name for m in tiny_spec(small_tissue, seeds=[1]).members()] == ["base/seed-0001"]
+    named = tiny_spec(small_tissue, seeds=[1], sweep={"init_topology": ["swaps", "nonsense"]})
+    a, b = named.members()
+    assert a.name == "init_topology=swaps/seed-0001" and a.params.init_topology == "swaps"
+    assert b.params is None and "init_topology" in b.problem
 
 
 def test_an_invalid_parameter_set_makes_only_its_members_fail(small_tissue):
@@ -75,6 +88,7 @@ def test_ensemble_toml_round_trips_exactly(small_tissue, tmp_path):
     back = EnsembleSpec.read_toml(tmp_path / "ensemble.toml")
     assert back.identity() == spec.identity()
     assert back.differences(spec) == []
+    assert recorded_identity(tmp_path / "ensemble.toml") == spec.identity()
     assert [m.name for m in back.members()] == [m.name for m in spec.members()]
 
 
