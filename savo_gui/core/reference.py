@@ -77,6 +77,55 @@ def segment_voxels(p_idx: np.ndarray, q_idx: np.ndarray, shape) -> np.ndarray:
     return g[ok]
 
 
+def segments_voxels(p_idx: np.ndarray, q_idx: np.ndarray, shape, max_candidates=2_000_000):
+    """:func:`segment_voxels` for many segments at once: (segment index, voxel ijk) pairs.
+
+    Candidates are each segment's bounding box of voxels; each is kept when the slab test
+    finds the segment meeting its cube. Segments are processed in groups of bounded size.
+    """
+    p_idx = np.atleast_2d(np.asarray(p_idx, float))
+    q_idx = np.atleast_2d(np.asarray(q_idx, float))
+    shape = np.asarray(shape)
+    lo = np.maximum(np.floor(np.minimum(p_idx, q_idx) + 0.5).astype(np.int64), 0)
+    hi = np.minimum(np.floor(np.maximum(p_idx, q_idx) + 0.5).astype(np.int64), shape - 1)
+    ext = np.maximum(hi - lo + 1, 0)
+    sizes = ext.prod(axis=1)
+    out_s, out_v = [np.zeros(0, np.int64)], [np.zeros((0, 3), np.int64)]
+    start = 0
+    while start < len(sizes):
+        stop = start + 1
+        total = sizes[start]
+        while stop < len(sizes) and total + sizes[stop] <= max_candidates:
+            total += sizes[stop]
+            stop += 1
+        ids = np.repeat(np.arange(start, stop), sizes[start:stop])
+        first = np.repeat(np.cumsum(sizes[start:stop]) - sizes[start:stop], sizes[start:stop])
+        off = np.arange(len(ids)) - first
+        e = ext[ids]
+        g = np.stack([off // (e[:, 1] * e[:, 2]), (off // e[:, 2]) % e[:, 1], off % e[:, 2]], 1)
+        g = g + lo[ids]
+        p0 = p_idx[ids]
+        d = q_idx[ids] - p0
+        t0 = np.zeros(len(ids))
+        t1 = np.ones(len(ids))
+        ok = np.ones(len(ids), bool)
+        for a in range(3):
+            bmin = g[:, a] - 0.5
+            bmax = g[:, a] + 0.5
+            flat = d[:, a] == 0.0
+            ok &= ~flat | ((p0[:, a] >= bmin) & (p0[:, a] <= bmax))
+            with np.errstate(divide="ignore", invalid="ignore"):
+                ta = (bmin - p0[:, a]) / d[:, a]
+                tb = (bmax - p0[:, a]) / d[:, a]
+            t0 = np.where(flat, t0, np.maximum(t0, np.minimum(ta, tb)))
+            t1 = np.where(flat, t1, np.minimum(t1, np.maximum(ta, tb)))
+        ok &= t0 <= t1
+        out_s.append(ids[ok])
+        out_v.append(g[ok])
+        start = stop
+    return np.concatenate(out_s), np.concatenate(out_v)
+
+
 def full_cost(parent, pos_m, tissue: Tissue, params: Params) -> ReferenceCost:
     """Every cost term of a tree, recomputed from scratch (paper, Cost Function).
 
@@ -108,26 +157,26 @@ def full_cost(parent, pos_m, tissue: Tissue, params: Params) -> ReferenceCost:
     inv = np.linalg.inv(tissue.affine)
     idx = (pos * 1e3) @ inv[:3, :3].T + inv[:3, 3]
     dist = tissue.distance_m
-    c_o = 0.0
-    for s_i, node in enumerate(seg):
-        if r[s_i] > p.r_ex_m:
-            vox = segment_voxels(idx[parent[node]], idx[node], tissue.shape)
-            c_o += float(np.sum(dist[vox[:, 0], vox[:, 1], vox[:, 2]] ** 6))
+    wide = seg[r > p.r_ex_m]
+    seg_id, vox = segments_voxels(idx[parent[wide]], idx[wide], tissue.shape)
+    c_o = float(np.sum(dist[vox[:, 0], vox[:, 1], vox[:, 2]] ** 6))
     # supply penalty: count spheres holding each tissue voxel centre
     tis = np.argwhere(tissue.labels > 0)
     centres = (tis @ tissue.affine[:3, :3].T + tissue.affine[:3, 3]) * 1e-3
+    terms = np.flatnonzero(is_term)
+    ijk = np.floor(idx[terms] + 0.5).astype(int)
+    inside = np.all((ijk >= 0) & (ijk < np.asarray(tissue.shape)), axis=1)
+    lab = np.zeros(len(terms), int)
+    lab[inside] = tissue.labels[tuple(ijk[inside].T)]
+    outside = int(np.count_nonzero(lab == 0))
+    q = np.where(lab == WHITE, p.q_white_per_s, p.q_grey_per_s)
+    rad = (3.0 * f_term / (4.0 * math.pi * q)) ** (1.0 / 3.0)
     b = np.zeros(len(tis), np.int64)
-    outside = 0
-    for t in np.flatnonzero(is_term):
-        ijk = np.floor(idx[t] + 0.5).astype(int)
-        inside = np.all(ijk >= 0) and np.all(ijk < np.asarray(tissue.shape))
-        lab = int(tissue.labels[tuple(ijk)]) if inside else 0
-        if lab == 0:
-            outside += 1
-        q = p.q_white_per_s if lab == WHITE else p.q_grey_per_s
-        rad = (3.0 * f_term / (4.0 * math.pi * q)) ** (1.0 / 3.0)
-        d2 = np.sum((centres - pos[t]) ** 2, axis=1)
-        b += d2 <= rad * rad
+    block = max(1, 4_000_000 // max(len(tis), 1))
+    for k in range(0, len(terms), block):  # blocks of terminals x all tissue voxels
+        x = pos[terms[k : k + block]]
+        d2 = np.sum((centres[None, :, :] - x[:, None, :]) ** 2, axis=2)
+        b += np.sum(d2 <= (rad[k : k + block, None] ** 2), axis=0)
     s = np.where(b == 0, 10, (b - 1) ** 2)
     return ReferenceCost(
         c_w=c_w,

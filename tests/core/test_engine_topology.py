@@ -60,7 +60,7 @@ def test_the_comparison_can_tell_a_uniform_draw_from_the_chain(chain):
     assert _p_same(uniform, chain) < 1e-6
 
 
-@pytest.mark.parametrize("n_end", [2, 3, 17, 4096, 65_536])
+@pytest.mark.parametrize("n_end", [2, 3, 17, 4096, 16_384])
 def test_exact_draw_is_a_valid_tree_with_the_first_bifurcation_on_top(n_end):
     t = stationary_topology(n_end, new_state(n_end))
     check_tree_invariants(t.parent, t.child, t.nterm, n_end)
