@@ -47,8 +47,9 @@ GUI_NAMES = ("savo-gui", "savo-studio")
 #: arguments after which the CLI only prints and exits, so compiling first would only delay
 INFO_FLAGS = ("-h", "--help", "--version")
 
-#: what the warm-up takes on a 2-core machine, said in the message so nobody thinks it hangs
-EXPECTED_SECONDS = 40
+#: what the warm-up takes, said in the message so nobody thinks it hangs (40 s on an idle
+#: 2-core machine, a few minutes on a busy one)
+EXPECTED = "about a minute"
 
 
 def program(argv0: str) -> str:
@@ -127,7 +128,7 @@ def _write_stamp(stamp: Path, seconds: float) -> None:
 def _message() -> str:
     return (
         "First start: compiling the optimisation kernels for this computer "
-        f"(once, about {EXPECTED_SECONDS} s) into {cache_dir()}"
+        f"(once, {EXPECTED}) into {cache_dir()}"
     )
 
 
@@ -174,44 +175,47 @@ def _splash(app):
 
 
 def _run_gui(argv: list[str]) -> int:
+    stamp = warm_stamp()
+    if not needs_warm_up(argv or ["--demo"], stamp):
+        from savo_gui.gui.app import main as gui_main
+
+        return gui_main(argv)  # no Qt before this: `savo-gui --version` needs no display
+
+    # the first start of this executable: compile behind a splash screen
     from PySide6.QtCore import Qt, QTimer
     from PySide6.QtGui import QColor
     from PySide6.QtWidgets import QApplication
 
     app = QApplication.instance() or QApplication(sys.argv[:1])
-    stamp = warm_stamp()
-    splash = None
-    if needs_warm_up(argv or ["--demo"], stamp):
-        splash = _splash(app)
-        splash.show()
-        align = Qt.AlignmentFlag.AlignBottom | Qt.AlignmentFlag.AlignHCenter
-        splash.showMessage(_message().replace(" into ", "\ninto "), align, QColor("white"))
-        print(f"savo-gui: {_message()} ...", file=sys.stderr, flush=True)
+    splash = _splash(app)
+    splash.show()
+    align = Qt.AlignmentFlag.AlignBottom | Qt.AlignmentFlag.AlignHCenter
+    splash.showMessage(_message().replace(" into ", "\ninto "), align, QColor("white"))
+    print(f"savo-gui: {_message()} ...", file=sys.stderr, flush=True)
+    app.processEvents()
+    result: dict = {}
+
+    def work():
+        try:
+            result["seconds"] = warm_up()
+        except Exception as err:  # the app still runs; kernels then compile on first use
+            result["error"] = err
+
+    t = threading.Thread(target=work, name="savo-warm-up", daemon=True)
+    t.start()
+    while t.is_alive():  # keep the splash painted while numba compiles
         app.processEvents()
-        result: dict = {}
+        t.join(0.05)
+    if "error" in result:
+        print(f"savo-gui: warm-up failed: {result['error']!r}", file=sys.stderr)
+    else:
+        _write_stamp(stamp, result["seconds"])
+        print(f"savo-gui: kernels compiled in {result['seconds']:.0f} s", file=sys.stderr)
+    splash.showMessage("Opening the main window ...", align, QColor("white"))
+    app.processEvents()
+    from savo_gui.gui.app import main as gui_main  # the GUI's modules load behind the splash
 
-        def work():
-            try:
-                result["seconds"] = warm_up()
-            except Exception as err:  # the app still runs; kernels then compile on first use
-                result["error"] = err
-
-        t = threading.Thread(target=work, name="savo-warm-up", daemon=True)
-        t.start()
-        while t.is_alive():  # keep the splash painted while numba compiles
-            app.processEvents()
-            t.join(0.05)
-        if "error" in result:
-            print(f"savo-gui: warm-up failed: {result['error']!r}", file=sys.stderr)
-        else:
-            _write_stamp(stamp, result["seconds"])
-            print(f"savo-gui: kernels compiled in {result['seconds']:.0f} s", file=sys.stderr)
-        splash.showMessage("Opening the main window ...", align, QColor("white"))
-        app.processEvents()
-    from savo_gui.gui.app import main as gui_main
-
-    if splash is not None:
-        QTimer.singleShot(0, splash.close)  # once the event loop runs, the window is up
+    QTimer.singleShot(0, splash.close)  # once the event loop runs, the window is up
     return gui_main(argv)
 
 

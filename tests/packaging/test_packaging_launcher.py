@@ -147,3 +147,20 @@ def test_warm_up_compiles_every_kernel_signature_a_demo_run_needs(tmp_path):
     assert after_warm_up > 0
     assert run("demo") == after_warm_up
     assert Path(cache).is_dir()
+
+
+@pytest.mark.parametrize("name", ["savo", "savo-gui"])
+def test_version_prints_without_a_display(tmp_path, name):
+    code = (
+        f"import sys; sys.path.insert(0, {str(PACKAGING)!r}); sys.argv = [{name!r}, '--version']"
+        "; import savo_launcher; sys.exit(savo_launcher.main())"
+    )
+    env = {k: v for k, v in os.environ.items() if k not in ("DISPLAY", "WAYLAND_DISPLAY")}
+    env.update(QT_QPA_PLATFORM="xcb", HOME=str(tmp_path))
+    r = subprocess.run(
+        [sys.executable, "-c", code], env=env, cwd=ROOT, capture_output=True, text=True
+    )
+    from savo_gui import __version__
+
+    assert r.returncode == 0, r.stderr[-2000:]
+    assert r.stdout.strip() == f"{name} {__version__}"
