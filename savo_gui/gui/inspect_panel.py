@@ -5,7 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
-from PySide6.QtCore import Signal
+from PySide6.QtCore import QSize, Signal
 from PySide6.QtWidgets import (
     QComboBox,
     QHBoxLayout,
@@ -42,6 +42,13 @@ _FIGURE_TITLES = {
     "length": "mean length vs MDDSO",
     "gamma": "bifurcation exponent histogram",
 }
+
+
+class _FigureCanvas(FigureCanvasQTAgg):
+    """An analysis figure in the Inspect tab, sized by the dock rather than by the figure."""
+
+    def sizeHint(self):
+        return QSize(320, 260)
 
 
 def _fill(table: QTableWidget, headers, rows) -> None:
@@ -110,7 +117,7 @@ class InspectPanel(QWidget):
         fl.addWidget(self.figure_stack, 1)
         self.figure_box.currentIndexChanged.connect(self.figure_stack.setCurrentIndex)
         self.tabs.addTab(f, "Figures (paper)")
-        self.canvases: dict[str, FigureCanvasQTAgg] = {}
+        self.canvases: dict[str, _FigureCanvas] = {}
 
     # --- running the analysis ---
     def clear(self) -> None:
@@ -212,7 +219,8 @@ class InspectPanel(QWidget):
         self.figure_box.blockSignals(True)
         self.figure_box.clear()
         for name, fig in res.figures.items():
-            canvas = FigureCanvasQTAgg(fig)
+            canvas = _FigureCanvas(fig)
+            canvas.setMinimumSize(240, 200)
             self.canvases[name] = canvas
             self.figure_stack.addWidget(canvas)
             self.figure_box.addItem(_FIGURE_TITLES.get(name, name), name)

@@ -110,6 +110,7 @@ class MainWindow(QMainWindow):
         self.tabs.addTab(self.plots, "Live plots")
         self.tabs.addTab(self.inspect, "Inspect")
         self.plots_dock = self._dock("Anneal", self.tabs, Qt.DockWidgetArea.RightDockWidgetArea)
+        self.statusBar().addPermanentWidget(self.view3d.detail_label)
         self.statusBar().showMessage("Open a tissue or the demo (File menu) to begin")
 
     def _dock(self, title: str, widget: QWidget, area) -> QDockWidget:

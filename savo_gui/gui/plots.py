@@ -10,7 +10,7 @@ from __future__ import annotations
 import numpy as np
 from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
 from matplotlib.figure import Figure
-from PySide6.QtCore import QTimer
+from PySide6.QtCore import QSize, QTimer
 from PySide6.QtWidgets import QVBoxLayout, QWidget
 
 __all__ = ["LivePlots", "MOVE_LABELS"]
@@ -50,7 +50,10 @@ class _Canvas(FigureCanvasQTAgg):
         self.ax.grid(True, alpha=0.3)
         self.lines: dict[str, object] = {}
         self.dirty = False
-        self.setMinimumHeight(130)
+        self.setMinimumSize(220, 130)
+
+    def sizeHint(self):  # not the figure's inches: the dock decides
+        return QSize(300, 170)
 
     def line(self, key: str, label: str, **kw):
         if key not in self.lines:

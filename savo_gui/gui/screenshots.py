@@ -3,7 +3,7 @@
     QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1700x1100x24" \\
         .venv/bin/python -m savo_gui.gui.screenshots docs/screenshots
 
-Writes ``main-window-annealing.png`` (a quick-preview anneal of the demo, part way),
+Writes ``main-window-annealing.png`` (a quick-preview anneal of the demo, 80 % through),
 ``main-window-inspect.png`` (the finished tree: morphometry beside BraVa) and
 ``tree-territories-mirrored.png`` (the 3-D view, mirrored to the whole brain, from below).
 """
@@ -16,7 +16,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from PySide6.QtCore import QSettings
+from PySide6.QtCore import QSettings, Qt
 from PySide6.QtWidgets import QApplication
 
 from savo_gui.core.params import preset
@@ -48,10 +48,10 @@ def main(argv=None) -> int:
     w.run_panel.folder_edit.setText(str(tmp / "runs"))
     w.view3d.set_camera("side")
     w.start_run()
-    half = args.steps // 2
+    part = int(0.85 * args.steps)  # late enough for the tree to have taken shape
     _spin(
         app,
-        lambda: w.controller.last_report is not None and w.controller.last_report.step >= half,
+        lambda: w.controller.last_report is not None and w.controller.last_report.step >= part,
         600,
     )
     _spin(app, lambda: False, 1.5)  # let the plots catch up
@@ -59,6 +59,7 @@ def main(argv=None) -> int:
     w.grab().save(str(args.out / "main-window-annealing.png"))
     _spin(app, lambda: w.controller.state == "finished", 600)
     w.tabs.setCurrentWidget(w.inspect)
+    w.resizeDocks([w.plots_dock, w.run_dock], [600, 260], Qt.Orientation.Horizontal)
     _spin(app, lambda: w.inspect.result is not None and not w.inspect.busy, 300)
     w.inspect.tabs.setCurrentIndex(2)  # the paper's figures
     _spin(app, lambda: False, 1.0)

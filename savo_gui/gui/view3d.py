@@ -70,7 +70,7 @@ CAMERA_VIEWS = {
     "side": ((-1.0, 0.0, 0.0), (0.0, 0.0, 1.0)),  # from the hemisphere's lateral side
     "top": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),
 }
-_BACKGROUND = (0.13, 0.14, 0.16)
+_BACKGROUND = (0.97, 0.97, 0.98)  # light, as the paper's POV-Ray figures
 #: the translucent tissue surface is decimated to about this many triangles (render cost)
 SURFACE_TRIANGLES = 12_000
 
@@ -134,12 +134,12 @@ class TreeView3D(QWidget):
         self.radius_spin.setToolTip("Tube radius scale (the paper's figures double the radius)")
         self.radius_spin.valueChanged.connect(self.radiusScaleChanged)
         bar.addWidget(self.radius_spin)
+        # shown by the window in its status bar (the toolbar has no room to spare)
         self.detail_label = QLabel("")
         self.detail_label.setToolTip(
-            "While annealing, the view leaves out the thinnest vessels when drawing them all "
-            "would hold up the window; pause or stop for every vessel as a tube"
+            "While annealing, the 3-D view leaves out the thinnest vessels when drawing them "
+            "all would hold up the window; pause or stop for every vessel as a tube"
         )
-        bar.addWidget(self.detail_label)
         self.screenshot_button = QPushButton("Screenshot")
         self.screenshot_button.clicked.connect(self.screenshotRequested)
         bar.addWidget(self.screenshot_button)
@@ -186,7 +186,7 @@ class TreeView3D(QWidget):
             for j in range(4):
                 self._mirror_matrix.SetElement(i, j, m[i, j])
         # the surface carries its normals (tissue_surface); phong interpolation uses them
-        kw = dict(color=(0.85, 0.85, 0.88), opacity=0.16, pickable=False, render=False)
+        kw = dict(color=(0.45, 0.47, 0.52), opacity=0.14, pickable=False, render=False)
         self._surface_actor = self.plotter.add_mesh(surf, name="tissue", **kw)
         self._mirror_surface_actor = self.plotter.add_mesh(surf, name="tissue_mirror", **kw)
         self._mirror_surface_actor.SetUserMatrix(self._mirror_matrix)
@@ -204,7 +204,7 @@ class TreeView3D(QWidget):
         if root_mm is not None:
             sphere = pv.Sphere(radius=2.0, center=tuple(float(v) for v in root_mm))
             self._root_actor = self.plotter.add_mesh(
-                sphere, color="white", name="root", render=False
+                sphere, color="black", name="root", render=False
             )
         self.request_render()
 
@@ -395,10 +395,10 @@ class TreeView3D(QWidget):
         if level is None:
             self.detail_label.setText("")
         elif level == 0:
-            self.detail_label.setText("live: all vessels")
+            self.detail_label.setText("3-D live: all vessels")
         else:
             hide = live_detail(level)[1]
-            self.detail_label.setText(f"live: > {hide} terminals")
+            self.detail_label.setText(f"3-D live: vessels feeding > {hide} terminals")
 
     def close_plotter(self) -> None:
         """Release the render window (call before the widget goes away)."""
