@@ -12,9 +12,19 @@ from __future__ import annotations
 import contextlib
 import logging
 import os
+import signal
+import threading
 from pathlib import Path
 
-__all__ = ["available_cores", "dask_client", "dashboard_link", "DEFAULT_DASHBOARD"]
+from distributed.diagnostics.plugin import WorkerPlugin
+
+__all__ = [
+    "available_cores",
+    "dask_client",
+    "dashboard_link",
+    "DEFAULT_DASHBOARD",
+    "IgnoreInterrupt",
+]
 
 #: the local cluster's dashboard: loopback only (it has no authentication)
 DEFAULT_DASHBOARD = "127.0.0.1:8787"
@@ -26,6 +36,31 @@ def available_cores() -> int:
         return max(1, len(os.sched_getaffinity(0)))
     except AttributeError:  # macOS, Windows
         return max(1, os.cpu_count() or 1)
+
+
+class IgnoreInterrupt(WorkerPlugin):
+    """Local workers ignore Ctrl-C (SIGINT): it reaches the whole terminal's process group,
+    and the command, not each worker, handles it (closing the cluster). Registered for the
+    local cluster only; also applied to workers that the nanny restarts."""
+
+    name = "savo-ignore-interrupt"
+
+    def setup(self, worker):
+        if threading.current_thread() is threading.main_thread():
+            signal.signal(signal.SIGINT, signal.SIG_IGN)
+
+
+@contextlib.contextmanager
+def _interrupts_ignored():
+    """SIGINT ignored while local worker processes start (they inherit it through exec)."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    old = signal.signal(signal.SIGINT, signal.SIG_IGN)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGINT, old)
 
 
 @contextlib.contextmanager
@@ -54,17 +89,19 @@ def dask_client(
         finally:
             client.close()
         return
-    cluster = LocalCluster(
-        n_workers=n_workers or available_cores(),
-        threads_per_worker=1,
-        processes=True,
-        host="127.0.0.1",
-        dashboard_address=dashboard_address,
-        silence_logs=logging.ERROR,
-    )
+    with _interrupts_ignored():
+        cluster = LocalCluster(
+            n_workers=n_workers or available_cores(),
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=dashboard_address,
+            silence_logs=logging.ERROR,
+        )
     try:
         client = Client(cluster, timeout=timeout_s)
         try:
+            client.register_plugin(IgnoreInterrupt())
             yield client
         finally:
             client.close()

@@ -34,6 +34,9 @@ __all__ = ["run_ensemble", "Progress", "EnsembleOutcome", "member_is_finished"]
 
 #: least time between two rewrites of the tables while members finish (s)
 TABLES_INTERVAL_S = 5.0
+STOPPED_MESSAGE = "the ensemble was stopped; rerun it to resume from this checkpoint"
+#: how long a stopped ensemble waits for its running tasks to notice (s)
+STOP_WAIT_S = 15.0
 
 
 @dataclass(frozen=True)
@@ -238,6 +241,7 @@ def run_ensemble(
     skipped: list[str] = []
     events: queue.SimpleQueue = queue.SimpleQueue()
     subscribed = False
+    rds: dict[str, RunDirectory] = {}
     try:
         out.mkdir(parents=True, exist_ok=True)
         locks, rds = _prepare(spec, out, owner, notes)
@@ -299,16 +303,43 @@ def run_ensemble(
         flush_notes()
         return EnsembleOutcome(out, rows, skipped, notes, time.perf_counter() - t_start)
     finally:
-        pending_futs = [f for f in futures if not f.done()]
-        if pending_futs:
+        aborted = [f for f in futures if not f.done()]
+        if aborted:  # stopped early (Ctrl-C, an error): stop the tasks, say so in the files
             with contextlib.suppress(Exception):
-                client.cancel(pending_futs)
+                client.cancel(aborted)
+            for lock in locks[1:]:  # tasks stop at their next chunk, writing nothing more
+                with contextlib.suppress(OSError):
+                    lock.release()
+            running = {
+                futures[f].name for f in aborted if board.state[futures[f].name] == "running"
+            }
+            _wait_for_ends(events, running, STOP_WAIT_S)
+            for f in aborted:
+                rd = rds.get(futures[f].name)
+                st = rd.status() if rd is not None else {}
+                if st.get("state") in ("running", "created"):
+                    with contextlib.suppress(OSError):
+                        rd.write_status("stopped", int(st.get("step", 0)), STOPPED_MESSAGE)
         if subscribed:
             with contextlib.suppress(Exception):
                 client.unsubscribe_topic(topic)
         for lock in reversed(locks):
             with contextlib.suppress(OSError):
                 lock.release()
+
+
+def _wait_for_ends(events: queue.SimpleQueue, names: set[str], timeout_s: float):
+    """Wait until each task of ``names`` has reported its end (or ``timeout_s`` passed)."""
+    left = set(names)
+    t_end = time.monotonic() + timeout_s
+    while left and time.monotonic() < t_end:
+        try:
+            ev = events.get(timeout=0.1)
+        except queue.Empty:
+            continue
+        msg = ev[1] if isinstance(ev, tuple) and len(ev) == 2 else ev
+        if isinstance(msg, dict) and msg.get("kind") == "end":
+            left.discard(msg.get("name"))
 
 
 def _drain(events: queue.SimpleQueue, board: _Board, note):

@@ -144,3 +144,38 @@ def test_a_task_whose_lock_was_taken_over_writes_nothing(small_tissue, tmp_path)
     res = run_member(str(rd.path), m.name, token="the-old-ensemble")
     assert res["state"] == "abandoned"
     assert not (rd.path / "checkpoint.npz").exists() and rd.status()["state"] == "created"
+
+
+def test_an_interrupted_ensemble_says_stopped_and_resumes_bit_identical(
+    small_tissue, tmp_path, local_client
+):
+    spec = tiny_spec(small_tissue, seeds=[5, 6, 7, 8], steps=400_000)
+    ens = tmp_path / "ens"
+
+    def interrupt(progress):
+        if progress.steps_done >= 100_000:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_ensemble(spec, ens, local_client, on_progress=interrupt)
+    states = [RunDirectory.open(ens / m.relpath).status() for m in spec.members()]
+    assert {s["state"] for s in states} <= {"stopped", "finished"}
+    assert any(s["state"] == "stopped" and "rerun" in s["message"] for s in states)
+    assert not list(ens.rglob("savo.lock"))
+    local_client.cancel(list(local_client.futures.values()))
+    again = run_ensemble(spec, ens, local_client)
+    assert again.complete
+    assert _trees(ens, spec) == _reference(tmp_path, spec)
+
+
+def test_local_workers_ignore_ctrl_c(local_client):
+    import os
+    import signal
+    import time
+
+    before = local_client.run(os.getpid)
+    for pid in before.values():
+        os.kill(pid, signal.SIGINT)
+    time.sleep(0.5)
+    assert local_client.run(os.getpid) == before
+    assert local_client.submit(sum, [1, 2], pure=False).result() == 3
