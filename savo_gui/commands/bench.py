@@ -152,8 +152,10 @@ def register(sub):
         "schedule and print steps/s (and a full-recomputation baseline).",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
-    p.add_argument("--n-end", type=int, default=4096)
-    p.add_argument("--steps", type=float, default=2e7)
+    p.add_argument("--n-end", type=int, default=None, help="terminals (4096; --quality: 4000)")
+    p.add_argument(
+        "--steps", type=float, default=None, help="steps (2e7; --quality: per method, by N_end)"
+    )
     p.add_argument("--tissue", choices=["demo", "ellipsoid"], default="demo")
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
@@ -168,6 +170,9 @@ def register(sub):
         action="store_true",
         help="the quality benchmark (bench/quality): best cost against wall time",
     )
+    from .quality import add_quality_arguments
+
+    add_quality_arguments(p)
     p.set_defaults(func=cmd_bench)
 
 
@@ -177,8 +182,8 @@ def cmd_bench(args: argparse.Namespace) -> int:
 
         return cmd_quality(args)
     res = engine_benchmark(
-        args.n_end,
-        int(args.steps),
+        args.n_end or 4096,
+        int(args.steps or 2e7),
         args.tissue,
         args.seed,
         args.init_swaps_per_node,

@@ -290,10 +290,12 @@ class Annealer:
 
         ``t_probe_moves`` proposals of the non-terminal move kinds (by their weights) are
         evaluated on the initial tree and never kept, with an RNG of their own; T_init is the
-        temperature at which the median uphill change is accepted with probability
-        ``t_init_accept``: ``T_init = -median(dC > 0) / ln(t_init_accept)`` (Kirkpatrick,
-        Gelatt & Vecchi 1983 heat until most moves are accepted; White 1984 and Johnson et al.
-        1989 set T_init from the spread of the cost changes).
+        temperature at which the median uphill change of the pumping term ``A_wv (C_w + C_v)``
+        is accepted with probability ``t_init_accept``:
+        ``T_init = -median(dC_wv > 0) / ln(t_init_accept)`` (White 1984 and Johnson et al.
+        1989 set T_init from the spread of the cost changes). The exclusion term is left out:
+        A_o C_o acts as a constraint (paper, Cost Function), and its changes in a random tree
+        are thousands of times the pumping term's, which would set T where pumping is noise.
         """
         p = self.params
         w = np.asarray(p.kind_weights)
@@ -303,18 +305,23 @@ class Annealer:
                 "t_schedule 'measured' needs a move kind that changes the pumping cost "
                 "(a bifurcation move or a swap) with a weight above 0"
             )
-        dc = np.empty(p.t_probe_moves)
+        dc = np.empty((p.t_probe_moves, 2))
         prng = new_state(np.random.SeedSequence([self.seed, 0x7E3]))
         L.probe_deltas(
             self.tree, self.grid, self.cache, self.phys.tables, self.phys.ps, prng, self.knn,
             self.n_end, p.t_probe_moves, dc,
         )  # fmt: skip
-        up = dc[np.isfinite(dc) & (dc > 0)]
+        wv = dc[:, 0][np.isfinite(dc[:, 0])]
+        up = wv[wv > 0]
         if up.size == 0:
             raise ValueError("no uphill pumping move among the probes: cannot set T_init")
         med = float(np.median(up))
         t0 = -med / np.log(p.t_init_accept)
-        self.probe = {"uphill_median": med, "uphill_fraction": up.size / dc.size, "t_init": t0}
+        self.probe = {
+            "uphill_median": med,
+            "uphill_fraction": float(up.size / max(wv.size, 1)),
+            "t_init": float(t0),
+        }
         self.fs[K.F_T] = t0
         self.fs[K.F_ALPHA] = np.exp(np.log(p.t_final_ratio) / p.steps) if p.steps > 0 else 1.0
 
@@ -441,6 +448,24 @@ class Annealer:
 
     def current_tree(self) -> TreeSnapshot:
         return self._snapshot(self.tree)
+
+    def supply_coverage(self, best: bool = True) -> dict:
+        """C_s and the tissue voxels no sphere supplies, recomputed from scratch for the best
+        (or the current) tree: ``{"C_s": int, "uncovered_voxels": int}``."""
+        t = self.best_arrays() if best else self.tree.copy()
+        K.recount_nterm(t.parent, t.child, t.nterm)
+        cache = new_cache(t.parent.size, self.tissue.shape)
+        _, _, _, cs = K.rebuild_cache(
+            t, self.grid, cache, self.phys.tables, self.phys.ps, self.n_end
+        )
+        unc = int(np.count_nonzero((self.grid.labels > 0) & (cache.bcount == 0)))
+        return {"C_s": int(cs), "uncovered_voxels": unc}
+
+    def state_nbytes(self) -> int:
+        """Bytes held by the engine's arrays (tree, best tree, caches, grid, tables)."""
+        arrays = [*self.tree, *self.best, *self.cache, *self.grid, *self.phys.tables]
+        arrays += [self.dirty, self.knn, self.fs, self.xs, self.rng]
+        return int(sum(a.nbytes for a in arrays))
 
     def best_arrays(self) -> TreeArrays:
         self._sync_best()

@@ -6,10 +6,11 @@ Two stages, both deterministic given the seed:
    the volume ``f_term / q`` of its tissue (paper, eq. for R_supply), so the spheres of N_end
    terminals fill the tissue exactly when each terminal owns that much of it. The terminals are
    placed at the generators of a centroidal Voronoi tessellation of the tissue voxel centres
-   (Lloyd's algorithm), with density ``q^(5/3)``: a CVT in 3-D puts generators at a density
+   (Lloyd's algorithm), started from as many generators in grey and in white matter as their
+   spheres need, and with density ``q^(5/3)``: a CVT in 3-D puts generators at a density
    proportional to ``rho^(3/5)`` (Gersho 1979; Du, Faber & Gunzburger 1999), so each cell's
-   volume is proportional to ``1 / q`` as the spheres' are. A generator whose centroid falls
-   outside tissue (a folded cell) moves to its cell's voxel nearest that centroid.
+   volume stays proportional to ``1 / q`` as the spheres' are. A generator whose centroid
+   falls outside tissue (a folded cell) moves to its cell's voxel nearest that centroid.
 2. **Terminals joined one by one** (:func:`grow_tree`), in a random order, CCO-like (Schreiner
    & Buxbaum 1993, Karch et al. 1999): each new terminal is joined to the existing segment
    where it adds the least of the paper's cost ``A_wv (C_w + C_v) + A_o C_o``, with the new
@@ -31,6 +32,7 @@ from scipy.spatial import cKDTree
 
 from ._config import njit_helper, njit_kernel
 from .kernels import line_d6, seg_length
+from .moves import fermat3
 from .state import TreeArrays
 from .tissue import WHITE, Tissue
 
@@ -48,8 +50,8 @@ def supply_centres(tissue: Tissue, params, n_end: int, rng: np.random.Generator)
         Uses ``q_grey_per_s``, ``q_white_per_s`` and ``init_lloyd_iterations``.
     n_end : int
     rng : numpy.random.Generator
-        Draws the initial generators (tissue voxels, with probability proportional to the
-        density, without replacement) and their jitter inside the voxel.
+        Draws the initial generators: in grey and in white matter as many as their spheres
+        need to fill it (``N_end q V / sum(q V)``), uniformly among its voxel centres.
     """
     idx = np.argwhere(tissue.labels > 0)
     lab = tissue.labels[tuple(idx.T)]
@@ -61,7 +63,21 @@ def supply_centres(tissue: Tissue, params, n_end: int, rng: np.random.Generator)
             f"{n_end} terminals cannot have separate supply-sphere centres in "
             f"{len(idx)} tissue voxels; use a finer tissue grid or fewer terminals"
         )
-    first = rng.choice(len(idx), size=n_end, replace=False, p=rho / rho.sum())
+    # start at the target density: each tissue class gets the terminals whose spheres fill it
+    # (count proportional to q x volume), drawn uniformly among its voxel centres
+    grey = np.flatnonzero(lab != WHITE)
+    white = np.flatnonzero(lab == WHITE)
+    share = q[white].sum() / q.sum()
+    n_white = min(int(round(n_end * share)), white.size)
+    n_grey = n_end - n_white
+    if n_grey > grey.size:
+        n_grey, n_white = grey.size, n_end - grey.size
+    first = np.concatenate(
+        [
+            rng.choice(grey, size=n_grey, replace=False),
+            rng.choice(white, size=n_white, replace=False),
+        ]
+    )
     gen = pts[first].copy()
     for _ in range(int(params.init_lloyd_iterations)):
         _, owner = cKDTree(gen).query(pts)
@@ -96,55 +112,6 @@ def supply_centres(tissue: Tissue, params, n_end: int, rng: np.random.Generator)
 # ---------------------------------------------------------------------------------------------
 # growth kernel
 # ---------------------------------------------------------------------------------------------
-@njit_helper
-def _fermat3(ax, ay, az, wa, bx, by, bz, wb, cx, cy, cz, wc, x, y, z):
-    """Weighted geometric median of three points (Weiszfeld from (x, y, z), vertex test)."""
-    px = (ax, bx, cx)
-    py = (ay, by, cy)
-    pz = (az, bz, cz)
-    ww = (wa, wb, wc)
-    for _it in range(48):
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        sw = 0.0
-        at = -1
-        for k in range(3):
-            dx = px[k] - x
-            dy = py[k] - y
-            dz = pz[k] - z
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if d < 1e-12:
-                at = k
-                continue
-            sx += ww[k] * px[k] / d
-            sy += ww[k] * py[k] / d
-            sz += ww[k] * pz[k] / d
-            sw += ww[k] / d
-        if at >= 0:
-            rx = sx - sw * x
-            ry = sy - sw * y
-            rz = sz - sw * z
-            rn = math.sqrt(rx * rx + ry * ry + rz * rz)
-            if rn <= ww[at] or sw == 0.0:
-                return x, y, z
-            step = (rn - ww[at]) / sw
-            nx = x + step * rx / rn
-            ny = y + step * ry / rn
-            nz = z + step * rz / rn
-        else:
-            nx = sx / sw
-            ny = sy / sw
-            nz = sz / sw
-        dd = (nx - x) ** 2 + (ny - y) ** 2 + (nz - z) ** 2
-        x = nx
-        y = ny
-        z = nz
-        if dd < 1e-16:
-            break
-    return x, y, z
-
-
 @njit_helper
 def _point_seg_dist2(px, py, pz, ax, ay, az, bx, by, bz):
     ux = bx - ax
@@ -202,7 +169,7 @@ def grow_tree(tree, grid, phys, a_wv, a_o, order, n_cand):
     t1 = order[1]
     w1 = a_wv * (wt[1] + vt[1])
     w2 = a_wv * (wt[2] + vt[2])
-    x, y, z = _fermat3(
+    x, y, z = fermat3(
         pos[0, 0], pos[0, 1], pos[0, 2], w2,
         pos[t0, 0], pos[t0, 1], pos[t0, 2], w1,
         pos[t1, 0], pos[t1, 1], pos[t1, 2], w1,
@@ -266,7 +233,7 @@ def grow_tree(tree, grid, phys, a_wv, a_o, order, n_cand):
             nc = nterm[c]
             wp = a_wv * (wt[nc + 1] + vt[nc + 1])
             wc = a_wv * (wt[nc] + vt[nc])
-            x, y, z = _fermat3(
+            x, y, z = fermat3(
                 pos[p, 0], pos[p, 1], pos[p, 2], wp,
                 pos[c, 0], pos[c, 1], pos[c, 2], wc,
                 tx, ty, tz, w1,

@@ -304,8 +304,9 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, knn, n_steps, 
 
 @njit_kernel
 def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
-    """Weighted cost changes ``A_wv dC_wv + A_o dC_o`` of ``n_probe`` proposals of the pumping
-    moves (every kind but the terminal moves, by their weights), evaluated and never kept.
+    """Weighted cost changes of ``n_probe`` proposals of the pumping moves (every kind but the
+    terminal moves, by their weights), evaluated and never kept: ``out_dc[i, 0]`` the pumping
+    term ``A_wv (dC_w + dC_v)``, ``out_dc[i, 1]`` the exclusion term ``A_o dC_o``.
 
     Draws from its own ``rng``. The tree and running sums are unchanged afterwards (compound
     moves are applied and undone exactly). Infeasible proposals give NaN. Used to set the
@@ -324,7 +325,8 @@ def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
             kind = _pick_kind(ps, uniform(rng))
             if kind != TERM_SMALL and kind != TERM_LARGE and kind != TERM_AIM:
                 break
-        out_dc[it] = np.nan
+        out_dc[it, 0] = np.nan
+        out_dc[it, 1] = np.nan
         if kind == SWAP or kind == SWAP_LOCAL:
             if kind == SWAP:
                 while True:
@@ -361,4 +363,5 @@ def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
                 continue
             eval_node_move(tree, grid, cache, phys, v, nx, ny, nz, out)
             dcw, dcv, dco = out[0], out[1], out[2]
-        out_dc[it] = a_wv * (dcw + dcv) + a_o * dco
+        out_dc[it, 0] = a_wv * (dcw + dcv)
+        out_dc[it, 1] = a_o * dco

@@ -6,11 +6,12 @@ are added with their own weights; the paper's moves keep the chain ergodic.
 
 - **Fermat move** (``BIF_OPT``): a bifurcation jumps part or all of the way to the point that
   minimises the pumping + volume cost of its three segments, the weighted geometric median of
-  its parent and two children with weights ``w(n) + v(n)`` per metre (Weiszfeld, 1937). For a
-  fixed topology and ignoring C_o, the cost ``sum_i l_i (w(n_i) + v(n_i))`` is convex in the
-  bifurcation positions, so these moves are a block coordinate descent on a convex function:
-  random 1 mm moves find the same point by a random walk, orders of magnitude more slowly.
-  Every proposal is still accepted or rejected by Metropolis on the full cost (C_o included).
+  its parent and two children with weights ``w(n) + v(n)`` per metre (Weiszfeld 1937, with
+  Kuhn's vertex test). For a fixed topology and ignoring C_o, the cost
+  ``sum_i l_i (w(n_i) + v(n_i))`` is convex in the bifurcation positions, so these moves are
+  a block coordinate descent on a convex function: random 1 mm moves find the same point by
+  a random walk, orders of magnitude more slowly. Every proposal is still accepted or
+  rejected by Metropolis on the full cost (C_o included).
 - **Local swap** (``SWAP_LOCAL``): the second node of a swap is one of the first node's ``k``
   nearest nodes (a table rebuilt from the node positions at fixed steps). A swap of two random
   nodes of a 4000-terminal tree almost always joins a node to a far parent and is rejected at
@@ -50,6 +51,7 @@ from .kernels import (
 from .rng import randbelow, uniform
 
 __all__ = [
+    "fermat3",
     "fermat_point",
     "pick_local_pair",
     "swap_relax_apply",
@@ -65,8 +67,140 @@ _PER_NODE = 9
 #: size of the undo buffer: 4 swap values + up to 4 relaxed nodes
 N_SAVE = 4 + 4 * _PER_NODE + 4
 
-_WEISZFELD_ITER = 32
-_WEISZFELD_TOL_M = 1e-8  # 10 nm: far below any voxel or move size
+_FERMAT_ITER = 40
+_FERMAT_TOL_M = 1e-9  # 1 nm: far below any voxel (mm) or move size
+
+
+@njit_helper
+def fermat3(ax, ay, az, wa, bx, by, bz, wb, cx, cy, cz, wc, x, y, z):
+    """Weighted geometric median of three points a, b, c (weights wa, wb, wc > 0).
+
+    First the vertex test: the median is vertex j exactly when the other two points' pull,
+    ``|sum_i w_i (y_i - y_j) / |y_i - y_j||``, is at most w_j (Kuhn 1973). Otherwise it is
+    interior, where the cost is smooth and convex: Newton's method with backtracking from
+    (x, y, z), falling back to Weiszfeld's step (1937), which never raises the cost, when
+    Newton's does not lower it (Weiszfeld alone crawls when the median is near a vertex).
+    Returns (x, y, z).
+    """
+    px = (ax, bx, cx)
+    py = (ay, by, cy)
+    pz = (az, bz, cz)
+    ww = (wa, wb, wc)
+    for j in range(3):
+        rx = 0.0
+        ry = 0.0
+        rz = 0.0
+        for i in range(3):
+            if i == j:
+                continue
+            dx = px[i] - px[j]
+            dy = py[i] - py[j]
+            dz = pz[i] - pz[j]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if d > 0.0:
+                rx += ww[i] * dx / d
+                ry += ww[i] * dy / d
+                rz += ww[i] * dz / d
+        if rx * rx + ry * ry + rz * rz <= ww[j] * ww[j]:
+            return px[j], py[j], pz[j]
+    f0 = _f3(px, py, pz, ww, x, y, z)
+    for _it in range(_FERMAT_ITER):
+        # Newton's step on the smooth, convex f (gradient g, Hessian H = sum w (I - u u^T)/d)
+        g0 = 0.0
+        g1 = 0.0
+        g2 = 0.0
+        h00 = 0.0
+        h01 = 0.0
+        h02 = 0.0
+        h11 = 0.0
+        h12 = 0.0
+        h22 = 0.0
+        sx = 0.0
+        sy = 0.0
+        sz = 0.0
+        sw = 0.0
+        for k in range(3):
+            dx = x - px[k]
+            dy = y - py[k]
+            dz = z - pz[k]
+            d = math.sqrt(dx * dx + dy * dy + dz * dz)
+            if d < 1e-15:  # on a vertex that is not the median: step off it
+                d = 1e-15
+            ux = dx / d
+            uy = dy / d
+            uz = dz / d
+            wk = ww[k]
+            g0 += wk * ux
+            g1 += wk * uy
+            g2 += wk * uz
+            c = wk / d
+            h00 += c * (1.0 - ux * ux)
+            h01 -= c * ux * uy
+            h02 -= c * ux * uz
+            h11 += c * (1.0 - uy * uy)
+            h12 -= c * uy * uz
+            h22 += c * (1.0 - uz * uz)
+            sx += c * px[k]
+            sy += c * py[k]
+            sz += c * pz[k]
+            sw += c
+        reg = 1e-12 * (h00 + h11 + h22)
+        h00 += reg
+        h11 += reg
+        h22 += reg
+        det = (
+            h00 * (h11 * h22 - h12 * h12)
+            - h01 * (h01 * h22 - h12 * h02)
+            + h02 * (h01 * h12 - h11 * h02)
+        )
+        moved = False
+        if det > 0.0:
+            # s = -H^-1 g (Cramer's rule on the symmetric 3x3)
+            a00 = h11 * h22 - h12 * h12
+            a01 = h02 * h12 - h01 * h22
+            a02 = h01 * h12 - h02 * h11
+            a11 = h00 * h22 - h02 * h02
+            a12 = h01 * h02 - h00 * h12
+            a22 = h00 * h11 - h01 * h01
+            s0 = -(a00 * g0 + a01 * g1 + a02 * g2) / det
+            s1 = -(a01 * g0 + a11 * g1 + a12 * g2) / det
+            s2 = -(a02 * g0 + a12 * g1 + a22 * g2) / det
+            t = 1.0
+            for _ls in range(30):  # backtrack until f falls
+                nx = x + t * s0
+                ny = y + t * s1
+                nz = z + t * s2
+                fn = _f3(px, py, pz, ww, nx, ny, nz)
+                if fn < f0:
+                    moved = True
+                    break
+                t *= 0.5
+        if not moved:  # Weiszfeld's step never raises f
+            nx = sx / sw
+            ny = sy / sw
+            nz = sz / sw
+            fn = _f3(px, py, pz, ww, nx, ny, nz)
+            if fn >= f0:
+                break
+        dd = (nx - x) ** 2 + (ny - y) ** 2 + (nz - z) ** 2
+        x = nx
+        y = ny
+        z = nz
+        f0 = fn
+        if dd < _FERMAT_TOL_M * _FERMAT_TOL_M:
+            break
+    return x, y, z
+
+
+@njit_helper
+def _f3(px, py, pz, ww, x, y, z):
+    f = 0.0
+    for k in range(3):
+        dx = x - px[k]
+        dy = y - py[k]
+        dz = z - pz[k]
+        f += ww[k] * math.sqrt(dx * dx + dy * dy + dz * dz)
+    return f
 
 
 @njit_helper
@@ -76,67 +210,24 @@ def fermat_point(tree, phys, v):
     Minimises ``sum_k W_k |x - y_k|`` over x, with ``y_k`` the parent and child positions and
     ``W_k = w(n_k) + v(n_k)`` the per-metre pumping + volume cost of the segment to each (n_k
     the segment's downstream terminal count; the segment to the parent carries ``nterm[v]``).
-    Weiszfeld iteration from v's current position, with the vertex test of Vardi & Zhang
-    (2000) when an iterate lands on a neighbour. Returns (x, y, z) in metres.
+    See :func:`fermat3`; the iteration starts at v's current position. Returns (x, y, z), m.
     """
     pos = tree.pos
     nt = tree.nterm
-    wtab = phys.w_of_n
-    vtab = phys.v_of_n
+    wt = phys.w_of_n
+    vt = phys.v_of_n
     p = tree.parent[v]
     c0 = tree.child[v, 0]
     c1 = tree.child[v, 1]
-    ids = (p, c0, c1)
-    ns = (nt[v], nt[c0], nt[c1])
-    x = pos[v, 0]
-    y = pos[v, 1]
-    z = pos[v, 2]
-    for _it in range(_WEISZFELD_ITER):
-        sx = 0.0
-        sy = 0.0
-        sz = 0.0
-        sw = 0.0
-        at = -1
-        for k in range(3):
-            u = ids[k]
-            wk = wtab[ns[k]] + vtab[ns[k]]
-            dx = pos[u, 0] - x
-            dy = pos[u, 1] - y
-            dz = pos[u, 2] - z
-            d = math.sqrt(dx * dx + dy * dy + dz * dz)
-            if d < 1e-12:
-                at = k
-                continue
-            sx += wk * pos[u, 0] / d
-            sy += wk * pos[u, 1] / d
-            sz += wk * pos[u, 2] / d
-            sw += wk / d
-        if at >= 0:
-            # on a neighbour: optimal there iff the pull of the other two is at most its weight
-            wj = wtab[ns[at]] + vtab[ns[at]]
-            rx = sx - sw * x
-            ry = sy - sw * y
-            rz = sz - sw * z
-            rn = math.sqrt(rx * rx + ry * ry + rz * rz)
-            if rn <= wj or sw == 0.0:
-                return x, y, z
-            step = (rn - wj) / sw
-            nx = x + step * rx / rn
-            ny = y + step * ry / rn
-            nz = z + step * rz / rn
-        else:
-            nx = sx / sw
-            ny = sy / sw
-            nz = sz / sw
-        dx = nx - x
-        dy = ny - y
-        dz = nz - z
-        x = nx
-        y = ny
-        z = nz
-        if dx * dx + dy * dy + dz * dz < _WEISZFELD_TOL_M * _WEISZFELD_TOL_M:
-            break
-    return x, y, z
+    n0 = nt[v]
+    n1 = nt[c0]
+    n2 = nt[c1]
+    return fermat3(
+        pos[p, 0], pos[p, 1], pos[p, 2], wt[n0] + vt[n0],
+        pos[c0, 0], pos[c0, 1], pos[c0, 2], wt[n1] + vt[n1],
+        pos[c1, 0], pos[c1, 1], pos[c1, 2], wt[n2] + vt[n2],
+        pos[v, 0], pos[v, 1], pos[v, 2],
+    )  # fmt: skip
 
 
 @njit_helper

@@ -357,9 +357,23 @@ class Params:
         return self.to_dict()
 
 
-# Presets offered by the GUI and CLI. "paper" is the paper's method exactly.
+# Presets offered by the GUI and CLI. "paper" is the paper's method exactly. "savo-fast" is the
+# winner of the quality benchmark (docs/quality.md): a constructive initial tree, a temperature
+# schedule measured from the run, and the moves beyond the paper that won, with the paper's five
+# moves kept (ergodicity) at the paper's relative weights among themselves.
 PRESETS: dict[str, dict] = {
     "paper": {},
+    "savo-fast": {
+        "steps": 81_920_000,  # 20,000 per terminal at N_end 4096: ~90 s on one core
+        "init_tree": "constructive",
+        "t_schedule": "measured",
+        "t_init_accept": 0.2,
+        "t_final_ratio": 1e-4,
+        "w_swap": 0.02,
+        "w_swap_local": 0.15,
+        "w_bif_opt": 0.2,
+        "swap_relax": "fermat",
+    },
     "quick-preview": {"n_end": 256, "steps": 2_000_000, "checkpoint_every_steps": 1_000_000},
 }
 
