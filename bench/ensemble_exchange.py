@@ -106,6 +106,12 @@ def exchange(tissue, root, params, seeds, ladder: float, every: int, rng_seed: i
     return best, cpu, accepted / max(tried, 1)
 
 
+def _verdict(row) -> str:
+    if row["tie"]:
+        return "tie (the same best tree)"
+    return "exchange wins" if row["exchange_wins"] else "independent wins"
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--replicas", type=int, default=4)
@@ -130,6 +136,7 @@ def main(argv=None) -> int:
             "independent": _terms(ind),
             "exchange": _terms(ex),
             "exchange_wins": _key(ex) < _key(ind),
+            "tie": _key(ex) == _key(ind),
             "cpu_seconds": {"independent": cpu_i, "exchange": cpu_x},
             "swap_acceptance": acc,
         }
@@ -141,7 +148,7 @@ def main(argv=None) -> int:
                 f"{row['independent']['A_wv(C_w+C_v)']:.6g} ({cpu_i:.0f} s CPU) | exchange "
                 f"C_s {ex.c_s}, A_o C_o {row['exchange']['A_o C_o']:.6g}, A_wv(C_w+C_v) "
                 f"{row['exchange']['A_wv(C_w+C_v)']:.6g} ({cpu_x:.0f} s CPU, swaps accepted "
-                f"{acc:.0%}) -> {'exchange' if row['exchange_wins'] else 'independent'} wins",
+                f"{acc:.0%}) -> {_verdict(row)}",
                 flush=True,
             )
     wins = sum(r["exchange_wins"] for r in rows)
@@ -154,11 +161,13 @@ def main(argv=None) -> int:
         "every": args.every,
         "trials": rows,
         "exchange_wins": wins,
+        "ties": sum(r["tie"] for r in rows),
     }
     if args.json:
         print(json.dumps(res, indent=1))
     else:
-        print(f"exchange wins {wins} of {len(rows)} trials")
+        ties = sum(r["tie"] for r in rows)
+        print(f"exchange wins {wins}, ties {ties}, loses {len(rows) - wins - ties} of {len(rows)}")
     return 0
 
 
