@@ -28,6 +28,7 @@ __all__ = [
 
 #: the local cluster's dashboard: loopback only (it has no authentication)
 DEFAULT_DASHBOARD = "127.0.0.1:8787"
+_FREE = "127.0.0.1:0"
 
 
 def available_cores() -> int:
@@ -89,6 +90,9 @@ def dask_client(
         finally:
             client.close()
         return
+    # without a dashboard the scheduler still serves a few HTTP routes (health, metrics):
+    # on a free loopback port, not on 8787, which another cluster may hold
+    quiet_http = {} if dashboard_address else {"dashboard": False, "dashboard_address": _FREE}
     with _interrupts_ignored():
         cluster = LocalCluster(
             n_workers=n_workers or available_cores(),
@@ -96,6 +100,7 @@ def dask_client(
             processes=True,
             host="127.0.0.1",
             dashboard_address=dashboard_address,
+            scheduler_kwargs=quiet_http,
             silence_logs=logging.ERROR,
         )
     try:

@@ -118,9 +118,13 @@ class _Board:
         )
 
 
-def _prepare(spec: EnsembleSpec, out: Path, owner: LockOwner, notes: list[str]):
-    """Check or write the specification; create and lock every member's run directory."""
-    locks: list[DirectoryLock] = []
+def _prepare(
+    spec: EnsembleSpec, out: Path, owner: LockOwner, notes: list[str], locks: list
+) -> dict[str, RunDirectory]:
+    """Check or write the specification; create and lock every member's run directory.
+
+    Every lock taken is appended to ``locks`` at once, so that the caller releases them even
+    when a later one cannot be had."""
     top = DirectoryLock(out, owner)
     notes += top.acquire()
     locks.append(top)
@@ -150,7 +154,7 @@ def _prepare(spec: EnsembleSpec, out: Path, owner: LockOwner, notes: list[str]):
             rds[m.name] = RunDirectory.create(path, spec.tissue, spec.root_mm, m.params, m.seed)
         except RunDirError as e:
             raise EnsembleError(f"member {m.name}: {e}") from e
-    return locks, rds
+    return rds
 
 
 def _check_workers(client, out: Path, token: str, notes: list[str]):
@@ -244,7 +248,7 @@ def run_ensemble(
     rds: dict[str, RunDirectory] = {}
     try:
         out.mkdir(parents=True, exist_ok=True)
-        locks, rds = _prepare(spec, out, owner, notes)
+        rds = _prepare(spec, out, owner, notes, locks)
         to_run = []
         for m in members:
             rd = rds.get(m.name)

@@ -113,21 +113,27 @@ time.sleep(60)
 """
 
 
-def test_a_second_ensemble_on_a_folder_in_use_is_refused(small_tissue, tmp_path, local_client):
+@pytest.mark.parametrize("held", [".", "members/base/seed-0001"])
+def test_a_second_ensemble_on_a_folder_in_use_is_refused(
+    small_tissue, tmp_path, local_client, held
+):
     ens = tmp_path / "ens"
-    ens.mkdir()
-    p = subprocess.Popen([sys.executable, "-c", HOLD, str(ens)], stdout=subprocess.PIPE, text=True)
+    (ens / held).mkdir(parents=True)
+    p = subprocess.Popen(
+        [sys.executable, "-c", HOLD, str(ens / held)], stdout=subprocess.PIPE, text=True
+    )
     try:
         assert p.stdout.readline().strip() == "locked"
         with pytest.raises(
             LockHeld, match=rf"in use by savo ensemble \(another one\) \(pid {p.pid}"
         ):
-            run_ensemble(tiny_spec(small_tissue), ens, local_client)
+            run_ensemble(tiny_spec(small_tissue, seeds=[0, 1, 2]), ens, local_client)
+        assert [x.parent for x in ens.rglob("savo.lock")] == [ens / held], "ours released"
     finally:
         p.kill()
         p.wait()
         p.stdout.close()
-    assert not (ens / "members").exists(), "nothing was written"
+    assert not list(ens.rglob("checkpoint.npz")), "nothing was run"
 
 
 def test_a_folder_holding_another_ensemble_is_refused(small_tissue, tmp_path, local_client):
