@@ -31,10 +31,10 @@ def main(argv=None) -> int:
     ap.add_argument("--profile", action="store_true", help="also time the GUI-thread slots")
     args = ap.parse_args(argv)
     os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
-    from PySide6.QtCore import QElapsedTimer, QSettings, QTimer
+    from PySide6.QtCore import QElapsedTimer, QSettings, Qt, QTimer
     from PySide6.QtWidgets import QApplication
 
-    app = QApplication.instance() or QApplication(sys.argv[:1])
+    QApplication.instance() or QApplication(sys.argv[:1])
     tmp = tempfile.mkdtemp(prefix="savo-gui-stall-")
     settings = QSettings(os.path.join(tmp, "settings.ini"), QSettings.Format.IniFormat)
     from savo_gui.core.params import preset
@@ -55,15 +55,25 @@ def main(argv=None) -> int:
     clock.start()
     ticks: list[float] = []
     timer = QTimer()
+    timer.setTimerType(Qt.TimerType.PreciseTimer)
     timer.setInterval(int(args.interval_ms))
     timer.timeout.connect(lambda: ticks.append(clock.nsecsElapsed() * 1e-9))
     timer.start()
 
+    from PySide6.QtCore import QEventLoop
+
     def spin(cond, limit):
+        """Run the real event loop (not processEvents) until cond() or limit seconds."""
+        loop = QEventLoop()
         t0 = time.perf_counter()
-        while not cond() and time.perf_counter() - t0 < limit:
-            app.processEvents()
-            time.sleep(0.0005)
+        poll = QTimer()
+        poll.setInterval(20)
+        poll.timeout.connect(
+            lambda: loop.quit() if cond() or time.perf_counter() - t0 >= limit else None
+        )
+        poll.start()
+        loop.exec()
+        poll.stop()
 
     spin(lambda: False, 1.0)  # settle
     t_start = clock.nsecsElapsed() * 1e-9

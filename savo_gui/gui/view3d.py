@@ -9,12 +9,14 @@ to the whole brain (a second actor with a reflection matrix), costs no geometry.
 
 from __future__ import annotations
 
+import errno
 import time
 
 import numpy as np
 import pyvista as pv
 from matplotlib import colormaps
 from PySide6.QtCore import QTimer, Signal
+from PySide6.QtGui import QImage
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
@@ -94,6 +96,22 @@ def _cmap_lut(name: str, n: int = 256) -> vtkLookupTable:
         lut.SetTableValue(i, *cm(i / (n - 1))[:3], 1.0)
     lut.Build()
     return lut
+
+
+def save_png(img: np.ndarray, path) -> None:
+    """Write an (H, W, 3) uint8 image as PNG (Qt's writer); OSError if it cannot."""
+    img = np.ascontiguousarray(img, dtype=np.uint8)
+    h, w, _ = img.shape
+    q = QImage(img.data, w, h, 3 * w, QImage.Format.Format_RGB888)
+    if not q.save(str(path), "PNG"):
+        raise OSError(errno.EACCES, "cannot write the PNG here", str(path))
+
+
+def read_png(path) -> np.ndarray:
+    """(H, W, 3) uint8 of a PNG file (for checking written screenshots)."""
+    q = QImage(str(path)).convertToFormat(QImage.Format.Format_RGB888)
+    a = np.frombuffer(q.constBits(), np.uint8).reshape(q.height(), q.bytesPerLine())
+    return a[:, : 3 * q.width()].reshape(q.height(), q.width(), 3).copy()
 
 
 class TreeView3D(QWidget):
@@ -319,9 +337,7 @@ class TreeView3D(QWidget):
         self._render_now()
         img = self.plotter.screenshot(filename=None, return_img=True)
         if path is not None:
-            from PIL import Image
-
-            Image.fromarray(img).save(str(path))
+            save_png(img, path)
         return img
 
     def world_to_pixel(self, xyz) -> tuple[float, float]:

@@ -9,9 +9,8 @@ import numpy as np
 import pytest
 import pyvista as pv
 from gui_helpers import hue_mask
-from PIL import Image
 
-from savo_gui.gui.view3d import TERRITORY_RGB
+from savo_gui.gui.view3d import TERRITORY_RGB, read_png
 from savo_gui.io.morphometry_csv import read_csv_table
 from savo_gui.io.swc import read_swc
 
@@ -56,7 +55,7 @@ def test_exports_write_files_that_read_back(run_window, tmp_path):
     assert "Input_File_Name=scene.pov" in ini.read_text()
     w.view3d.view_side()
     (png,) = w.exports.export("png", tmp_path / "view.png")
-    pic = np.asarray(Image.open(png).convert("RGB"))
+    pic = read_png(png)
     assert pic.shape[:2] == tuple(w.view3d.plotter.window_size[::-1])
     np.testing.assert_array_equal(pic, w.view3d.screenshot())  # the view, as shown
     assert hue_mask(pic, TERRITORY_RGB[0]).sum() > 100  # the largest territory's colour
