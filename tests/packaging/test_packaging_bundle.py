@@ -118,27 +118,26 @@ def user(tmp_path_factory) -> dict:
 
 @pytest.fixture(scope="module")
 def display():
-    """A display of our own, big enough for the main window."""
+    """A display of our own, big enough for the main window, on a number far from those
+    other sessions on the machine use (-displayfd hands out the lowest free one, which a
+    neighbour's cleanup may pull away)."""
     if shutil.which("Xvfb") is None:
         pytest.skip("no Xvfb")
-    r, w = os.pipe()
+    free = [
+        n
+        for n in range(300, 400)
+        if not Path(f"/tmp/.X{n}-lock").exists() and not Path(f"/tmp/.X11-unix/X{n}").exists()
+    ]
+    number = free[os.getpid() % len(free)]
     proc = subprocess.Popen(
-        [
-            "Xvfb",
-            "-displayfd",
-            str(w),
-            "-screen",
-            "0",
-            f"{SCREEN[0]}x{SCREEN[1]}x24",
-            "-nolisten",
-            "tcp",
-        ],
-        pass_fds=(w,),
+        ["Xvfb", f":{number}", "-screen", "0", f"{SCREEN[0]}x{SCREEN[1]}x24", "-nolisten", "tcp"],
         stderr=subprocess.DEVNULL,
     )
-    os.close(w)
-    number = os.read(r, 16).decode().strip()
-    os.close(r)
+    t0 = time.monotonic()
+    while not Path(f"/tmp/.X11-unix/X{number}").exists():
+        assert proc.poll() is None, f"Xvfb :{number} did not start"
+        assert time.monotonic() - t0 < 30, f"Xvfb :{number} did not start in 30 s"
+        time.sleep(0.2)
     yield f":{number}"
     proc.terminate()
     proc.wait(10)
@@ -165,13 +164,16 @@ def _demo_slices_shown(img: np.ndarray) -> bool:
 
 
 def _3d_view_drawn(img: np.ndarray) -> int:
-    """Mid-grey, unsaturated pixels in the 3-D view's place (the demo hemisphere's surface,
-    drawn by VTK through OpenGL)."""
+    """Pixels of the demo hemisphere's shaded surface in the 3-D view's place (drawn by VTK
+    through OpenGL): grey shades away from the view's background colour (its most frequent
+    colour, whatever the theme). A view VTK could not draw is one flat colour: 0."""
     h, w, _ = img.shape
     region = img[int(0.05 * h) : int(0.92 * h), int(0.46 * w) : int(0.84 * w)]
+    colours, counts = np.unique(region.reshape(-1, 3), axis=0, return_counts=True)
+    background = colours[counts.argmax()].mean()
     grey = region.mean(-1)
     sat = region.max(-1) - region.min(-1)
-    return int(((grey > 55) & (grey < 200) & (sat < 20)).sum())
+    return int(((np.abs(grey - background) > 8) & (sat < 25)).sum())
 
 
 def _start_gui(bundle: Path, user: dict, display: str, log: Path, cwd: Path):
@@ -291,7 +293,7 @@ def test_first_start_compiles_the_kernels_with_a_splash_then_opens_the_demo(firs
     centre = splash[h // 2 - 40 : h // 2 + 40, w // 2 - 100 : w // 2 + 100]
     assert (np.abs(centre - [0x14, 0x23, 0x3A]).sum(-1) < 30).mean() > 0.5, "no splash"
     assert _demo_slices_shown(first_start["main"])
-    assert _3d_view_drawn(first_start["main"]) > 10_000, "the 3-D view shows no hemisphere"
+    assert _3d_view_drawn(first_start["main"]) > 20_000, "the 3-D view shows no hemisphere"
     for problem in ("Traceback", "Could not load the Qt platform plugin", "Cannot load library"):
         assert problem not in log, log[-3000:]
     cache = Path(user["HOME"]) / ".cache" / "savo-studio" / "numba"
