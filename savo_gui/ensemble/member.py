@@ -136,7 +136,12 @@ def run_member(
         res = execute(rd, chunk_steps=chunk_steps, on_report=on_report, max_steps=max_steps)
         return result(res["state"], res["step"], steps_total)
     except LockLost:
-        return result("abandoned", 0, 0, "the member's lock was taken over; stopped")
+        return result(
+            "abandoned",
+            0,
+            0,
+            "the member's lock was released or taken over: stopped, writing nothing more",
+        )
     except Exception as e:  # the member's own failure: report it, let the others finish
         msg = f"{type(e).__name__}: {e}"
         step = 0
