@@ -332,18 +332,28 @@ def run_ensemble(
                 lock.release()
 
 
-def _wait_for_ends(events: queue.SimpleQueue, names: set[str], timeout_s: float):
-    """Wait until each task of ``names`` has reported its end (or ``timeout_s`` passed)."""
+def _wait_for_ends(
+    events: queue.SimpleQueue, names: set[str], timeout_s: float, grace_s: float = 0.5
+):
+    """Wait until each task of ``names`` (and any that reports its start meanwhile, its
+    event having been on its way) has reported its end, or ``timeout_s`` passed."""
     left = set(names)
-    t_end = time.monotonic() + timeout_s
-    while left and time.monotonic() < t_end:
+    ended: set[str] = set()
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout_s and (left or time.monotonic() - t0 < grace_s):
         try:
-            ev = events.get(timeout=0.1)
+            ev = events.get(timeout=0.05)
         except queue.Empty:
             continue
         msg = ev[1] if isinstance(ev, tuple) and len(ev) == 2 else ev
-        if isinstance(msg, dict) and msg.get("kind") == "end":
-            left.discard(msg.get("name"))
+        if not isinstance(msg, dict):
+            continue
+        name = msg.get("name")
+        if msg.get("kind") == "end":
+            ended.add(name)
+            left.discard(name)
+        elif msg.get("kind") in ("start", "progress") and name not in ended:
+            left.add(name)
 
 
 def _drain(events: queue.SimpleQueue, board: _Board, note):
