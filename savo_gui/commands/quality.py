@@ -61,9 +61,9 @@ def _fast() -> dict:
     return {k: v for k, v in PRESETS["savo-fast"].items() if k not in ("n_end", "steps")}
 
 
-#: steps per terminal of the paper's schedule here: as many as fit in 271 s on one core at
-#: N_end 4000 (2e8 steps, ~1.1 us each); the fast preset's take 20,000 (8e7 at N_end 4000)
-PAPER_STEPS_PER_TERMINAL = 50_000.0
+#: steps per terminal of the paper's schedule here: as many as finish in 271 s on one core at
+#: N_end 4000 (1e8 steps, ~2.5 us each when hot); the fast preset's 20,000 (8e7 at 4000)
+PAPER_STEPS_PER_TERMINAL = 25_000.0
 
 
 def _fast_steps_per_terminal() -> float:
@@ -110,6 +110,17 @@ METHODS: dict[str, Method] = {
             "savo-fast plus terminal moves aimed at unsupplied voxels",
             {"w_term_aim": 0.02},
         ),
+        _without(
+            "fast-hotter",
+            "savo-fast starting hotter (median uphill pumping move accepted half the time)",
+            {"t_init_accept": 0.5},
+        ),
+        Method(
+            "fast-2x-steps",
+            "savo-fast with a schedule twice as long",
+            _fast(),
+            2 * _fast_steps_per_terminal(),
+        ),
     )
 }
 
@@ -148,9 +159,11 @@ def run_method(
     clock: str = "cpu",
     n_points: int = 40,
     rescore: bool = True,
+    tree_csv=None,
 ) -> dict:
     """Anneal under a time budget; return the curve of the best tree's terms and the final
-    figures (``rescore``: the final best tree is also scored by the reference cost code).
+    figures (``rescore``: the final best tree is also scored by the reference cost code;
+    ``tree_csv``: the final best tree is written there, as a run directory's tree.csv).
 
     Points are taken about every ``budget_s / n_points`` seconds; the time spent measuring
     them (a from-scratch recount of the supply spheres) is left out of both clocks.
@@ -217,6 +230,11 @@ def run_method(
 
         ref = score_tree(ann.best_tree(), tissue, params)
         out["rescored"] = _score_summary(ref)
+    if tree_csv is not None:
+        from ..io.rundir import write_tree_csv
+
+        write_tree_csv(tree_csv, ann.best_tree())
+        out["tree_csv"] = str(tree_csv)
     return out
 
 
@@ -303,6 +321,7 @@ def quality_benchmark(
     n_points: int = 40,
     rescore: bool = True,
     progress=None,
+    tree_dir=None,
 ) -> dict:
     """Every method's curve and final figures, and the baseline's scores (see module)."""
     _compile(tissue, root_mm)
@@ -328,7 +347,8 @@ def quality_benchmark(
         if progress:
             progress(f"{name}: {m.doc} ...")
         load0 = _loadavg()
-        res = run_method(tissue, root_mm, p, seed, budget_s, clock, n_points, rescore)
+        csv = None if tree_dir is None else Path(tree_dir) / f"tree-{name}.csv"
+        res = run_method(tissue, root_mm, p, seed, budget_s, clock, n_points, rescore, csv)
         res["doc"] = m.doc
         res["load_average_before"] = list(load0)
         res["load_average_after"] = list(_loadavg())
@@ -441,6 +461,9 @@ def add_quality_arguments(p: argparse.ArgumentParser):
     g.add_argument("--out", default="bench-quality", help="folder for quality.json/.png")
     g.add_argument("--points", type=int, default=40, help="curve points per method")
     g.add_argument("--no-rescore", action="store_true", help="skip the reference scoring")
+    g.add_argument(
+        "--save-trees", action="store_true", help="write each method's best tree-NAME.csv to --out"
+    )
 
 
 def cmd_quality(args: argparse.Namespace) -> int:
@@ -453,11 +476,12 @@ def cmd_quality(args: argparse.Namespace) -> int:
         print(f"savo: error: unknown method(s) {', '.join(unknown)}", file=sys.stderr)
         return 2
     log = None if args.json else (lambda s: print(s, flush=True))
-    res = quality_benchmark(tissue, root, n_end, steps, methods, args.budget_s, args.clock,
-                            args.seed, csv, args.points, not args.no_rescore, log)  # fmt: skip
-    res["tissue"] = name
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    res = quality_benchmark(tissue, root, n_end, steps, methods, args.budget_s, args.clock,
+                            args.seed, csv, args.points, not args.no_rescore, log,
+                            out if args.save_trees else None)  # fmt: skip
+    res["tissue"] = name
     (out / "quality.json").write_text(json.dumps(res, indent=1))
     png = plot(res, out / "quality.png")
     if args.json:

@@ -17,7 +17,9 @@ Two stages, both deterministic given the seed:
    bifurcation at the weighted Fermat point of its three neighbours. Flows are those of the
    final tree (``f_term = f_root / N_end`` per terminal), so the partial trees are scored
    under the same physics tables as the annealer's. Only the ``cco_candidates`` segments
-   nearest the new terminal are tried, each with its upstream path.
+   nearest the new terminal are tried, each with its upstream path; they are sought among the
+   segments at the nodes in the grid cells around it (a uniform grid of the placed nodes), so
+   growing 65,536 terminals takes seconds, not minutes.
 
 The result is a valid SAVO tree (the numbering of :mod:`savo_gui.core.state`: inlet 0 with the
 first bifurcation 1 as its child, bifurcations 1 .. N_end - 1, terminals N_end .. 2 N_end - 1).
@@ -129,6 +131,55 @@ def _point_seg_dist2(px, py, pz, ax, ay, az, bx, by, bz):
 
 
 @njit_helper
+def _cell(lo, h, dims, x, y, z):
+    i = min(max(int((x - lo[0]) / h), 0), dims[0] - 1)
+    j = min(max(int((y - lo[1]) / h), 0), dims[1] - 1)
+    k = min(max(int((z - lo[2]) / h), 0), dims[2] - 1)
+    return i, j, k
+
+
+@njit_helper
+def _grid_add(head, nxt, lo, h, dims, v, pos):
+    i, j, k = _cell(lo, h, dims, pos[v, 0], pos[v, 1], pos[v, 2])
+    c = (i * dims[1] + j) * dims[2] + k
+    nxt[v] = head[c]
+    head[c] = v
+
+
+@njit_helper
+def _gather(head, nxt, lo, h, dims, x, y, z, parent, child, stamp, mark, pool, need):
+    """Segments at the nodes of the grid cells around (x, y, z), ring by ring (Chebyshev
+    distance in cells) until at least ``need`` are found two rings out. Returns how many."""
+    ci, cj, ck = _cell(lo, h, dims, x, y, z)
+    count = 0
+    rmax = max(dims[0], max(dims[1], dims[2]))
+    for r in range(rmax + 1):
+        for i in range(ci - r, ci + r + 1):
+            if i < 0 or i >= dims[0]:
+                continue
+            for j in range(cj - r, cj + r + 1):
+                if j < 0 or j >= dims[1]:
+                    continue
+                for k in range(ck - r, ck + r + 1):
+                    if k < 0 or k >= dims[2]:
+                        continue
+                    if max(abs(i - ci), max(abs(j - cj), abs(k - ck))) != r:
+                        continue
+                    u = head[(i * dims[1] + j) * dims[2] + k]
+                    while u >= 0:
+                        for e in range(3):
+                            s = u if e == 0 else child[u, e - 1]
+                            if s > 0 and parent[s] >= 0 and stamp[s] != mark:
+                                stamp[s] = mark
+                                pool[count] = s
+                                count += 1
+                        u = nxt[u]
+        if count >= need and r >= 2:
+            break
+    return count
+
+
+@njit_helper
 def _seg_d6(grid, pos, seg_d6, parent, v):
     """D^6 sum of segment parent[v] -> v, cached (the growth never moves a placed node)."""
     if math.isnan(seg_d6[v]):
@@ -195,16 +246,40 @@ def grow_tree(tree, grid, phys, a_wv, a_o, order, n_cand):
         seg_len[v] = seg_length(pos[p, 0], pos[p, 1], pos[p, 2], pos[v, 0], pos[v, 1], pos[v, 2])
         segs[n_segs] = v
         n_segs += 1
+    # a uniform grid of the placed nodes, ~4 per cell at the end, for the candidate search
+    lo = np.empty(3)
+    hi = np.empty(3)
+    for a in range(3):
+        lo[a] = min(pos[0, a], pos[n_end:, a].min())
+        hi[a] = max(pos[0, a], pos[n_end:, a].max())
+    vol = max((hi[0] - lo[0]) * (hi[1] - lo[1]) * (hi[2] - lo[2]), 1e-30)
+    h = max((vol / max(n / 4.0, 1.0)) ** (1.0 / 3.0), 1e-9)
+    dims = np.empty(3, np.int64)
+    for a in range(3):
+        dims[a] = max(int((hi[a] - lo[a]) / h) + 1, 1)
+    grid_head = np.full(dims[0] * dims[1] * dims[2], -1, np.int64)
+    grid_next = np.full(n, -1, np.int64)
+    stamp = np.full(n, -1, np.int64)
+    pool = np.empty(n, np.int64)
+    for v in (0, 1, t0, t1):
+        _grid_add(grid_head, grid_next, lo, h, dims, v, pos)
     next_bif = 2
     for kk in range(2, n_end):
         t = order[kk]
         tx = pos[t, 0]
         ty = pos[t, 1]
         tz = pos[t, 2]
-        # the n_cand segments nearest the new terminal (sorted insertion)
+        # the n_cand segments nearest the new terminal (sorted insertion), among all segments
+        # of a small tree, else among those at the nodes of the grid cells around it
+        if n_segs <= 8 * n_cand:
+            n_pool = n_segs
+            pool[:n_segs] = segs[:n_segs]
+        else:
+            n_pool = _gather(grid_head, grid_next, lo, h, dims, tx, ty, tz, parent, child, stamp,
+                             kk, pool, n_cand)  # fmt: skip
         m = 0
-        for ii in range(n_segs):
-            c = segs[ii]
+        for ii in range(n_pool):
+            c = pool[ii]
             p = parent[c]
             d2 = _point_seg_dist2(
                 tx, ty, tz, pos[p, 0], pos[p, 1], pos[p, 2], pos[c, 0], pos[c, 1], pos[c, 2]
@@ -303,6 +378,8 @@ def grow_tree(tree, grid, phys, a_wv, a_o, order, n_cand):
         segs[n_segs] = b
         segs[n_segs + 1] = t
         n_segs += 2
+        _grid_add(grid_head, grid_next, lo, h, dims, b, pos)
+        _grid_add(grid_head, grid_next, lo, h, dims, t, pos)
     # the first bifurcation must be the inlet's child (no swap can move it)
     r = child[0, 0]
     if r != 1:
