@@ -17,10 +17,13 @@ from savo_gui.core.tissue import GREY, WHITE, Tissue
 ROOT = (-10.0, -6.0, -4.0)
 
 
+@pytest.mark.parametrize("candidates", [3, 40])  # 3: found through the grid of placed nodes
 def test_constructive_tree_is_a_valid_tree_with_terminals_in_tissue_and_its_cost_is_exact(
-    small_tissue,
+    small_tissue, candidates
 ):
-    p = Params(n_end=40, steps=0, init_tree="constructive", r_ex_m=0.9e-3)
+    p = Params(
+        n_end=40, steps=0, init_tree="constructive", r_ex_m=0.9e-3, cco_candidates=candidates
+    )
     ann = Annealer(small_tissue, ROOT, p, seed=1)
     t = ann.tree
     check_tree_invariants(t.parent, t.child, t.nterm, p.n_end)
