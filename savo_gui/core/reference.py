@@ -160,9 +160,9 @@ def full_cost(parent, pos_m, tissue: Tissue, params: Params) -> ReferenceCost:
     wide = seg[r > p.r_ex_m]
     seg_id, vox = segments_voxels(idx[parent[wide]], idx[wide], tissue.shape)
     c_o = float(np.sum(dist[vox[:, 0], vox[:, 1], vox[:, 2]] ** 6))
-    # supply penalty: count spheres holding each tissue voxel centre
-    tis = np.argwhere(tissue.labels > 0)
-    centres = (tis @ tissue.affine[:3, :3].T + tissue.affine[:3, 3]) * 1e-3
+    # supply penalty: count spheres holding each tissue voxel centre. Each terminal is tested
+    # against the tissue voxels of its sphere's bounding box in index space (half-width R
+    # times the norm of each row of the inverse affine, plus one voxel of margin)
     terms = np.flatnonzero(is_term)
     ijk = np.floor(idx[terms] + 0.5).astype(int)
     inside = np.all((ijk >= 0) & (ijk < np.asarray(tissue.shape)), axis=1)
@@ -171,12 +171,20 @@ def full_cost(parent, pos_m, tissue: Tissue, params: Params) -> ReferenceCost:
     outside = int(np.count_nonzero(lab == 0))
     q = np.where(lab == WHITE, p.q_white_per_s, p.q_grey_per_s)
     rad = (3.0 * f_term / (4.0 * math.pi * q)) ** (1.0 / 3.0)
-    b = np.zeros(len(tis), np.int64)
-    block = max(1, 4_000_000 // max(len(tis), 1))
-    for k in range(0, len(terms), block):  # blocks of terminals x all tissue voxels
-        x = pos[terms[k : k + block]]
-        d2 = np.sum((centres[None, :, :] - x[:, None, :]) ** 2, axis=2)
-        b += np.sum(d2 <= (rad[k : k + block, None] ** 2), axis=0)
+    reach = np.sqrt((inv[:3, :3] ** 2).sum(axis=1)) * 1e3  # index units per metre
+    shape = np.asarray(tissue.shape)
+    count = np.zeros(tissue.shape, np.int64)
+    for t, rt in zip(terms, rad):
+        lo = np.maximum(np.floor(idx[t] - rt * reach).astype(int) - 1, 0)
+        hi = np.minimum(np.ceil(idx[t] + rt * reach).astype(int) + 1, shape - 1)
+        if np.any(hi < lo):
+            continue
+        box = tuple(slice(lo[a], hi[a] + 1) for a in range(3))
+        vox = np.argwhere(tissue.labels[box] > 0) + lo
+        centres = (vox @ tissue.affine[:3, :3].T + tissue.affine[:3, 3]) * 1e-3
+        hit = vox[np.sum((centres - pos[t]) ** 2, axis=1) <= rt * rt]
+        count[hit[:, 0], hit[:, 1], hit[:, 2]] += 1
+    b = count[tissue.labels > 0]
     s = np.where(b == 0, 10, (b - 1) ** 2)
     return ReferenceCost(
         c_w=c_w,
