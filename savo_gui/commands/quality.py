@@ -380,7 +380,8 @@ def _row(name, best, res=None) -> str:
     return s
 
 
-def print_table(res: dict, fh=sys.stdout):
+def print_table(res: dict, fh=None):
+    fh = fh or sys.stdout
     print(
         f"quality benchmark: N_end {res['n_end']}, "
         f"budget {res['budget_s']:g} s ({res['clock']} clock), seed {res['seed']}, "
@@ -393,11 +394,13 @@ def print_table(res: dict, fh=sys.stdout):
         file=fh,
     )
     if "baseline" in res:
-        print(_row("svv baseline (CCO)", res["baseline"]), file=fh)
+        print(_row(f"svv baseline ({res['baseline']['n_end']})", res["baseline"]), file=fh)
     for name, r in res["methods"].items():
         print(_row(name, r["best"], r), file=fh)
     base = res.get("baseline")
-    if base:
+    if base and base["n_end"] != res["n_end"]:
+        print(f"  (the baseline has {base['n_end']} terminals: not compared)", file=fh)
+    elif base:
         for name, r in res["methods"].items():
             b = r["best"]
             win = b["A_wv(C_w+C_v)"] < base["A_wv(C_w+C_v)"] and b["C_s"] < base["C_s"]
