@@ -39,7 +39,7 @@ SCREEN = (1600, 1000)
 pytestmark = [
     pytest.mark.skipif(
         not WHAT,
-        reason="builds the bundle (about 10 min): set SAVO_TEST_BUNDLE=1 (docs/packaging.md)",
+        reason="builds the bundle (about 13 min): set SAVO_TEST_BUNDLE=1 (docs/packaging.md)",
     ),
     pytest.mark.slow,
     pytest.mark.gui,

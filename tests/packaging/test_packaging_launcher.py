@@ -8,7 +8,6 @@ import os
 import runpy
 import subprocess
 import sys
-from pathlib import Path
 
 import pytest
 from conftest import PACKAGING, ROOT
@@ -102,51 +101,52 @@ def test_runtime_hook_keeps_what_the_user_set(monkeypatch, tmp_path):
     assert got == {"NUMBA_CACHE_DIR": str(tmp_path / "mine"), "QT_QPA_PLATFORM": "offscreen"}
 
 
-_COUNT_CACHE = """
-import sys, numpy as np
+_SIGNATURES = """
+import json, sys
 sys.path.insert(0, {packaging!r})
 import savo_launcher
-from pathlib import Path
-cache = Path({cache!r})
-if sys.argv[1] == "warm":
-    savo_launcher.warm_up()
-else:  # what `savo run --demo` does with the kernels
-    from savo_gui.core.annealer import Annealer
-    from savo_gui.core.params import Params
-    from savo_gui.io.demo import load_demo
-    d = load_demo()
-    ann = Annealer(d.tissue, d.root_mm, Params(n_end=64, steps=10_000), seed=1)
-    while not ann.done:
-        ann.run(5_000)
-print(len(list(cache.rglob("*.nbc"))))
+from numba.core.registry import CPUDispatcher
+
+
+def signatures():
+    out = {{}}
+    for name, mod in list(sys.modules.items()):
+        if name.startswith("savo_gui."):
+            for attr, obj in vars(mod).items():
+                if isinstance(obj, CPUDispatcher):
+                    out[name + "." + attr] = sorted(str(s) for s in obj.signatures)
+    return out
+
+
+savo_launcher.warm_up()
+after_warm_up = signatures()
+# what `savo run --demo` and the GUI's Start do with the kernels
+from savo_gui.core.annealer import Annealer
+from savo_gui.core.params import Params
+from savo_gui.io.demo import load_demo
+
+d = load_demo()
+ann = Annealer(d.tissue, d.root_mm, Params(n_end=64, steps=10_000), seed=1)
+while not ann.done:
+    ann.run(5_000)
+ann.best_tree()
+print(json.dumps({{"warm_up": after_warm_up, "demo": signatures()}}))
 """
 
 
-@pytest.mark.slow
 def test_warm_up_compiles_every_kernel_signature_a_demo_run_needs(tmp_path):
-    """After the warm-up, an anneal of the demo adds nothing to numba's cache: the first
-    real run does not compile (what the first-start message promises)."""
-    cache = tmp_path / "numba"
-    script = tmp_path / "count.py"
-    script.write_text(_COUNT_CACHE.format(packaging=str(PACKAGING), cache=str(cache)))
-    env = dict(os.environ, NUMBA_CACHE_DIR=str(cache))
-
-    def run(what: str) -> int:
-        out = subprocess.run(
-            [sys.executable, str(script), what],
-            env=env,
-            cwd=ROOT,
-            capture_output=True,
-            text=True,
-            timeout=600,
-        )
-        assert out.returncode == 0, out.stderr[-3000:]
-        return int(out.stdout.split()[-1])
-
-    after_warm_up = run("warm")
-    assert after_warm_up > 0
-    assert run("demo") == after_warm_up
-    assert Path(cache).is_dir()
+    """After the warm-up, an anneal of the demo needs no new compiled specialisation of any
+    kernel: the first real run does not compile (what the first-start message promises).
+    Run in a fresh process (numba's cache makes it quick once the kernels were compiled)."""
+    script = tmp_path / "signatures.py"
+    script.write_text(_SIGNATURES.format(packaging=str(PACKAGING)))
+    out = subprocess.run(
+        [sys.executable, str(script)], cwd=ROOT, capture_output=True, text=True, timeout=900
+    )
+    assert out.returncode == 0, out.stderr[-3000:]
+    got = json.loads(out.stdout.strip().splitlines()[-1])
+    assert any("anneal" in k for k in got["warm_up"]), got["warm_up"].keys()
+    assert got["demo"] == got["warm_up"]
 
 
 @pytest.mark.parametrize("name", ["savo", "savo-gui"])
