@@ -119,6 +119,7 @@ def main(argv=None) -> int:
         recipe = MeshRecipe(radius_scale=2.0)
         view.set_tree_mesh(recipe(trees[0], live=True)[0])
         view._render_now()
+        _live(app, view, recipe, trees[:10])  # warm up: first-use allocations
         rss0 = _rss_mb()
         rate, levels, renders = _live(app, view, recipe, trees)
         drss = _rss_mb() - rss0

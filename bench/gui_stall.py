@@ -29,6 +29,7 @@ def main(argv=None) -> int:
     ap.add_argument("--seconds", type=float, default=30.0, help="time to measure while running")
     ap.add_argument("--interval-ms", type=float, default=5.0)
     ap.add_argument("--profile", action="store_true", help="also time the GUI-thread slots")
+    ap.add_argument("--no-3d", action="store_true", help="diagnosis: no live 3-D meshes")
     args = ap.parse_args(argv)
     os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
     from PySide6.QtCore import QElapsedTimer, QSettings, Qt, QTimer
@@ -49,6 +50,8 @@ def main(argv=None) -> int:
         print(win.notifier.texts())
         return 1
     win.form.set_params(preset("paper").replace(n_end=args.n_end, steps=10**10))
+    if args.no_3d:
+        win.recipe = None
     win.run_panel.folder_edit.setText(os.path.join(tmp, "runs"))
 
     clock = QElapsedTimer()
@@ -80,10 +83,12 @@ def main(argv=None) -> int:
     win.start_run()
     spin(lambda: win.controller.state == "running", 600)
     t_run = clock.nsecsElapsed() * 1e-9
+    cpu0, proc0 = time.thread_time(), os.times()
     r0 = win.controller.last_report
     u0 = win.view3d.n_updates
     spin(lambda: False, args.seconds)
     t_end = clock.nsecsElapsed() * 1e-9
+    cpu1, proc1 = time.thread_time(), os.times()
     r1 = win.controller.last_report
     u1 = win.view3d.n_updates
     win.controller.stop()
@@ -119,6 +124,11 @@ def main(argv=None) -> int:
     print(
         f"  stalls over 50 ms: {int((run > 50).sum())} of {run.size} ticks; target: longest "
         f"under 50 ms -> {'met' if run.max() < 50 else 'NOT met'}"
+    )
+    proc_cpu = (proc1.user + proc1.system) - (proc0.user + proc0.system)
+    print(
+        f"  CPU time while running: GUI thread {cpu1 - cpu0:.1f} s, whole process "
+        f"{proc_cpu:.1f} s, of {secs:.1f} s wall"
     )
     print(f"  machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
     for name, v in sorted(slot_times.items(), key=lambda kv: -max(kv[1], default=0)):

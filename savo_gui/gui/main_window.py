@@ -13,7 +13,7 @@ import time
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QSettings, Qt
+from PySide6.QtCore import QSettings, Qt, QTimer
 from PySide6.QtWidgets import (
     QDockWidget,
     QFileDialog,
@@ -76,6 +76,14 @@ class MainWindow(QMainWindow):
         self._inspect_stale = False
         self._detail_tree = None
         self._shown_level: int | None = None
+        self._pending_report = None
+        # The 3-D view is a QOpenGLWidget, so Qt composites the whole window with OpenGL on
+        # every repaint of any widget (~20 ms with Mesa's llvmpipe): the progress line is
+        # refreshed a few times a second, not for every chunk.
+        self._progress_timer = QTimer(self)
+        self._progress_timer.setInterval(300)
+        self._progress_timer.timeout.connect(self._show_progress)
+        self._progress_timer.start()
         self._stall_start = None
 
         self.slices = OrthoViewer(self.doc)
@@ -267,7 +275,7 @@ class MainWindow(QMainWindow):
             self.doc.set_run_dir(upd.run_dir)
         if upd.report is not None:
             self.plots.append(upd.report)
-            self.run_panel.show_report(upd.report)
+            self._pending_report = upd.report  # shown by the progress timer
         if upd.mesh is not None:
             level = upd.extras.get("live_level")
             if level is not None and self._shown_level is not None:
@@ -295,6 +303,7 @@ class MainWindow(QMainWindow):
         if upd.phase == "saving":
             self.run_panel.show_done("Stopped; saving the run directory...")
         if upd.phase in ("stopped", "finished"):
+            self._show_progress()
             self.plots.redraw_all()
             self._tree_settled()
             if not upd.saved:
@@ -322,6 +331,11 @@ class MainWindow(QMainWindow):
             self._shown_level = None
             self.view3d.show_detail(None)
             self.view3d.set_tree_mesh(result[0])
+
+    def _show_progress(self) -> None:
+        if self._pending_report is not None:
+            self.run_panel.show_report(self._pending_report)
+            self._pending_report = None
 
     def _on_failed(self, exc: Exception) -> None:
         self.notifier.user_error("The anneal could not run", exc)
