@@ -1,29 +1,13 @@
-"""Shared helpers of the packaging tests: where the recipe lives, and loading its scripts
-(``packaging/`` is not a package: PyInstaller runs those files as scripts)."""
+"""Fixtures of the packaging tests (helpers are in packaging_helpers.py)."""
 
 from __future__ import annotations
 
-import importlib.util
 import os
-import sys
-from pathlib import Path
 
 import pytest
+from packaging_helpers import load_script
 
 os.environ.setdefault("QT_QPA_PLATFORM", "xcb")  # as tests/gui: Xvfb through pytest-xvfb
-
-ROOT = Path(__file__).resolve().parents[2]
-PACKAGING = ROOT / "packaging"
-
-
-def load_script(name: str):
-    """Import ``packaging/<name>.py`` as a module (fresh each call)."""
-    path = PACKAGING / f"{name}.py"
-    spec = importlib.util.spec_from_file_location(f"_packaging_{name}", path)
-    mod = importlib.util.module_from_spec(spec)
-    sys.modules[spec.name] = mod
-    spec.loader.exec_module(mod)
-    return mod
 
 
 @pytest.fixture

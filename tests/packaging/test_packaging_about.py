@@ -5,7 +5,7 @@ from __future__ import annotations
 import sys
 
 import pytest
-from conftest import ROOT
+from packaging_helpers import ROOT
 
 from savo_gui import __version__
 from savo_gui.gui import about

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from conftest import ROOT
+from packaging_helpers import ROOT
 
 from savo_gui import __version__
 

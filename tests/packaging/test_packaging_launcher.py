@@ -10,7 +10,7 @@ import subprocess
 import sys
 
 import pytest
-from conftest import PACKAGING, ROOT
+from packaging_helpers import PACKAGING, ROOT
 
 
 @pytest.mark.parametrize(

@@ -15,7 +15,7 @@ import xml.etree.ElementTree as ET
 from pathlib import Path
 
 import pytest
-from conftest import PACKAGING, ROOT, load_script
+from packaging_helpers import PACKAGING, ROOT, load_script
 
 SPEC = PACKAGING / "savo-studio.spec"
 BUILD = PACKAGING / "build"
