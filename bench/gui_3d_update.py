@@ -7,7 +7,7 @@ thread swaps the previous one into the actors in place and renders it, the detai
 adapting to the render budget. Two trees: "hot", early in the paper's schedule (random
 topology, long crossing segments: the most pixels to draw), and "annealed", quenched at low
 temperature (short segments). Also reports full-detail (every vessel a tube) timings and the
-process's memory over the updates (updates are in place: nothing may accumulate).
+process's memory over a second pass of the same updates (in place: nothing may accumulate).
 
     QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1600x1000x24" \\
         .venv/bin/python bench/gui_3d_update.py
@@ -119,7 +119,7 @@ def main(argv=None) -> int:
         recipe = MeshRecipe(radius_scale=2.0)
         view.set_tree_mesh(recipe(trees[0], live=True)[0])
         view._render_now()
-        _live(app, view, recipe, trees[:10])  # warm up: first-use allocations
+        _live(app, view, recipe, trees)  # warm up (first-use allocations), settle the level
         rss0 = _rss_mb()
         rate, levels, renders = _live(app, view, recipe, trees)
         drss = _rss_mb() - rss0
