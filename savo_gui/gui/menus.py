@@ -154,8 +154,10 @@ def _show_notices(w) -> None:
 
 
 def _about(w) -> None:
-    w.notifier.info(
-        "About SAVO Studio",
-        f"SAVO Studio {__version__}\n\nSimulated Annealing Vascular Optimisation of the "
-        "cerebral arteries (Keelan, Chung & Hague).",
-    )
+    """Help > About: name, version and the licences of the bundled data (non-blocking)."""
+    from .about import AboutDialog
+
+    dialog = AboutDialog(w)
+    w.about_dialog = dialog
+    dialog.open()
+    w.notifier.info("About SAVO Studio", f"SAVO Studio {__version__}")

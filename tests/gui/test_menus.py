@@ -31,6 +31,8 @@ def test_file_menu_opens_tissue_angiogram_and_run(window, finished_run, monkeypa
     assert "MNI" in w.notifier.messages("info")[-1].text
     w.menu_actions["about"].trigger()
     assert "SAVO Studio" in w.notifier.messages("info")[-1].text
+    assert w.about_dialog.isVisible()
+    w.about_dialog.close()
 
 
 def test_export_and_session_menus_write_files(window, finished_run, tmp_path, monkeypatch):
