@@ -410,26 +410,46 @@ def print_table(res: dict, fh=None):
 
 
 def plot(res: dict, path) -> Path:
-    """Four panels against time (the benchmark's clock): each term of the best tree."""
+    """Six panels against time (the benchmark's clock): each term of the best tree, the
+    pumping term again on a linear scale near the baseline, and the temperature."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     key = "cpu_s" if res["clock"] == "cpu" else "wall_s"
-    fig, axes = plt.subplots(2, 2, figsize=(11, 8), constrained_layout=True)
+    fig, axes = plt.subplots(2, 3, figsize=(15, 8.5), constrained_layout=True)
     base = res.get("baseline")
-    for ax, term in zip(axes.flat, _TERMS):
+    if base is not None and base["n_end"] != res["n_end"]:
+        base = None
+    panels = [
+        ("A_wv(C_w+C_v)", "log"),
+        ("A_wv(C_w+C_v)", "zoom"),
+        ("temperature", "log"),
+        ("C_s", "log"),
+        ("uncovered_voxels", "log"),
+        ("A_o C_o", "log"),
+    ]
+    lows = []
+    for ax, (term, scale) in zip(axes.flat, panels):
         for name, r in res["methods"].items():
             t = [p[key] for p in r["curve"]]
             y = [max(p[term], 1e-3) if term == "A_o C_o" else p[term] for p in r["curve"]]
-            ax.plot(t, y, label=name, lw=1.6 if name in ("paper", "savo-fast") else 1.0)
-        if base is not None:
+            wide = name in ("paper", "savo-fast")
+            ax.plot(t, y, label=name, lw=2.0 if wide else 1.0)
+            if term == "A_wv(C_w+C_v)":
+                lows.append(min(y))
+        if base is not None and term in base:
             ax.axhline(max(base[term], 1e-3), color="k", ls="--", lw=1, label="svv baseline")
         ax.axvline(res["budget_s"], color="grey", ls=":", lw=1)
-        ax.set_yscale("log")
+        if scale == "zoom":
+            ref = base["A_wv(C_w+C_v)"] if base is not None else min(lows)
+            ax.set_ylim(0.85 * min(min(lows), ref), 1.6 * ref)
+            ax.set_title("best tree: A_wv(C_w+C_v), near the baseline")
+        else:
+            ax.set_yscale("log")
+            ax.set_title(f"{'best tree: ' if term != 'temperature' else ''}{term}")
         ax.set_xlabel("CPU time on one core, s" if key == "cpu_s" else "wall time, s")
-        ax.set_title(f"best tree: {term}")
         ax.grid(alpha=0.3, which="both")
     axes[0, 0].legend(fontsize=7)
     fig.suptitle(
@@ -438,7 +458,7 @@ def plot(res: dict, path) -> Path:
     )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=110)
+    fig.savefig(path, dpi=100)
     plt.close(fig)
     return path
 
