@@ -61,8 +61,9 @@ def _fast() -> dict:
     return {k: v for k, v in PRESETS["savo-fast"].items() if k not in ("n_end", "steps")}
 
 
-#: steps per terminal of the paper's schedule here: as many as finish in 271 s on one core at
-#: N_end 4000 (1e8 steps, ~2.5 us each when hot); the fast preset's 20,000 (8e7 at 4000)
+#: steps per terminal of each method's schedule, chosen so that each takes 100-200 s of one
+#: core at N_end 4000 here (docs/quality.md): the paper's 25,000 (1e8 steps, ~1.5 us each
+#: while hot); the measured schedule with the paper's cheap moves 100,000; savo-fast 50,000
 PAPER_STEPS_PER_TERMINAL = 25_000.0
 
 
@@ -70,12 +71,13 @@ def _fast_steps_per_terminal() -> float:
     return PRESETS["savo-fast"]["steps"] / 4096
 
 
-def _without(name: str, doc: str, off: dict) -> Method:
-    return Method(name, doc, {**_fast(), **off}, _fast_steps_per_terminal())
+def _variant(name: str, doc: str, change: dict, scale: float = 1.0) -> Method:
+    return Method(name, doc, {**_fast(), **change}, scale * _fast_steps_per_terminal())
 
 
-#: the methods compared, in order: the paper's, the schedule alone, then the fast preset and
-#: the fast preset with each of its improvements switched off in turn (leave-one-out)
+#: the methods compared, in order: the paper's, the schedule alone, the fast preset, the fast
+#: preset without each of its improvements (leave-one-out), and with each option it leaves out
+#: (at equal time: a slower move kind gets fewer steps)
 METHODS: dict[str, Method] = {
     m.name: m
     for m in (
@@ -89,38 +91,48 @@ METHODS: dict[str, Method] = {
             "measured-T",
             "the paper's moves and random tree, temperature schedule measured from the run",
             {"t_schedule": "measured", "t_init_accept": 0.5, "t_final_ratio": 1e-6},
-            PAPER_STEPS_PER_TERMINAL,
+            100_000.0,
         ),
         Method(
             "savo-fast",
-            "the savo-fast preset: every improvement that wins",
+            "the savo-fast preset: constructive tree, measured schedule, local swaps",
             _fast(),
             _fast_steps_per_terminal(),
         ),
-        _without(
-            "fast-no-constructive",
-            "savo-fast with the paper's random initial tree",
-            {"init_tree": "random", "t_init_accept": 0.5, "t_final_ratio": 1e-6},
+        _variant(
+            "fast-random-tree",
+            "savo-fast from the paper's random initial tree",
+            {"init_tree": "random"},
         ),
-        _without("fast-no-local-swaps", "savo-fast without local swaps", {"w_swap_local": 0.0}),
-        _without("fast-no-fermat", "savo-fast without Fermat moves", {"w_bif_opt": 0.0}),
-        _without("fast-no-relax", "savo-fast with the paper's plain swaps", {"swap_relax": "off"}),
-        _without(
+        _variant(
+            "fast-paper-T",
+            "savo-fast with the paper's schedule, T 1e12 -> 1e-10",
+            {"t_schedule": "paper"},
+        ),
+        _variant(
+            "fast-no-local-swaps",
+            "savo-fast without local swaps (the paper's swap weight back)",
+            {"w_swap_local": 0.0, "w_swap": 0.2},
+        ),
+        _variant(
+            "fast+relax",
+            "savo-fast with relaxed swaps (about 2.5 times slower per step)",
+            {"swap_relax": "fermat"},
+            0.4,
+        ),
+        _variant(
+            "fast+fermat",
+            "savo-fast with Fermat moves of bifurcations",
+            {"w_bif_opt": 0.2},
+            0.9,
+        ),
+        _variant(
             "fast+aimed",
-            "savo-fast plus terminal moves aimed at unsupplied voxels",
+            "savo-fast with terminal moves aimed at unsupplied voxels",
             {"w_term_aim": 0.02},
+            0.85,
         ),
-        _without(
-            "fast-hotter",
-            "savo-fast starting hotter (median uphill pumping move accepted half the time)",
-            {"t_init_accept": 0.5},
-        ),
-        Method(
-            "fast-2x-steps",
-            "savo-fast with a schedule twice as long",
-            _fast(),
-            2 * _fast_steps_per_terminal(),
-        ),
+        _variant("fast-2x-steps", "savo-fast with a schedule twice as long", {}, 2.0),
     )
 }
 

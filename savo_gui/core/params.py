@@ -359,20 +359,19 @@ class Params:
 
 # Presets offered by the GUI and CLI. "paper" is the paper's method exactly. "savo-fast" is the
 # winner of the quality benchmark (docs/quality.md): a constructive initial tree, a temperature
-# schedule measured from the run, and the moves beyond the paper that won, with the paper's five
-# moves kept (ergodicity) at the paper's relative weights among themselves.
+# schedule measured from the run and local swaps, with the paper's five moves kept (ergodicity;
+# their weights as the paper's but for the random swap's). Fermat moves, relaxed swaps and aimed
+# terminal moves did not win at equal time and stay options.
 PRESETS: dict[str, dict] = {
     "paper": {},
     "savo-fast": {
-        "steps": 81_920_000,  # 20,000 per terminal at N_end 4096: ~90 s on one core
+        "steps": 204_800_000,  # 50,000 per terminal at N_end 4096: ~100 s on one core
         "init_tree": "constructive",
         "t_schedule": "measured",
-        "t_init_accept": 0.2,
+        "t_init_accept": 0.7,
         "t_final_ratio": 1e-4,
         "w_swap": 0.02,
         "w_swap_local": 0.15,
-        "w_bif_opt": 0.2,
-        "swap_relax": "fermat",
     },
     "quick-preview": {"n_end": 256, "steps": 2_000_000, "checkpoint_every_steps": 1_000_000},
 }
