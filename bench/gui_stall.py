@@ -30,6 +30,12 @@ def main(argv=None) -> int:
     ap.add_argument("--interval-ms", type=float, default=5.0)
     ap.add_argument("--profile", action="store_true", help="also time the GUI-thread slots")
     ap.add_argument("--no-3d", action="store_true", help="diagnosis: no live 3-D meshes")
+    ap.add_argument(
+        "--preset", default="paper", help="parameter preset (paper: a random tree, the worst case)"
+    )
+    ap.add_argument("--no-plots", action="store_true", help="diagnosis: live plots hidden")
+    ap.add_argument("--worker-nice", type=int, help="diagnosis: the anneal thread's niceness")
+    ap.add_argument("--plot-nice", type=int, help="diagnosis: the plot thread's niceness")
     args = ap.parse_args(argv)
     os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
     from PySide6.QtCore import QElapsedTimer, QSettings, Qt, QTimer
@@ -42,6 +48,12 @@ def main(argv=None) -> int:
     from savo_gui.gui.main_window import MainWindow
 
     slot_times = _instrument() if args.profile else {}
+    from savo_gui.gui import anneal_worker, plots
+
+    if args.worker_nice is not None:
+        anneal_worker.WORKER_NICE = args.worker_nice
+    if args.plot_nice is not None:
+        plots.PLOT_NICE = args.plot_nice
 
     win = MainWindow(settings=settings, interactive=False)
     win.resize(1500, 950)
@@ -49,9 +61,11 @@ def main(argv=None) -> int:
     if not win.inputs.open_demo():
         print(win.notifier.texts())
         return 1
-    win.form.set_params(preset("paper").replace(n_end=args.n_end, steps=10**10))
+    win.form.set_params(preset(args.preset).replace(n_end=args.n_end, steps=10**10))
     if args.no_3d:
         win.recipe = None
+    if args.no_plots:
+        win.tabs.setCurrentWidget(win.inspect)
     win.run_panel.folder_edit.setText(os.path.join(tmp, "runs"))
 
     clock = QElapsedTimer()
@@ -83,12 +97,15 @@ def main(argv=None) -> int:
     win.start_run()
     spin(lambda: win.controller.state == "running", 600)
     t_run = clock.nsecsElapsed() * 1e-9
+    t_run_perf = time.perf_counter()
     cpu0, proc0 = time.thread_time(), os.times()
+    threads0 = _thread_cpu()
     r0 = win.controller.last_report
     u0 = win.view3d.n_updates
     spin(lambda: False, args.seconds)
     t_end = clock.nsecsElapsed() * 1e-9
     cpu1, proc1 = time.thread_time(), os.times()
+    threads1 = _thread_cpu()
     r1 = win.controller.last_report
     u1 = win.view3d.n_updates
     win.controller.stop()
@@ -131,11 +148,42 @@ def main(argv=None) -> int:
         f"{proc_cpu:.1f} s, of {secs:.1f} s wall"
     )
     print(f"  machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
+    busy = {}
+    for tid, (name, nice, t1) in threads1.items():
+        key = f"{name} (nice {nice})"
+        busy[key] = busy.get(key, 0.0) + t1 - threads0.get(tid, (name, nice, 0.0))[2]
+    top = sorted(busy.items(), key=lambda kv: -kv[1])[:6]
+    print("  CPU by thread: " + ", ".join(f"{k} {v:.1f} s" for k, v in top))
+    calls = slot_times.pop("_calls", [])
     for name, v in sorted(slot_times.items(), key=lambda kv: -max(kv[1], default=0)):
         v = np.asarray(v) * 1e3
         print(f"  slot {name}: n={v.size} median {np.median(v):.1f} ms, max {v.max():.1f} ms")
+    t_run_pc = t_run_perf
+    sel = t[(t >= t_run) & (t <= t_end)]
+    if args.profile and sel.size > 1:
+        gaps = np.diff(sel) * 1e3 - args.interval_ms
+        for k in np.argsort(gaps)[::-1][:5]:
+            print(f"  stall: {gaps[k]:.1f} ms ending at {sel[k + 1] - t_run:+.2f} s from running")
+    for dt, t0, key in sorted(calls, reverse=True)[:8]:
+        print(f"  longest: {key} {dt * 1e3:.1f} ms at {t0 - t_run_pc:+.2f} s from running")
     win.close()
     return 0
+
+
+def _thread_cpu() -> dict:
+    """{tid: (name, nice, CPU seconds)} of this process's threads (Linux /proc)."""
+    out = {}
+    tick = os.sysconf("SC_CLK_TCK")
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/stat") as fh:
+                stat = fh.read()
+        except OSError:
+            continue
+        name = stat[stat.index("(") + 1 : stat.rindex(")")]
+        f = stat[stat.rindex(")") + 2 :].split()
+        out[tid] = (name, int(f[16]), (int(f[11]) + int(f[12])) / tick)
+    return out
 
 
 def _instrument() -> dict:
@@ -161,7 +209,9 @@ def _instrument() -> dict:
             try:
                 return _fn(*a, **k)
             finally:
-                times.setdefault(_key, []).append(time.perf_counter() - t0)
+                t1 = time.perf_counter()
+                times.setdefault(_key, []).append(t1 - t0)
+                times.setdefault("_calls", []).append((t1 - t0, t0, _key))
 
         setattr(cls, name, functools.wraps(fn)(timed))
     return times

@@ -7,7 +7,7 @@ import sys
 from pathlib import Path
 
 from ..core.annealer import CheckpointError, RootError
-from ..core.params import PRESETS, ParamError, Params, preset
+from ..core.params import DEFAULT_PRESET, PRESETS, ParamError, Params, preset
 from ..core.tissue import TissueError
 from ..io.rundir import RunDirectory, RunDirError, default_chunk_steps, execute
 
@@ -27,7 +27,13 @@ def _count(text: str) -> int:
 
 def add_param_arguments(p: argparse.ArgumentParser):
     p.add_argument("--config", metavar="P.toml", help="parameter file (a [params] table)")
-    p.add_argument("--preset", choices=sorted(PRESETS), help="start from a named preset")
+    p.add_argument(
+        "--preset",
+        choices=list(PRESETS),
+        default=DEFAULT_PRESET,
+        help=f"start from a named preset (default {DEFAULT_PRESET}, the quality benchmark's "
+        "winner; 'paper' for the paper's method exactly)",
+    )
     p.add_argument("--n-end", type=_count, help="number of terminals N_end")
     p.add_argument("--steps", type=_count, help="annealing steps S (e.g. 2e6)")
     p.add_argument(
@@ -40,7 +46,10 @@ def add_param_arguments(p: argparse.ArgumentParser):
 
 
 def params_from_args(args) -> Params:
-    base = preset(args.preset) if getattr(args, "preset", None) else Params()
+    # a preset asked for another N_end scales its schedule with it (savo-fast: 50,000 steps
+    # per terminal), unless --steps says otherwise
+    n_end = getattr(args, "n_end", None)
+    base = preset(getattr(args, "preset", None) or DEFAULT_PRESET, n_end=n_end)
     if getattr(args, "config", None):
         base = Params.from_toml(args.config, base=base)
     over = {}

@@ -17,7 +17,15 @@ from pathlib import Path
 
 import tomllib
 
-__all__ = ["Params", "ParamError", "PRESETS", "preset"]
+__all__ = [
+    "Params",
+    "ParamError",
+    "PRESETS",
+    "DEFAULT_PRESET",
+    "PRESET_LABELS",
+    "STEPS_PER_TERMINAL",
+    "preset",
+]
 
 
 class ParamError(ValueError):
@@ -357,15 +365,15 @@ class Params:
         return self.to_dict()
 
 
-# Presets offered by the GUI and CLI. "paper" is the paper's method exactly. "savo-fast" is the
-# winner of the quality benchmark (docs/quality.md): a constructive initial tree, a temperature
-# schedule measured from the run and local swaps, with the paper's five moves kept (ergodicity;
-# their weights as the paper's but for the random swap's). Fermat moves, relaxed swaps and aimed
-# terminal moves did not win at equal time and stay options.
+# Presets offered by the GUI and CLI. "paper" is the paper's method exactly (the defaults of
+# Params). "savo-fast" is the winner of the quality benchmark (docs/quality.md) and the preset a
+# new run starts from: a constructive initial tree, a temperature schedule measured from the run
+# and local swaps, with the paper's five moves kept (ergodicity; their weights as the paper's but
+# for the random swap's). Fermat moves, relaxed swaps and aimed terminal moves did not win at
+# equal time and stay options.
 PRESETS: dict[str, dict] = {
-    "paper": {},
     "savo-fast": {
-        "steps": 204_800_000,  # 50,000 per terminal at N_end 4096: ~100 s on one core
+        "steps": 204_800_000,  # 50,000 per terminal at N_end 4096: ~200 s on one core
         "init_tree": "constructive",
         "t_schedule": "measured",
         "t_init_accept": 0.7,
@@ -373,13 +381,36 @@ PRESETS: dict[str, dict] = {
         "w_swap": 0.02,
         "w_swap_local": 0.15,
     },
-    "quick-preview": {"n_end": 256, "steps": 2_000_000, "checkpoint_every_steps": 1_000_000},
+    "paper": {},
+    # the default preset, small: a first look within a minute
+    "quick-preview": {"n_end": 256, "steps": 12_800_000, "checkpoint_every_steps": 1_000_000},
 }
+for _k, _v in PRESETS["savo-fast"].items():
+    PRESETS["quick-preview"].setdefault(_k, _v)
+
+#: the preset a new run starts from in the GUI and the command line (``--preset paper`` for the
+#: paper's method)
+DEFAULT_PRESET = "savo-fast"
+#: how the GUI names the presets
+PRESET_LABELS = {
+    "savo-fast": "SAVO fast (default)",
+    "paper": "Paper",
+    "quick-preview": "Quick preview",
+}
+#: presets whose schedule length is a number of steps per terminal: asking them for another
+#: N_end scales the steps with it (the paper's preset keeps its fixed S)
+STEPS_PER_TERMINAL = {"savo-fast": 50_000, "quick-preview": 50_000}
 
 
-def preset(name: str) -> Params:
+def preset(name: str, n_end: int | None = None) -> Params:
+    """The named preset; with ``n_end``, for that many terminals (steps scaled with N_end where
+    the preset's schedule is per terminal, :data:`STEPS_PER_TERMINAL`)."""
     try:
-        overrides = PRESETS[name]
+        overrides = dict(PRESETS[name])
     except KeyError as e:
         raise ParamError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}") from e
+    if n_end is not None:
+        overrides["n_end"] = n_end
+        if name in STEPS_PER_TERMINAL:
+            overrides["steps"] = int(STEPS_PER_TERMINAL[name] * n_end)
     return Params.from_dict(overrides)

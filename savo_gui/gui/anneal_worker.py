@@ -21,8 +21,15 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from .notifier import describe_error
+from .threads import lower_thread_priority
 
 __all__ = ["AnnealJob", "AnnealUpdate", "AnnealFailed", "anneal_updates"]
+
+
+#: the worker thread runs this much nicer than the GUI thread (Linux: per thread), so that the
+#: GUI thread and the OpenGL rasteriser win the cores when they need them; the anneal loses
+#: only what they use
+WORKER_NICE = 10
 
 
 class AnnealFailed(Exception):
@@ -47,6 +54,8 @@ class AnnealJob:
     mesh_seconds: float = 0.2  # at most 5 live meshes a second (or build_mesh.min_interval_s)
     checkpoint_seconds: float = 60.0
     first_chunk_steps: int = 2000
+    #: niceness of the worker thread above the GUI thread's (None: :data:`WORKER_NICE`)
+    nice: int | None = None
 
 
 @dataclass
@@ -74,6 +83,7 @@ def _try(notes: list[str], what: str, fn, *args) -> bool:
 
 def anneal_updates(job: AnnealJob):
     """Generator of :class:`AnnealUpdate`; see the module notes for the protocol."""
+    lower_thread_priority(WORKER_NICE if job.nice is None else job.nice)
     try:
         if (yield AnnealUpdate("starting")) == "stop":
             return None

@@ -14,7 +14,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Signal
 from PySide6.QtGui import QUndoCommand, QUndoStack
 
-from savo_gui.core.params import Params
+from savo_gui.core.params import DEFAULT_PRESET, Params, preset
 from savo_gui.core.tissue import Tissue
 from savo_gui.io.errors import InputError, InputWarning
 from savo_gui.io.image import Volume
@@ -73,7 +73,7 @@ class Document(QObject):
         self.angiogram: Volume | None = None
         self.angiogram_path: str | None = None
         self.root_mm: np.ndarray | None = None
-        self.params: Params = Params()
+        self.params: Params = preset(DEFAULT_PRESET)
         self.seed: int = 0
         self.run_dir: Path | None = None
         self.undo_stack = QUndoStack(self)

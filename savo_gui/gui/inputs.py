@@ -14,7 +14,7 @@ import numpy as np
 from PySide6.QtCore import QObject, Qt
 from PySide6.QtWidgets import QApplication, QFileDialog
 
-from savo_gui.core.params import Params
+from savo_gui.core.params import DEFAULT_PRESET, preset
 from savo_gui.io.angiogram import load_angiogram
 from savo_gui.io.demo import load_demo
 from savo_gui.io.errors import SegmentationError
@@ -77,7 +77,7 @@ class InputActions(QObject):
             demo = load_demo()
             self.doc.set_tissue(demo.tissue, {"kind": "demo"}, root_mm=demo.root_mm)
             self.doc.set_angiogram(demo.angiogram, None)  # comes with the demo: no path
-            if self.doc.params.to_dict() == Params().to_dict():
+            if self.doc.params.to_dict() == preset(DEFAULT_PRESET).to_dict():
                 self.w.form.select_preset("quick-preview")  # a first look within a minute
             self.w.notifier.status(
                 f"Demo: {demo.tissue.summary()}; root at the left ICA terminus. Data licences: "

@@ -246,6 +246,11 @@ class MainWindow(QMainWindow):
             self.plots.clear()
             self.notifier.status(f"Starting a run in {out}")
         self._warned.clear()
+        # the live view starts at its coarsest detail and refines while renders stay within
+        # budget: a first render of every vessel of a random tree would hold the window
+        if self.recipe is not None:
+            self.recipe.live_level = max_live_level(self.doc.params.n_end)
+        self._shown_level = None
         self.controller.start(job)
 
     def _browse_runs_folder(self) -> None:
@@ -410,6 +415,7 @@ class MainWindow(QMainWindow):
                 self.controller.wait(10.0)
             self.notifier.status(f"Stopped in {time.perf_counter() - t0:.1f} s")
         self.settings.sync()
+        self.plots.shutdown()
         self.view3d.close_plotter()
         super().closeEvent(event)
 

@@ -24,7 +24,7 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-from savo_gui.core.params import PRESETS, Params, preset
+from savo_gui.core.params import DEFAULT_PRESET, PRESET_LABELS, PRESETS, Params, preset
 
 __all__ = ["ParamForm", "preset_label", "parse_value", "format_value"]
 
@@ -48,7 +48,9 @@ CUSTOM = "(custom)"
 
 
 def preset_label(name: str) -> str:
-    """ "quick-preview" -> "Quick preview"."""
+    """ "quick-preview" -> "Quick preview"; the labels of :data:`PRESET_LABELS` first."""
+    if name in PRESET_LABELS:
+        return PRESET_LABELS[name]
     return name.replace("-", " ").replace("_", " ").capitalize()
 
 
@@ -92,7 +94,7 @@ class ParamForm(QWidget):
         self.edits: dict[str, QLineEdit | QComboBox] = {}
         self.reasons: dict[str, QLabel] = {}
         self.problems: dict[str, str] = {}
-        self._params = params or Params()
+        self._params = params or preset(DEFAULT_PRESET)
         self._valid = True
         self._loading = False
         self._build()
@@ -109,8 +111,10 @@ class ParamForm(QWidget):
             self.preset_box.addItem(preset_label(name), name)
         self.preset_box.addItem(CUSTOM, None)
         self.preset_box.setToolTip(
-            "Paper: the paper's method exactly. Quick preview: few terminals and steps, a first "
-            "look within a minute."
+            "SAVO fast: the quality benchmark's winner (constructive initial tree, temperature "
+            "schedule measured from the run, local swaps; docs/quality.md). Paper: the paper's "
+            "method exactly. Quick preview: SAVO fast with 256 terminals, a first look within "
+            "a minute."
         )
         self.preset_box.activated.connect(self._on_preset)
         row.addWidget(self.preset_box, 1)

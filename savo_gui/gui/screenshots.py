@@ -56,6 +56,7 @@ def main(argv=None) -> int:
     )
     _spin(app, lambda: False, 1.5)  # let the plots catch up
     w.plots.redraw_all()
+    w.plots.wait_drawn()
     w.grab().save(str(args.out / "main-window-annealing.png"))
     _spin(app, lambda: w.controller.state == "finished", 600)
     w.tabs.setCurrentWidget(w.inspect)

@@ -165,7 +165,10 @@ class TreeView3D(QWidget):
         lay.addLayout(bar)
         # no MSAA (4x the fill cost on Mesa's llvmpipe) and no 5 Hz auto-render timer: the
         # view renders when something changed, at most once per event-loop pass
-        self.plotter = QtInteractor(self, multi_samples=0, auto_update=False)
+        # three lights, not pyvista's five-light kit: every light is paid per pixel drawn
+        self.plotter = QtInteractor(
+            self, multi_samples=0, auto_update=False, lighting="three lights"
+        )
         self.plotter.set_background(_BACKGROUND)
         # plain alpha blending with back faces culled on the surface: order-independent
         # transparency costs extra full-screen passes, several times the render on llvmpipe
@@ -243,6 +246,7 @@ class TreeView3D(QWidget):
         self._mirror_tree_actor = self.plotter.add_mesh(self._tree, name="tree_mirror", **kw)
         for a in (self._tree_actor, self._mirror_tree_actor):
             a.GetProperty().SetInterpolationToPhong()
+            a.GetProperty().SetSpecular(0.0)  # matte: the paper's figures; cheaper per pixel
         self._mirror_tree_actor.SetUserMatrix(self._mirror_matrix)
         self._apply_colours()
 

@@ -112,6 +112,30 @@ def test_an_interrupted_run_resumed_by_rerunning_ends_bit_identical(small_tissue
     )
 
 
+def _params_of(argv):
+    import argparse
+
+    from savo_gui.commands.run import add_param_arguments, params_from_args
+
+    ap = argparse.ArgumentParser()
+    add_param_arguments(ap)
+    return params_from_args(ap.parse_args(argv))
+
+
+def test_the_default_preset_is_the_benchmarks_winner_and_paper_is_one_flag_away():
+    from savo_gui.core.params import DEFAULT_PRESET, preset
+
+    assert DEFAULT_PRESET == "savo-fast"
+    assert _params_of([]) == preset("savo-fast")
+    assert _params_of(["--preset", "paper"]) == Params()
+    # savo-fast's schedule is per terminal: another N_end scales the steps, --steps wins
+    p = _params_of(["--n-end", "1000"])
+    assert (p.n_end, p.steps, p.init_tree) == (1000, 50_000_000, "constructive")
+    assert _params_of(["--n-end", "1000", "--steps", "3e6"]).steps == 3_000_000
+    # the paper's S is fixed whatever N_end
+    assert _params_of(["--preset", "paper", "--n-end", "1000"]).steps == Params().steps
+
+
 def test_a_run_directory_holding_another_run_is_not_overwritten(small_tissue, tmp_path):
     p = Params(n_end=8, steps=100, init_swaps_per_node=5)
     RunDirectory.create(tmp_path / "r", small_tissue, (-10, -6, -4), p, 1)

@@ -52,9 +52,12 @@ def test_parameters_round_trip_through_toml(tmp_path):
         Params.from_toml(f)
 
 
-def test_quick_preview_preset_is_small():
+def test_quick_preview_preset_is_the_default_method_small():
     p = preset("quick-preview")
-    assert p.n_end <= 512 and p.steps <= 5_000_000
+    # 256 terminals, 12.8e6 steps: well under a minute at the engine's ~1e6 steps/s
+    assert p.n_end <= 512 and p.steps <= 20_000_000
+    fast = preset("savo-fast", n_end=p.n_end)
+    assert p.replace(checkpoint_every_steps=fast.checkpoint_every_steps) == fast
 
 
 def test_world_voxel_round_trip_on_an_oblique_grid(oblique_tissue):

@@ -126,3 +126,27 @@ def test_closing_mid_run_asks_and_stops_with_a_checkpoint(demo_window, qtbot):
     assert w.close()
     assert w.controller.state == "stopped"
     assert json.loads((w.doc.run_dir / "status.json").read_text())["state"] == "stopped"
+
+
+def test_the_anneal_thread_runs_nicer_than_the_gui_thread():
+    """The worker lowers its own priority (so the GUI thread and the rasteriser win the
+    cores), absolutely: a pool thread reused for a second run is not made nicer again."""
+    import os
+    import threading
+
+    from savo_gui.gui.threads import lower_thread_priority
+
+    got = []
+
+    def body():
+        for _ in range(2):
+            ok = lower_thread_priority(7)
+            got.append((ok, os.getpriority(os.PRIO_PROCESS, threading.get_native_id())))
+
+    main = os.getpriority(os.PRIO_PROCESS, os.getpid())
+    t = threading.Thread(target=body)
+    t.start()
+    t.join()
+    assert got == [(True, min(19, main + 7))] * 2
+    assert os.getpriority(os.PRIO_PROCESS, os.getpid()) == main
+    assert lower_thread_priority(0) is False

@@ -70,3 +70,14 @@ def test_presets_fill_the_form_and_editing_makes_it_custom(window, qtbot):
     form.select_preset("paper")
     assert form.preset_box.currentData() == "paper"
     assert form.params().to_dict() == Params().to_dict()
+
+
+def test_a_new_window_starts_from_the_benchmarks_winner_and_offers_the_papers_method(window):
+    form = window.form
+    assert form.preset_box.currentData() == "savo-fast"
+    assert form.preset_box.currentText() == "SAVO fast (default)"
+    assert window.doc.params == preset("savo-fast")
+    labels = {form.preset_box.itemData(i): form.preset_box.itemText(i) for i in range(3)}
+    assert labels["paper"] == "Paper" and labels["quick-preview"] == "Quick preview"
+    form.select_preset("paper")
+    assert window.doc.params == Params()  # the paper's method exactly
