@@ -123,6 +123,9 @@ def main(argv=None) -> int:
         rss0 = _rss_mb()
         rate, levels, renders = _live(app, view, recipe, trees)
         drss = _rss_mb() - rss0
+        rss1 = _rss_mb()
+        _live(app, view, recipe, trees)  # a third pass: a leak grows again, an allocator not
+        drss3 = _rss_mb() - rss1
         final = levels[-1]
         hide = live_detail(final)[1]
         builds = []
@@ -142,7 +145,7 @@ def main(argv=None) -> int:
             f"{np.median(renders):.0f} ms, last 10 max {max(renders[-10:]):.0f} ms; detail level "
             f"{levels[0]} -> {final} (vessels feeding > {hide} terminals); mesh build "
             f"{1e3 * np.median(builds):.0f} ms in the worker; memory {drss:+.1f} MB over "
-            f"{len(levels)} updates"
+            f"{len(levels)} updates, then {drss3:+.1f} MB over {len(levels)} more"
         )
         print(
             f"      full detail (paused, pictures): build {1e3 * t_full_build:.0f} ms, render "

@@ -190,6 +190,8 @@ def _instrument() -> dict:
     """Wrap the GUI-thread slots that do work with timers (diagnostics only)."""
     import functools
 
+    from pyvistaqt import rwi
+
     from savo_gui.gui import main_window, plots, run_panel, view3d
 
     times: dict[str, list[float]] = {}
@@ -200,6 +202,7 @@ def _instrument() -> dict:
         (plots.LivePlots, "_tick"),
         (plots.LivePlots, "append"),
         (run_panel.RunPanel, "show_report"),
+        (rwi.QVTKRenderWindowInteractor, "paintGL"),
     ]
     for cls, name in targets:
         fn = getattr(cls, name)
