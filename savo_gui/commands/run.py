@@ -30,7 +30,7 @@ def add_param_arguments(p: argparse.ArgumentParser):
     p.add_argument(
         "--preset",
         choices=list(PRESETS),
-        default=DEFAULT_PRESET,
+        default=None,  # DEFAULT_PRESET; None tells "not given" (savo ensemble resumes a spec)
         help=f"start from a named preset (default {DEFAULT_PRESET}, the quality benchmark's "
         "winner; 'paper' for the paper's method exactly)",
     )
