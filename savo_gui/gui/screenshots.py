@@ -3,7 +3,7 @@
     QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1700x1100x24" \\
         .venv/bin/python -m savo_gui.gui.screenshots docs/screenshots
 
-Writes ``main-window-annealing.png`` (a quick-preview anneal of the demo, 80 % through),
+Writes ``main-window-annealing.png`` (a quick-preview anneal of the demo, 60 % through),
 ``main-window-inspect.png`` (the finished tree: morphometry beside BraVa) and
 ``tree-territories-mirrored.png`` (the 3-D view, mirrored to the whole brain, from below).
 """
@@ -34,7 +34,7 @@ def _spin(app, cond, limit_s: float) -> None:
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description="screenshots of SAVO Studio for the docs")
     ap.add_argument("out", type=Path)
-    ap.add_argument("--steps", type=int, default=4_000_000)
+    ap.add_argument("--steps", type=int, default=None, help="default: the quick preview's")
     args = ap.parse_args(argv)
     args.out.mkdir(parents=True, exist_ok=True)
     app = QApplication.instance() or QApplication(sys.argv[:1])
@@ -44,11 +44,14 @@ def main(argv=None) -> int:
     w.resize(1600, 1000)
     w.show()
     w.inputs.open_demo()
-    w.form.set_params(preset("quick-preview").replace(steps=args.steps))
+    params = preset("quick-preview")
+    if args.steps:
+        params = params.replace(steps=args.steps)
+    w.form.set_params(params)
     w.run_panel.folder_edit.setText(str(tmp / "runs"))
     w.view3d.set_camera("side")
     w.start_run()
-    part = int(0.85 * args.steps)  # late enough for the tree to have taken shape
+    part = int(0.6 * params.steps)  # late enough for the tree to have taken shape
     _spin(
         app,
         lambda: w.controller.last_report is not None and w.controller.last_report.step >= part,
