@@ -63,7 +63,7 @@ def _fast() -> dict:
 
 #: steps per terminal of each method's schedule, chosen so that each takes 100-200 s of one
 #: core at N_end 4000 here (docs/quality.md): the paper's 25,000 (1e8 steps, ~1.5 us each
-#: while hot); the measured schedule with the paper's cheap moves 100,000; savo-fast 50,000
+#: while hot); the measured schedule with the paper's cheap moves 100,000; savo-fast 42,500
 PAPER_STEPS_PER_TERMINAL = 25_000.0
 
 
@@ -95,9 +95,17 @@ METHODS: dict[str, Method] = {
         ),
         Method(
             "savo-fast",
-            "the savo-fast preset: constructive tree, measured schedule, local swaps",
+            "the savo-fast preset: constructive tree, measured schedule, local swaps, aimed "
+            "terminal moves",
             _fast(),
             _fast_steps_per_terminal(),
+        ),
+        _variant(
+            "fast-no-aimed",
+            "savo-fast without aimed terminal moves (the preset before they won: 50,000 steps "
+            "per terminal)",
+            {"w_term_aim": 0.0},
+            50_000 / 42_500,
         ),
         _variant(
             "fast-random-tree",
@@ -125,12 +133,6 @@ METHODS: dict[str, Method] = {
             "savo-fast with Fermat moves of bifurcations",
             {"w_bif_opt": 0.2},
             0.9,
-        ),
-        _variant(
-            "fast+aimed",
-            "savo-fast with terminal moves aimed at unsupplied voxels",
-            {"w_term_aim": 0.02},
-            0.85,
         ),
         _variant("fast-2x-steps", "savo-fast with a schedule twice as long", {}, 2.0),
     )

@@ -46,7 +46,7 @@ def add_param_arguments(p: argparse.ArgumentParser):
 
 
 def params_from_args(args) -> Params:
-    # a preset asked for another N_end scales its schedule with it (savo-fast: 50,000 steps
+    # a preset asked for another N_end scales its schedule with it (savo-fast: 42,500 steps
     # per terminal), unless --steps says otherwise
     n_end = getattr(args, "n_end", None)
     base = preset(getattr(args, "preset", None) or DEFAULT_PRESET, n_end=n_end)

@@ -367,23 +367,24 @@ class Params:
 
 # Presets offered by the GUI and CLI. "paper" is the paper's method exactly (the defaults of
 # Params). "savo-fast" is the winner of the quality benchmark (docs/quality.md) and the preset a
-# new run starts from: a constructive initial tree, a temperature schedule measured from the run
-# and local swaps, with the paper's five moves kept (ergodicity; their weights as the paper's but
-# for the random swap's). Fermat moves, relaxed swaps and aimed terminal moves did not win at
-# equal time and stay options.
+# new run starts from: a constructive initial tree, a temperature schedule measured from the run,
+# local swaps and terminal moves aimed at unsupplied voxels, with the paper's five moves kept
+# (ergodicity; their weights as the paper's but for the random swap's). Fermat moves and relaxed
+# swaps did not win at equal time and stay options.
 PRESETS: dict[str, dict] = {
     "savo-fast": {
-        "steps": 204_800_000,  # 50,000 per terminal at N_end 4096: ~200 s on one core
+        "steps": 174_080_000,  # 42,500 per terminal at N_end 4096: ~80 s on one core
         "init_tree": "constructive",
         "t_schedule": "measured",
         "t_init_accept": 0.7,
         "t_final_ratio": 1e-4,
         "w_swap": 0.02,
         "w_swap_local": 0.15,
+        "w_term_aim": 0.02,
     },
     "paper": {},
     # the default preset, small: a first look within a minute
-    "quick-preview": {"n_end": 256, "steps": 12_800_000, "checkpoint_every_steps": 1_000_000},
+    "quick-preview": {"n_end": 256, "steps": 10_880_000, "checkpoint_every_steps": 1_000_000},
 }
 for _k, _v in PRESETS["savo-fast"].items():
     PRESETS["quick-preview"].setdefault(_k, _v)
@@ -399,7 +400,7 @@ PRESET_LABELS = {
 }
 #: presets whose schedule length is a number of steps per terminal: asking them for another
 #: N_end scales the steps with it (the paper's preset keeps its fixed S)
-STEPS_PER_TERMINAL = {"savo-fast": 50_000, "quick-preview": 50_000}
+STEPS_PER_TERMINAL = {"savo-fast": 42_500, "quick-preview": 42_500}
 
 
 def preset(name: str, n_end: int | None = None) -> Params:

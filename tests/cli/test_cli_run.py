@@ -130,7 +130,7 @@ def test_the_default_preset_is_the_benchmarks_winner_and_paper_is_one_flag_away(
     assert _params_of(["--preset", "paper"]) == Params()
     # savo-fast's schedule is per terminal: another N_end scales the steps, --steps wins
     p = _params_of(["--n-end", "1000"])
-    assert (p.n_end, p.steps, p.init_tree) == (1000, 50_000_000, "constructive")
+    assert (p.n_end, p.steps, p.init_tree) == (1000, 42_500_000, "constructive")
     assert _params_of(["--n-end", "1000", "--steps", "3e6"]).steps == 3_000_000
     # the paper's S is fixed whatever N_end
     assert _params_of(["--preset", "paper", "--n-end", "1000"]).steps == Params().steps

@@ -54,7 +54,7 @@ def test_parameters_round_trip_through_toml(tmp_path):
 
 def test_quick_preview_preset_is_the_default_method_small():
     p = preset("quick-preview")
-    # 256 terminals, 12.8e6 steps: well under a minute at the engine's ~1e6 steps/s
+    # 256 terminals, 10.9e6 steps: well under a minute at the engine's ~1e6 steps/s
     assert p.n_end <= 512 and p.steps <= 20_000_000
     fast = preset("savo-fast", n_end=p.n_end)
     assert p.replace(checkpoint_every_steps=fast.checkpoint_every_steps) == fast
