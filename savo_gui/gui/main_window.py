@@ -76,6 +76,8 @@ class MainWindow(QMainWindow):
         self._inspect_stale = False
         self._detail_tree = None
         self._shown_level: int | None = None
+        self._level_costs: dict[int, float] = {}  # live detail level -> last render ms
+        self._n_live = 0
         self._pending_report = None
         # The 3-D view is a QOpenGLWidget, so Qt composites the whole window with OpenGL on
         # every repaint of any widget (~20 ms with Mesa's llvmpipe): the progress line is
@@ -251,6 +253,8 @@ class MainWindow(QMainWindow):
         if self.recipe is not None:
             self.recipe.live_level = max_live_level(self.doc.params.n_end)
         self._shown_level = None
+        self._level_costs.clear()
+        self._n_live = 0
         self.controller.start(job)
 
     def _browse_runs_folder(self) -> None:
@@ -285,11 +289,15 @@ class MainWindow(QMainWindow):
             level = upd.extras.get("live_level")
             if level is not None and self._shown_level is not None:
                 # keep the live view within its render budget (the worker reads this)
+                self._n_live += 1
+                if self._n_live % 40 == 0:  # the tree has changed: costs measured anew
+                    self._level_costs.clear()
                 self.recipe.live_level = next_live_level(
                     self._shown_level,
                     self.view3d.tree_render_ms,
                     self.view3d.tree_budget_ms,
                     max_live_level(self.doc.params.n_end),
+                    self._level_costs,
                 )
                 self.recipe.min_interval_s = max(0.2, 4e-3 * self.view3d.last_render_ms)
             self._shown_level = level

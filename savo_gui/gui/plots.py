@@ -126,6 +126,23 @@ class _Plot:
                     changed = True
         return changed
 
+    def warm(self) -> None:
+        """Draw the empty axes over the ranges an anneal will show, so that the tick labels'
+        glyphs and log-scale math text are cached before a run needs them (the first draws
+        with new labels take 100-300 ms, partly in C++ code that holds the GIL)."""
+        xlim, ylim = self.ax.get_xlim(), self.ax.get_ylim()
+        for x1 in (1e3, 1e6, 1e9):
+            self.ax.set_xlim(0, x1)
+            if self.log:
+                for lo, hi in ((1e-15, 1e-3), (1e-3, 1e9), (1e9, 1e21), (1e21, 1e36)):
+                    self.ax.set_ylim(lo, hi)
+                    self.canvas.draw()
+            else:
+                self.canvas.draw()
+        self.ax.set_xlim(*xlim)
+        self.ax.set_ylim(*ylim)
+        self._bg = None
+
     def render(self, data: dict, size_px: tuple[int, int], full: bool = False) -> QImage:
         """Draw ``data`` (key -> (label, style, x, y)) at ``size_px``; the image, detached."""
         for key, (label, style, x, y) in data.items():
@@ -186,6 +203,11 @@ class _PlotThread(QObject):
 
     def _run(self) -> None:
         lower_thread_priority(PLOT_NICE)
+        for plot in self._plots:
+            try:
+                plot.warm()
+            except Exception:  # warming is an optimisation only
+                logging.getLogger("savo_gui.gui").exception("live plot failed to warm up")
         while True:
             with self._cond:
                 while not self._jobs and not self._stop:

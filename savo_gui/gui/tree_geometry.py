@@ -124,8 +124,10 @@ def tree_mesh(
 
 def max_live_level(n_end: int) -> int:
     """The highest live detail level for a tree of ``n_end`` terminals: one that still draws
-    the vessels feeding more than n_end / 64 terminals (some 130 of them)."""
-    return max(0, int(np.floor(np.log2(max(n_end, 64) / 64))) + 1)
+    the vessels feeding more than n_end / 32 terminals (some 60 of them), those feeding more
+    than n_end / 2 as tubes and the others as lines (a random tree's long wide tubes are what
+    costs most to draw)."""
+    return max(0, int(np.floor(np.log2(max(n_end, 64) / 64))) + 2)
 
 
 def live_detail(level: int) -> tuple[int, int]:

@@ -49,12 +49,20 @@ __all__ = [
 RENDER_BUDGET_MS = 25.0
 
 
-def next_live_level(level: int, render_ms: float, budget_ms: float, max_level: int) -> int:
+def next_live_level(
+    level: int, render_ms: float, budget_ms: float, max_level: int, memory: dict | None = None
+) -> int:
     """Detail level for the next live mesh after the tree at ``level`` took ``render_ms`` to
-    draw: up (less drawn) when over budget, down (more drawn) when well under it."""
+    draw: up (less drawn) when over budget, down (more drawn) when well under it, but not back
+    down to a level ``memory`` (level -> its last render time; the caller empties it now and
+    then, as the tree changes) saw over budget, which would only oscillate."""
+    if memory is not None:
+        memory[level] = render_ms
     if render_ms > budget_ms:
         return min(level + 1, max_level)
     if render_ms < budget_ms / 4 and level > 0:
+        if memory is not None and memory.get(level - 1, 0.0) > budget_ms:
+            return level
         return level - 1
     return level
 
@@ -217,6 +225,32 @@ class TreeView3D(QWidget):
         self._mirror_surface_actor.SetVisibility(self.mirrored)
         self.clear_tree()
         self.view_bottom()
+        self._prewarm_centre = np.mean(np.asarray(tissue.bounds_mm, dtype=float), axis=0)
+        QTimer.singleShot(0, self._prewarm)
+
+    def _prewarm(self) -> None:
+        """Draw a three-vessel tree once (a tube and lines, coloured as a live tree is) and take
+        it away, so that OpenGL compiles the shaders a tree needs now, while nothing runs (on
+        llvmpipe that is ~100 ms, which would otherwise stall the window as an anneal starts)."""
+        if self._closed or self._tree_actor is not None or not self.isVisible():
+            return
+        from types import SimpleNamespace
+
+        from .tree_geometry import tree_mesh
+
+        c = self._prewarm_centre
+        tree = SimpleNamespace(
+            parent=np.array([-1, 0, 1, 1]),
+            n_terminals=np.array([2, 2, 1, 1]),
+            pos_mm=c + np.array([[0.0, 0, 0], [5, 0, 0], [5, 5, 0], [5, 0, 5]]),
+            radius_mm=np.array([1.0, 1.0, 0.5, 0.5]),
+        )
+        counts = (self.n_updates, self.n_renders)
+        self.set_tree_mesh(tree_mesh(tree, territory=np.array([0, 1, 2, 3]), lines_up_to=1))
+        self._render_now()
+        self.clear_tree()
+        self._render_now()
+        self.n_updates, self.n_renders = counts
 
     def set_root(self, root_mm) -> None:
         if self._root_actor is not None:

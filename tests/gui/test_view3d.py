@@ -72,3 +72,27 @@ def test_slice_views_zoom_about_the_pointer_and_pan(demo_window, qtbot):
     view.setFocus()
     qtbot.keyClick(view, Qt.Key.Key_0)
     assert view.zoom == 1.0 and view.pan.x() == 0.0
+
+
+def test_the_live_detail_does_not_go_back_to_a_level_seen_over_budget():
+    from savo_gui.gui.view3d import next_live_level
+
+    mem: dict = {}
+    # level 3 drew in 40 ms against a 15 ms budget: one level coarser
+    assert next_live_level(3, 40.0, 15.0, 8, mem) == 4
+    # level 4 is cheap (2 ms < budget / 4) but level 3 was over budget: stay
+    assert next_live_level(4, 2.0, 15.0, 8, mem) == 4
+    # once the caller forgets (the tree changed), it tries finer again
+    mem.clear()
+    assert next_live_level(4, 2.0, 15.0, 8, mem) == 3
+    # without memory: the plain rule, and never past the coarsest level
+    assert next_live_level(4, 2.0, 15.0, 8) == 3
+    assert next_live_level(8, 99.0, 15.0, 8) == 8
+
+
+def test_opening_a_tissue_warms_the_tree_shaders_and_leaves_no_tree(demo_window, qtbot):
+    v = demo_window.view3d
+    qtbot.wait(50)  # the warm-up runs once the event loop is free
+    assert v._tree_actor is None and v._mirror_tree_actor is None
+    assert v.n_updates == 0
+    assert v._tree.n_points == 0
