@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.annealer import Annealer
-from ..core.params import PRESETS, Params
+from ..core.params import FAST_STEPS_PER_TERMINAL, PRESETS, Params
 
 __all__ = [
     "METHODS",
@@ -68,7 +68,7 @@ PAPER_STEPS_PER_TERMINAL = 25_000.0
 
 
 def _fast_steps_per_terminal() -> float:
-    return PRESETS["savo-fast"]["steps"] / 4096
+    return float(FAST_STEPS_PER_TERMINAL)
 
 
 def _variant(name: str, doc: str, change: dict, scale: float = 1.0) -> Method:
@@ -105,7 +105,7 @@ METHODS: dict[str, Method] = {
             "savo-fast without aimed terminal moves (the preset before they won: 50,000 steps "
             "per terminal)",
             {"w_term_aim": 0.0},
-            50_000 / 42_500,
+            50_000 / FAST_STEPS_PER_TERMINAL,
         ),
         _variant(
             "fast-random-tree",

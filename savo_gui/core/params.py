@@ -24,6 +24,7 @@ __all__ = [
     "DEFAULT_PRESET",
     "PRESET_LABELS",
     "STEPS_PER_TERMINAL",
+    "FAST_STEPS_PER_TERMINAL",
     "preset",
 ]
 
@@ -371,23 +372,29 @@ class Params:
 # local swaps and terminal moves aimed at unsupplied voxels, with the paper's five moves kept
 # (ergodicity; their weights as the paper's but for the random swap's). Fermat moves and relaxed
 # swaps did not win at equal time and stay options.
+#: savo-fast's schedule length, per terminal (its steps scale with N_end: :func:`preset`)
+FAST_STEPS_PER_TERMINAL = 42_500
+_FAST = {
+    "init_tree": "constructive",
+    "t_schedule": "measured",
+    "t_init_accept": 0.7,
+    "t_final_ratio": 1e-4,
+    "w_swap": 0.02,
+    "w_swap_local": 0.15,
+    "w_term_aim": 0.02,
+}
 PRESETS: dict[str, dict] = {
-    "savo-fast": {
-        "steps": 174_080_000,  # 42,500 per terminal at N_end 4096: ~80 s on one core
-        "init_tree": "constructive",
-        "t_schedule": "measured",
-        "t_init_accept": 0.7,
-        "t_final_ratio": 1e-4,
-        "w_swap": 0.02,
-        "w_swap_local": 0.15,
-        "w_term_aim": 0.02,
-    },
+    # at the default N_end 4096: 174.08e6 steps, ~80 s on one core
+    "savo-fast": {**_FAST, "steps": FAST_STEPS_PER_TERMINAL * Params.n_end},
     "paper": {},
     # the default preset, small: a first look within a minute
-    "quick-preview": {"n_end": 256, "steps": 10_880_000, "checkpoint_every_steps": 1_000_000},
+    "quick-preview": {
+        **_FAST,
+        "n_end": 256,
+        "steps": FAST_STEPS_PER_TERMINAL * 256,
+        "checkpoint_every_steps": 1_000_000,
+    },
 }
-for _k, _v in PRESETS["savo-fast"].items():
-    PRESETS["quick-preview"].setdefault(_k, _v)
 
 #: the preset a new run starts from in the GUI and the command line (``--preset paper`` for the
 #: paper's method)
@@ -400,7 +407,10 @@ PRESET_LABELS = {
 }
 #: presets whose schedule length is a number of steps per terminal: asking them for another
 #: N_end scales the steps with it (the paper's preset keeps its fixed S)
-STEPS_PER_TERMINAL = {"savo-fast": 42_500, "quick-preview": 42_500}
+STEPS_PER_TERMINAL = {
+    "savo-fast": FAST_STEPS_PER_TERMINAL,
+    "quick-preview": FAST_STEPS_PER_TERMINAL,
+}
 
 
 def preset(name: str, n_end: int | None = None) -> Params:

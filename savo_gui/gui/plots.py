@@ -15,6 +15,7 @@ from __future__ import annotations
 
 import logging
 import threading
+import time
 
 import numpy as np
 from matplotlib.backends.backend_agg import FigureCanvasAgg
@@ -36,6 +37,7 @@ MOVE_LABELS = {
 }
 _MAX_POINTS = 3000
 _DPI = 90
+_RGBA = QImage.Format.Format_RGBA8888
 #: niceness of the plot thread above the GUI thread's (the anneal worker's is 10: plots first)
 PLOT_NICE = 5
 
@@ -165,9 +167,6 @@ class _Plot:
         buf = np.asarray(self.canvas.buffer_rgba())
         img = QImage(buf.data, buf.shape[1], buf.shape[0], 4 * buf.shape[1], _RGBA)
         return img.copy()
-
-
-_RGBA = QImage.Format.Format_RGBA8888
 
 
 class _PlotThread(QObject):
@@ -370,8 +369,6 @@ class LivePlots(QWidget):
 
     def wait_drawn(self, timeout_s: float = 10.0) -> bool:
         """Process events until the plot thread has delivered everything asked of it."""
-        import time
-
         t0 = time.perf_counter()
         while time.perf_counter() - t0 < timeout_s:
             QApplication.processEvents()

@@ -6,6 +6,7 @@ import math
 
 import numpy as np
 import pytest
+from core_helpers import assert_cost_never_rises
 
 from savo_gui.core import kernels as K
 from savo_gui.core.annealer import Annealer, check_tree_invariants
@@ -66,18 +67,7 @@ def test_supply_sphere_volume_times_demand_is_a_terminals_flow(small_tissue):
 
 def test_cost_never_rises_at_zero_temperature(small_tissue):
     p = Params(n_end=16, steps=3000, t_init=1e-300, t_final=1e-300, init_swaps_per_node=20)
-    ann = Annealer(small_tissue, ROOT, p, seed=0)
-    prev = ann.current_costs()
-    for _ in range(3000):
-        ann.run(1)
-        cur = ann.current_costs()
-        diff = (
-            p.a_wv * ((cur.c_w - prev.c_w) + (cur.c_v - prev.c_v))
-            + p.a_o * (cur.c_o - prev.c_o)
-            + p.a_s * (cur.c_s - prev.c_s)
-        )
-        assert diff <= 1e-9 * p.a_wv * (prev.c_w + prev.c_v)
-        prev = cur
+    assert_cost_never_rises(Annealer(small_tissue, ROOT, p, seed=0), 3000)
 
 
 def test_the_root_never_moves_and_terminals_never_leave_tissue(small_tissue):

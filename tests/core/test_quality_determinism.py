@@ -5,6 +5,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from core_helpers import stopped_and_resumed
 
 from savo_gui.core.annealer import Annealer, CheckpointError
 from savo_gui.core.params import Params
@@ -63,15 +64,7 @@ def test_same_seed_and_options_give_a_bit_identical_tree_and_chunking_changes_no
 @pytest.mark.parametrize("stop_at", [1, 2_999, 3_000, 7_000, 12_345])
 def test_stopped_and_resumed_run_with_options_ends_bit_identical(small_tissue, tmp_path, stop_at):
     p = _params()
-    ref = Annealer(small_tissue, ROOT, p, seed=9)
-    ref.run(10**9)
-    first = Annealer(small_tissue, ROOT, p, seed=9)
-    first.run(stop_at)
-    ck = first.save_checkpoint(tmp_path / "checkpoint.npz")
-    del first
-    resumed = Annealer.from_checkpoint(ck, small_tissue, p)
-    assert resumed.step == stop_at
-    resumed.run(10**9)
+    ref, resumed = stopped_and_resumed(small_tissue, ROOT, p, 9, stop_at, tmp_path)
     _same(ref, resumed)
 
 

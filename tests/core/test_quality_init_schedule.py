@@ -7,6 +7,7 @@ import math
 
 import numpy as np
 import pytest
+from core_helpers import assert_cost_never_rises
 
 from savo_gui.core.annealer import Annealer, check_tree_invariants
 from savo_gui.core.cco import supply_centres
@@ -96,18 +97,7 @@ def test_cost_never_rises_at_zero_temperature_with_every_option(small_tissue):
         swap_relax="fermat",
         knn_k=5,
     )
-    ann = Annealer(small_tissue, ROOT, p, seed=6)
-    prev = ann.current_costs()
-    for _ in range(3000):
-        ann.run(1)
-        cur = ann.current_costs()
-        diff = (
-            p.a_wv * ((cur.c_w - prev.c_w) + (cur.c_v - prev.c_v))
-            + p.a_o * (cur.c_o - prev.c_o)
-            + p.a_s * (cur.c_s - prev.c_s)
-        )
-        assert diff <= 1e-9 * p.a_wv * (prev.c_w + prev.c_v)
-        prev = cur
+    assert_cost_never_rises(Annealer(small_tissue, ROOT, p, seed=6), 3000)
 
 
 def test_the_papers_defaults_leave_every_option_off():
