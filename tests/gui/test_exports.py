@@ -75,6 +75,10 @@ def test_an_export_into_an_unwritable_folder_reports_and_carries_on(run_window, 
 
 
 def test_inspect_tab_shows_morphometry_beside_brava_and_territories(run_window, qtbot):
+    from savo_gui.analysis.compare import default_reference_dir
+
+    if default_reference_dir() is None:
+        pytest.skip("the BraVa trees are not here (../shared/data/brava/CNG or $SAVO_BRAVA_DIR)")
     w = run_window
     w.tabs.setCurrentWidget(w.inspect)
     qtbot.waitUntil(lambda: w.inspect.result is not None and not w.inspect.busy, timeout=120_000)
