@@ -18,6 +18,7 @@ import argparse
 import os
 import sys
 import tempfile
+import threading
 import time
 
 import numpy as np
@@ -36,6 +37,25 @@ def main(argv=None) -> int:
     ap.add_argument("--no-plots", action="store_true", help="diagnosis: live plots hidden")
     ap.add_argument("--worker-nice", type=int, help="diagnosis: the anneal thread's niceness")
     ap.add_argument("--plot-nice", type=int, help="diagnosis: the plot thread's niceness")
+    ap.add_argument(
+        "--view-backend",
+        choices=("native", "qopengl"),
+        default="native",
+        help="the 3-D view's widget: a native VTK window (default) or pyvistaqt's QOpenGLWidget",
+    )
+    ap.add_argument(
+        "--no-idle-class",
+        action="store_true",
+        help="diagnosis: the worker and plot threads only niced, not in SCHED_IDLE",
+    )
+    ap.add_argument(
+        "--draw-wait",
+        type=float,
+        help="diagnosis: seconds the anneal waits for each live mesh to be drawn (0: never)",
+    )
+    ap.add_argument(
+        "--no-gate", action="store_true", help="diagnosis: renders do not wait for plot draws"
+    )
     args = ap.parse_args(argv)
     os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
     from PySide6.QtCore import QElapsedTimer, QSettings, Qt, QTimer
@@ -48,8 +68,17 @@ def main(argv=None) -> int:
     from savo_gui.gui.main_window import MainWindow
 
     slot_times = _instrument() if args.profile else {}
-    from savo_gui.gui import anneal_worker, plots
+    from savo_gui.gui import anneal_worker, plots, view3d
 
+    view3d.VIEW_BACKEND = args.view_backend
+    from savo_gui.gui import main_window
+
+    if args.no_idle_class:
+        anneal_worker.WORKER_IDLE = plots.PLOT_IDLE = False
+    if args.draw_wait is not None:
+        main_window.DRAW_WAIT_S = args.draw_wait
+    if args.no_gate:
+        view3d.GATE_WAIT_MS = 0.0
     if args.worker_nice is not None:
         anneal_worker.WORKER_NICE = args.worker_nice
     if args.plot_nice is not None:
@@ -61,6 +90,71 @@ def main(argv=None) -> int:
     if not win.inputs.open_demo():
         print(win.notifier.texts())
         return 1
+    renders: list[tuple] = []  # (detail level shown, render ms, tree cells)
+    busy_others: list[str] = []  # per render: the threads that ran meanwhile
+    import gc
+
+    gcs: list[tuple] = []  # (perf_counter at end, generation, ms, thread name)
+    _gc_t0 = {}
+
+    def _gc_cb(phase, info):
+        if phase == "start":
+            _gc_t0["t"] = time.perf_counter()
+        elif "t" in _gc_t0:
+            t1 = time.perf_counter()
+            gcs.append(
+                (t1, info["generation"], 1e3 * (t1 - _gc_t0["t"]), threading.current_thread().name)
+            )
+
+    if args.profile:
+        gc.callbacks.append(_gc_cb)
+    _render = win.view3d._render_now
+
+    def _sched(others=None):
+        """(run, wait) ns of the rasteriser threads; ``others`` gets every thread's run ns."""
+        run = wait = 0
+        for tid in os.listdir("/proc/self/task"):
+            try:
+                with open(f"/proc/self/task/{tid}/comm") as fh:
+                    name = fh.read().strip()
+                with open(f"/proc/self/task/{tid}/schedstat") as fh:
+                    a, b, _ = fh.read().split()
+            except OSError:
+                continue
+            if others is not None:
+                others[f"{name}/{tid}"] = int(a)
+            if name.startswith("llvmpipe"):
+                run, wait = run + int(a), wait + int(b)
+        return run, wait
+
+    def _render_logged():
+        c0 = time.thread_time()
+        o0, o1 = {}, {}
+        s0 = _sched(o0)
+        _render()
+        s1 = _sched(o1)
+        ran = sorted(((o1[k] - o0.get(k, 0)) * 1e-6, k) for k in o1)[::-1]
+        busy_others.append(", ".join(f"{k} {v:.1f} ms" for v, k in ran[:4] if v > 0.5))
+        renders.append(
+            (
+                win._shown_level,
+                win.view3d.last_render_ms,
+                win.view3d._tree.n_cells,
+                1e3 * (time.thread_time() - c0),
+                (s1[0] - s0[0]) * 1e-6,
+                (s1[1] - s0[1]) * 1e-6,
+            )
+        )
+
+    win.view3d._render_now = _render_logged
+    live_meshes = []
+    _set_mesh = win.view3d.set_tree_mesh
+
+    def _set_mesh_kept(mesh, on_drawn=None):
+        live_meshes[:] = [mesh.copy()]
+        _set_mesh(mesh, on_drawn=on_drawn)
+
+    win.view3d.set_tree_mesh = _set_mesh_kept
     win.form.set_params(preset(args.preset).replace(n_end=args.n_end, steps=10**10))
     if args.no_3d:
         win.recipe = None
@@ -98,6 +192,16 @@ def main(argv=None) -> int:
     spin(lambda: win.controller.state == "running", 600)
     t_run = clock.nsecsElapsed() * 1e-9
     t_run_perf = time.perf_counter()
+    if args.profile:
+        pol = {os.SCHED_OTHER: "other", os.SCHED_IDLE: "idle", os.SCHED_BATCH: "batch"}
+        desc = []
+        for tid in sorted(os.listdir("/proc/self/task"), key=int):
+            with open(f"/proc/self/task/{tid}/comm") as fh:
+                name = fh.read().strip()
+            p = pol.get(os.sched_getscheduler(int(tid)), "?")
+            desc.append(f"{name}/{tid} {p} nice {os.getpriority(os.PRIO_PROCESS, int(tid))}")
+        print("  threads:", "; ".join(desc))
+    xs0 = _x_server_cpu()
     cpu0, proc0 = time.thread_time(), os.times()
     threads0 = _thread_cpu()
     r0 = win.controller.last_report
@@ -105,11 +209,25 @@ def main(argv=None) -> int:
     spin(lambda: False, args.seconds)
     t_end = clock.nsecsElapsed() * 1e-9
     cpu1, proc1 = time.thread_time(), os.times()
+    xs1 = _x_server_cpu()
     threads1 = _thread_cpu()
     r1 = win.controller.last_report
     u1 = win.view3d.n_updates
+    last_live = live_meshes[0] if live_meshes else None
     win.controller.stop()
     spin(lambda: win.controller.worker is None, 600)
+    idle_renders = []
+    if args.profile and last_live is not None:
+        # the last live scene again, with no anneal running: what the machine's load adds
+        spin(lambda: False, 1.0)
+        _set_mesh(last_live)
+        for _ in range(10):
+            s0, t0 = _sched(), time.perf_counter()
+            win.view3d._render_now()
+            s1 = _sched()
+            idle_renders.append((1e3 * (time.perf_counter() - t0), (s1[0] - s0[0]) * 1e-6))
+        win.view3d.screenshot(os.path.join(tmp, "last-live.png"))
+        last_live.save(os.path.join(tmp, "last-live.vtp"))
     timer.stop()
 
     t = np.asarray(ticks)
@@ -147,6 +265,8 @@ def main(argv=None) -> int:
         f"  CPU time while running: GUI thread {cpu1 - cpu0:.1f} s, whole process "
         f"{proc_cpu:.1f} s, of {secs:.1f} s wall"
     )
+    if xs0 is not None and xs1 is not None:
+        print(f"  X server (Xvfb/Xorg) CPU time meanwhile: {xs1 - xs0:.1f} s")
     print(f"  machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
     busy = {}
     for tid, (name, nice, t1) in threads1.items():
@@ -158,6 +278,35 @@ def main(argv=None) -> int:
     for name, v in sorted(slot_times.items(), key=lambda kv: -max(kv[1], default=0)):
         v = np.asarray(v) * 1e3
         print(f"  slot {name}: n={v.size} median {np.median(v):.1f} ms, max {v.max():.1f} ms")
+    if args.profile and renders:
+        by_level: dict = {}
+        for level, ms, cells, cpu, lrun, lwait in renders:
+            by_level.setdefault(level, []).append((ms, cells, cpu, lrun, lwait))
+        for level, v in sorted(by_level.items(), key=lambda kv: (kv[0] is None, kv[0] or 0)):
+            ms = np.array([a[0] for a in v])
+            print(
+                f"  renders at live level {level}: n={ms.size} median {np.median(ms):.1f} ms, "
+                f"max {ms.max():.1f} ms, {int(np.median([a[1] for a in v])):,} cells, "
+                f"GUI-thread CPU median {np.median([a[2] for a in v]):.1f} ms, llvmpipe "
+                f"run {np.median([a[3] for a in v]):.1f} ms wait {np.median([a[4] for a in v]):.1f}"
+                f" ms (median)"
+            )
+    if args.profile and renders:
+        slow = sorted(range(len(renders)), key=lambda i: -renders[i][1])[1:6]
+        for i in slow:
+            level, ms, cells, cpu, lrun, lwait = renders[i]
+            print(
+                f"  slow render: {ms:.1f} ms at level {level} ({cells:,} cells): GUI thread "
+                f"{cpu:.1f} ms CPU, llvmpipe run {lrun:.1f} ms, waiting for a core {lwait:.1f} ms"
+                f"; threads that ran: {busy_others[i]}"
+            )
+    if idle_renders:
+        a = np.array(idle_renders)
+        print(
+            f"  the last live scene ({last_live.n_cells:,} cells) with no anneal running: "
+            f"render median {np.median(a[:, 0]):.1f} ms, max {a[:, 0].max():.1f} ms, llvmpipe "
+            f"run {np.median(a[:, 1]):.1f} ms; picture {os.path.join(tmp, 'last-live.png')}"
+        )
     t_run_pc = t_run_perf
     sel = t[(t >= t_run) & (t <= t_end)]
     if args.profile and sel.size > 1:
@@ -168,6 +317,22 @@ def main(argv=None) -> int:
         print(f"  longest: {key} {dt * 1e3:.1f} ms at {t0 - t_run_pc:+.2f} s from running")
     win.close()
     return 0
+
+
+def _x_server_cpu() -> float | None:
+    """CPU seconds of the X server serving ``DISPLAY`` (Linux /proc), if one is found."""
+    for pid in os.listdir("/proc"):
+        if not pid.isdigit():
+            continue
+        try:
+            with open(f"/proc/{pid}/comm") as fh:
+                if fh.read().strip() not in ("Xvfb", "Xorg", "X"):
+                    continue
+            with open(f"/proc/{pid}/schedstat") as fh:
+                return int(fh.read().split()[0]) * 1e-9
+        except OSError:
+            continue
+    return None
 
 
 def _thread_cpu() -> dict:
@@ -192,7 +357,7 @@ def _instrument() -> dict:
 
     from pyvistaqt import rwi
 
-    from savo_gui.gui import main_window, plots, run_panel, view3d
+    from savo_gui.gui import main_window, plots, run_panel, view3d, vtk_widget
 
     times: dict[str, list[float]] = {}
     targets = [
@@ -203,6 +368,9 @@ def _instrument() -> dict:
         (plots.LivePlots, "append"),
         (run_panel.RunPanel, "show_report"),
         (rwi.QVTKRenderWindowInteractor, "paintGL"),
+        (vtk_widget.NativeInteractor, "paintEvent"),
+        (vtk_widget.NativeInteractor, "resizeEvent"),
+        (plots._PlotView, "paintEvent"),
     ]
     for cls, name in targets:
         fn = getattr(cls, name)

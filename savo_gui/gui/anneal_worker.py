@@ -16,6 +16,7 @@ and return at the next yield.
 
 from __future__ import annotations
 
+import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -26,10 +27,11 @@ from .threads import lower_thread_priority
 __all__ = ["AnnealJob", "AnnealUpdate", "AnnealFailed", "anneal_updates"]
 
 
-#: the worker thread runs this much nicer than the GUI thread (Linux: per thread), so that the
-#: GUI thread and the OpenGL rasteriser win the cores when they need them; the anneal loses
-#: only what they use
+#: the worker thread runs this much nicer than the GUI thread (Linux: per thread), and in the
+#: idle scheduling class, so that the GUI thread and the OpenGL rasteriser win the cores when
+#: they need them; the anneal loses only what they use
 WORKER_NICE = 10
+WORKER_IDLE = True
 
 
 class AnnealFailed(Exception):
@@ -56,6 +58,9 @@ class AnnealJob:
     first_chunk_steps: int = 2000
     #: niceness of the worker thread above the GUI thread's (None: :data:`WORKER_NICE`)
     nice: int | None = None
+    #: after sending a live mesh, wait up to this long for the GUI to say it is drawn
+    #: (:attr:`AnnealUpdate.drawn`) before the next chunk; 0: never wait
+    draw_wait_s: float = 0.0
 
 
 @dataclass
@@ -70,6 +75,8 @@ class AnnealUpdate:
     notes: list[str] = field(default_factory=list)  # problems the user should hear about
     run_dir: object | None = None  # path of the run directory
     saved: bool = True  # whether the last checkpoint attempt succeeded
+    #: set by the GUI once it has drawn ``mesh`` (the worker waits for it: see AnnealJob)
+    drawn: threading.Event | None = None
 
 
 def _try(notes: list[str], what: str, fn, *args) -> bool:
@@ -83,7 +90,7 @@ def _try(notes: list[str], what: str, fn, *args) -> bool:
 
 def anneal_updates(job: AnnealJob):
     """Generator of :class:`AnnealUpdate`; see the module notes for the protocol."""
-    lower_thread_priority(WORKER_NICE if job.nice is None else job.nice)
+    lower_thread_priority(WORKER_NICE if job.nice is None else job.nice, idle=WORKER_IDLE)
     try:
         if (yield AnnealUpdate("starting")) == "stop":
             return None
@@ -120,8 +127,14 @@ def anneal_updates(job: AnnealJob):
                 upd.tree = annealer.best_tree()
                 if job.build_mesh is not None:
                     upd.mesh, upd.extras = job.build_mesh(upd.tree, live=not report.done)
+                    if job.draw_wait_s > 0:
+                        upd.drawn = threading.Event()
                 last_mesh, last_best_step = now, report.best_step
             command = yield upd
+            if upd.drawn is not None:
+                # the GUI draws while the anneal waits: a software rasteriser then has the
+                # cores (and their caches) to itself, and the window's renders stay short
+                upd.drawn.wait(job.draw_wait_s)
             if command == "stop":
                 yield AnnealUpdate("saving", report=report, run_dir=run_path)
                 notes = []

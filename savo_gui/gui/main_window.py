@@ -41,11 +41,17 @@ from .plots import LivePlots
 from .run_panel import RunPanel
 from .runs import create_run, new_run_path, resume_run
 from .settings import AppSettings
+from .threads import RenderGate
 from .tree_colours import MeshRecipe
 from .tree_geometry import max_live_level
 from .view3d import TreeView3D, next_live_level
 
-__all__ = ["MainWindow"]
+__all__ = ["MainWindow", "DRAW_WAIT_S"]
+
+#: the anneal waits up to this long after each live mesh until the 3-D view has drawn it, so
+#: that the render has the machine to itself (on a software rasteriser a render that shares
+#: the cores with the anneal took twice as long: docs/gui.md); 0 never waits
+DRAW_WAIT_S = 0.25
 
 
 class MainWindow(QMainWindow):
@@ -89,11 +95,13 @@ class MainWindow(QMainWindow):
         self._stall_start = None
 
         self.slices = OrthoViewer(self.doc)
-        self.view3d = TreeView3D()
+        # the live plots' thread draws between the 3-D view's renders (both on the same cores)
+        self.render_gate = RenderGate()
+        self.view3d = TreeView3D(gate=self.render_gate)
         self.form = ParamForm(self.doc.params)
         self.run_panel = RunPanel()
         self.run_panel.folder_edit.setText(self.settings.runs_folder())
-        self.plots = LivePlots()
+        self.plots = LivePlots(gate=self.render_gate)
         self.inspect = InspectPanel(self.notifier)
         self.inputs = InputActions(self)
         self.exports = ExportActions(self)
@@ -228,7 +236,9 @@ class MainWindow(QMainWindow):
             return
         if self.resumable():
             path = Path(self.doc.run_dir)
-            job = AnnealJob(make_run=_ResumeRun(path), build_mesh=self.recipe)
+            job = AnnealJob(
+                make_run=_ResumeRun(path), build_mesh=self.recipe, draw_wait_s=DRAW_WAIT_S
+            )
             self.notifier.status(f"Resuming {path}")
         else:
             folder = Path(self.run_panel.folder_edit.text() or self.settings.runs_folder())
@@ -244,6 +254,7 @@ class MainWindow(QMainWindow):
                     out, self.doc.tissue, self.doc.root_mm, self.doc.params, self.doc.seed
                 ),
                 build_mesh=self.recipe,
+                draw_wait_s=DRAW_WAIT_S,
             )
             self.plots.clear()
             self.notifier.status(f"Starting a run in {out}")
@@ -302,7 +313,11 @@ class MainWindow(QMainWindow):
                 self.recipe.min_interval_s = max(0.2, 4e-3 * self.view3d.last_render_ms)
             self._shown_level = level
             self.view3d.show_detail(level)
-            self.view3d.set_tree_mesh(upd.mesh)
+            self.view3d.set_tree_mesh(
+                upd.mesh, on_drawn=None if upd.drawn is None else upd.drawn.set
+            )
+        elif upd.drawn is not None:
+            upd.drawn.set()
         if upd.tree is not None:
             self.tree = upd.tree
             self.tree_values = upd.extras

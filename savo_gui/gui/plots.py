@@ -13,6 +13,7 @@ GIL released in Agg's rasteriser, so the GUI thread waits at most a GIL switch i
 
 from __future__ import annotations
 
+import contextlib
 import logging
 import threading
 import time
@@ -24,7 +25,7 @@ from PySide6.QtCore import QObject, QSize, Qt, QTimer, Signal
 from PySide6.QtGui import QImage, QPainter
 from PySide6.QtWidgets import QApplication, QVBoxLayout, QWidget
 
-from .threads import lower_thread_priority
+from .threads import RenderGate, lower_thread_priority
 
 __all__ = ["LivePlots", "MOVE_LABELS"]
 
@@ -40,6 +41,7 @@ _DPI = 90
 _RGBA = QImage.Format.Format_RGBA8888
 #: niceness of the plot thread above the GUI thread's (the anneal worker's is 10: plots first)
 PLOT_NICE = 5
+PLOT_IDLE = True  # and in the idle scheduling class (Linux)
 
 
 def _positive(a) -> np.ndarray:
@@ -175,9 +177,10 @@ class _PlotThread(QObject):
 
     drawn = Signal(int, QImage)
 
-    def __init__(self, plots: list[_Plot], parent=None):
+    def __init__(self, plots: list[_Plot], parent=None, gate: RenderGate | None = None):
         super().__init__(parent)
         self._plots = plots
+        self._gate = gate
         self._cond = threading.Condition()
         self._jobs: dict[int, tuple] = {}
         self._busy = False
@@ -201,7 +204,7 @@ class _PlotThread(QObject):
             return not self._jobs and not self._busy
 
     def _run(self) -> None:
-        lower_thread_priority(PLOT_NICE)
+        lower_thread_priority(PLOT_NICE, idle=PLOT_IDLE)
         for plot in self._plots:
             try:
                 plot.warm()
@@ -217,7 +220,8 @@ class _PlotThread(QObject):
                 self._busy = True
             try:
                 for index, (data, size_px, full) in sorted(jobs.items()):
-                    img = self._plots[index].render(data, size_px, full)
+                    with self._gate.work() if self._gate else contextlib.nullcontext():
+                        img = self._plots[index].render(data, size_px, full)
                     self.drawn.emit(index, img)
             except Exception:  # a plot that cannot draw must not end the thread
                 logging.getLogger("savo_gui.gui").exception("live plot failed to draw")
@@ -273,7 +277,7 @@ class _PlotView(QWidget):
 class LivePlots(QWidget):
     """Append :class:`ChunkReport` objects; the plots follow a few times a second."""
 
-    def __init__(self, parent=None, interval_ms: int = 500):
+    def __init__(self, parent=None, interval_ms: int = 500, gate: RenderGate | None = None):
         super().__init__(parent)
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
@@ -287,7 +291,8 @@ class LivePlots(QWidget):
         for v in self.views:
             lay.addWidget(v)
             v.resized.connect(self._on_resized)
-        self._thread = _PlotThread(self.canvases, self)
+        # plots are drawn between the 3-D view's renders, not during them (``gate``)
+        self._thread = _PlotThread(self.canvases, self, gate=gate)
         self._thread.drawn.connect(self._on_drawn)
         # the plot thread's first draws load its fonts and glyph caches (a few hundred ms, in
         # C++ code holding the GIL): do them now, long before an anneal needs the plots

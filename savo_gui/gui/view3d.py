@@ -27,13 +27,14 @@ from PySide6.QtWidgets import (
     QVBoxLayout,
     QWidget,
 )
-from pyvistaqt import QtInteractor
 from vtkmodules.vtkCommonCore import vtkLookupTable
 from vtkmodules.vtkCommonMath import vtkMatrix4x4
 
 from savo_gui.io.povray import MIRROR_COLOURS, TERRITORY_COLOURS, TRUNK_COLOUR
 
+from .threads import RenderGate
 from .tree_geometry import live_detail, mirror_plane_x, tissue_surface
+from .vtk_widget import NativeInteractor
 
 __all__ = [
     "TreeView3D",
@@ -44,6 +45,15 @@ __all__ = [
     "next_live_level",
     "RENDER_BUDGET_MS",
 ]
+
+#: "native": VTK draws into a native child window (:class:`.vtk_widget.NativeInteractor`);
+#: "qopengl": pyvistaqt's QOpenGLWidget, whose window pays OpenGL composition on every repaint
+VIEW_BACKENDS = ("native", "qopengl")
+VIEW_BACKEND = "native"
+
+#: a render waits (the event loop free meanwhile) up to this long for helper threads to finish
+#: the unit of work they are in (:class:`.threads.RenderGate`)
+GATE_WAIT_MS = 60.0
 
 #: the live view aims to render within this (the event loop must not stall for 50 ms)
 RENDER_BUDGET_MS = 25.0
@@ -128,8 +138,10 @@ class TreeView3D(QWidget):
     screenshotRequested = Signal()
     radiusScaleChanged = Signal(float)
 
-    def __init__(self, parent=None):
+    def __init__(self, parent=None, gate: RenderGate | None = None):
         super().__init__(parent)
+        #: helper threads (the live plots) keep their work out of this view's renders
+        self.gate = gate
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         bar = QHBoxLayout()
@@ -174,9 +186,17 @@ class TreeView3D(QWidget):
         # no MSAA (4x the fill cost on Mesa's llvmpipe) and no 5 Hz auto-render timer: the
         # view renders when something changed, at most once per event-loop pass
         # three lights, not pyvista's five-light kit: every light is paid per pixel drawn
-        self.plotter = QtInteractor(
-            self, multi_samples=0, auto_update=False, lighting="three lights"
-        )
+        if VIEW_BACKEND == "qopengl":
+            from pyvistaqt import QtInteractor
+
+            self.plotter = QtInteractor(
+                self, multi_samples=0, auto_update=False, lighting="three lights"
+            )
+        else:
+            self.plotter = NativeInteractor(self, multi_samples=0, lighting="three lights")
+            # an expose queues a render like any other change (one per pass, between the
+            # plots' draws) instead of rendering inside the paint event
+            self.plotter.on_paint = self.request_render
         self.plotter.set_background(_BACKGROUND)
         # plain alpha blending with back faces culled on the surface: order-independent
         # transparency costs extra full-screen passes, several times the render on llvmpipe
@@ -197,7 +217,10 @@ class TreeView3D(QWidget):
         self.last_render_ms = 0.0
         self.base_render_ms: float | None = None
         self._render_queued = False
+        self._queued_at = 0.0
         self._closed = False
+        self._on_drawn: list = []  # callbacks for the next render (see set_tree_mesh)
+        self.n_gate_waits = 0  # renders that waited for a helper thread
 
     # --- tissue, root ---
     def set_tissue(self, tissue) -> None:
@@ -284,8 +307,11 @@ class TreeView3D(QWidget):
         self._mirror_tree_actor.SetUserMatrix(self._mirror_matrix)
         self._apply_colours()
 
-    def set_tree_mesh(self, mesh: pv.PolyData) -> None:
-        """Show ``mesh`` (from :func:`~.tree_geometry.tree_mesh`) in place of the last tree."""
+    def set_tree_mesh(self, mesh: pv.PolyData, on_drawn=None) -> None:
+        """Show ``mesh`` (from :func:`~.tree_geometry.tree_mesh`) in place of the last tree;
+        ``on_drawn()`` is called once it has been rendered (or the view closed)."""
+        if on_drawn is not None:
+            self._on_drawn.append(on_drawn)
         self._tree.shallow_copy(mesh)
         if self._tree_actor is None:
             self._add_tree_actors()
@@ -419,10 +445,38 @@ class TreeView3D(QWidget):
         """Render once the event loop is free (many changes in one pass: one render)."""
         if not self._render_queued and not self._closed:
             self._render_queued = True
-            QTimer.singleShot(0, self._render_now)
+            self._queued_at = time.perf_counter()
+            QTimer.singleShot(0, self._render_when_free)
+
+    def _render_when_free(self) -> None:
+        """Render once no helper thread is mid-way through a unit of work (they start none
+        while the gate is held), or after :data:`GATE_WAIT_MS`; the event loop runs between
+        the checks, so waiting here is not a stall."""
+        gate = self.gate
+        if gate is not None and not self._closed:
+            gate.hold()
+            waited_ms = 1e3 * (time.perf_counter() - self._queued_at)
+            if gate.busy and waited_ms < GATE_WAIT_MS:
+                QTimer.singleShot(2, self._render_when_free)
+                return
+            if waited_ms >= 2.0:
+                self.n_gate_waits += 1
+        try:
+            self._render_now()
+        finally:
+            if gate is not None:
+                gate.release()
 
     def _render_now(self) -> None:
         self._render_queued = False
+        try:
+            self._render_scene()
+        finally:
+            drawn, self._on_drawn = self._on_drawn, []
+            for fn in drawn:
+                fn()
+
+    def _render_scene(self) -> None:
         if not self._closed:
             t0 = time.perf_counter()
             self.plotter.render()
@@ -457,4 +511,7 @@ class TreeView3D(QWidget):
     def close_plotter(self) -> None:
         """Release the render window (call before the widget goes away)."""
         self._closed = True
+        drawn, self._on_drawn = self._on_drawn, []
+        for fn in drawn:
+            fn()
         self.plotter.close()
