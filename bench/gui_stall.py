@@ -187,6 +187,11 @@ def main(argv=None) -> int:
         poll.stop()
 
     spin(lambda: False, 1.0)  # settle
+    sampler = _StackSampler(threading.main_thread().ident) if args.profile else None
+    # the tick clock (QElapsedTimer: CLOCK_MONOTONIC) minus time.monotonic()
+    clock_offset = clock.nsecsElapsed() * 1e-9 - time.monotonic()
+    if sampler is not None:
+        sampler.start()
     t_start = clock.nsecsElapsed() * 1e-9
     win.start_run()
     spin(lambda: win.controller.state == "running", 600)
@@ -216,6 +221,8 @@ def main(argv=None) -> int:
     last_live = live_meshes[0] if live_meshes else None
     win.controller.stop()
     spin(lambda: win.controller.worker is None, 600)
+    spin(lambda: False, 0.5)  # the stopped tree drawn in full
+    t_stopped = clock.nsecsElapsed() * 1e-9
     idle_renders = []
     if args.profile and last_live is not None:
         # the last live scene again, with no anneal running: what the machine's load adds
@@ -239,12 +246,17 @@ def main(argv=None) -> int:
 
     run = stalls(t_run, t_end)
     start = stalls(t_start, t_run)
+    stopping = stalls(t_end, t_stopped)
     steps = r1.step - r0.step
     secs = t_end - t_run
     print(f"SAVO GUI event-loop stall benchmark: demo hemisphere, N_end = {args.n_end}")
     print(
         f"  building the initial tree (worker): {t_run - t_start:.1f} s, longest stall "
         f"{start.max() if start.size else 0:.1f} ms"
+    )
+    print(
+        f"  stopping (checkpoint, then every vessel drawn as a tube): {t_stopped - t_end:.1f} s,"
+        f" longest stall {stopping.max() if stopping.size else 0:.1f} ms"
     )
     print(
         f"  running {secs:.1f} s: {steps:,} steps ({steps / secs:,.0f} steps/s with the GUI "
@@ -267,6 +279,11 @@ def main(argv=None) -> int:
     )
     if xs0 is not None and xs1 is not None:
         print(f"  X server (Xvfb/Xorg) CPU time meanwhile: {xs1 - xs0:.1f} s")
+    job = win.controller.job
+    print(
+        f"  live meshes the anneal waited for: {u1 - u0} drawn, {job.n_draw_timeouts} waits "
+        f"ran out ({job.draw_wait_s:g} s)"
+    )
     print(f"  machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
     busy = {}
     for tid, (name, nice, t1) in threads1.items():
@@ -309,14 +326,75 @@ def main(argv=None) -> int:
         )
     t_run_pc = t_run_perf
     sel = t[(t >= t_run) & (t <= t_end)]
+    if sampler is not None:
+        sampler.halt()
     if args.profile and sel.size > 1:
-        gaps = np.diff(sel) * 1e3 - args.interval_ms
-        for k in np.argsort(gaps)[::-1][:5]:
-            print(f"  stall: {gaps[k]:.1f} ms ending at {sel[k + 1] - t_run:+.2f} s from running")
+        whole = t[(t >= t_start) & (t <= t_stopped)]
+        gaps = np.diff(whole) * 1e3 - args.interval_ms
+        for k in np.argsort(gaps)[::-1][:6]:
+            a, b = whole[k] - clock_offset, whole[k + 1] - clock_offset
+            print(
+                f"  stall: {gaps[k]:.1f} ms ending at {whole[k + 1] - t_run:+.2f} s from running"
+                f"; the GUI thread was in: {sampler.where(a, b)}"
+            )
     for dt, t0, key in sorted(calls, reverse=True)[:8]:
         print(f"  longest: {key} {dt * 1e3:.1f} ms at {t0 - t_run_pc:+.2f} s from running")
     win.close()
     return 0
+
+
+class _StackSampler(threading.Thread):
+    """Samples where a thread is (its innermost Python frames) every few milliseconds, so
+    that a stall of the event loop can be put down to the code that held it."""
+
+    def __init__(self, ident: int, period_s: float = 0.004):
+        super().__init__(daemon=True)
+        self.target, self.period_s = ident, period_s
+        self.samples: list[tuple[float, str]] = []
+        self.others: list[tuple[float, dict]] = []
+        self._halt = threading.Event()
+
+    def run(self) -> None:
+        while not self._halt.wait(self.period_s):
+            frames = sys._current_frames()
+            now = time.monotonic()
+            self.samples.append((now, self._describe(frames.get(self.target))))
+            # where every other thread was (for a gap in the samples: a thread held the GIL)
+            self.others.append(
+                (now, {k: self._describe(f) for k, f in frames.items() if k != self.target})
+            )
+
+    @staticmethod
+    def _describe(frame) -> str:
+        where = []
+        while frame is not None and len(where) < 3:
+            code = frame.f_code
+            where.append(f"{os.path.basename(code.co_filename)}:{frame.f_lineno} {code.co_name}")
+            frame = frame.f_back
+        return " < ".join(where)
+
+    def holder(self, a: float, b: float) -> str:
+        """For a stall with no sample of the GUI thread: where the other threads were at the
+        first sample after it (the one that held the GIL released it there)."""
+        after = [o for t, o in self.others if t >= b - 1e-3]
+        if not after:
+            return "?"
+        names = {t.ident: t.name for t in threading.enumerate()}
+        return "; ".join(
+            f"{names.get(k, k)}: {w}" for k, w in after[0].items() if w and "_StackSampler" not in w
+        )
+
+    def halt(self) -> None:
+        self._halt.set()
+        self.join(1.0)
+
+    def where(self, a: float, b: float) -> str:
+        """The most frequent place in (a, b) (time.monotonic() seconds), with its share."""
+        got = [w for t, w in self.samples if a < t < b]
+        if len(got) * self.period_s * 1e3 < 0.2 * (b - a) * 1e3:
+            return f"(no samples: the GIL was held; then: {self.holder(a, b)})"
+        best = max(set(got), key=got.count)
+        return f"{best} ({got.count(best)}/{len(got)} samples)"
 
 
 def _x_server_cpu() -> float | None:

@@ -22,7 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from .notifier import describe_error
-from .threads import lower_thread_priority
+from .threads import background_priority
 
 __all__ = ["AnnealJob", "AnnealUpdate", "AnnealFailed", "anneal_updates"]
 
@@ -61,6 +61,8 @@ class AnnealJob:
     #: after sending a live mesh, wait up to this long for the GUI to say it is drawn
     #: (:attr:`AnnealUpdate.drawn`) before the next chunk; 0: never wait
     draw_wait_s: float = 0.0
+    #: how many of those waits ran out (the GUI took longer than ``draw_wait_s``)
+    n_draw_timeouts: int = 0
 
 
 @dataclass
@@ -90,7 +92,11 @@ def _try(notes: list[str], what: str, fn, *args) -> bool:
 
 def anneal_updates(job: AnnealJob):
     """Generator of :class:`AnnealUpdate`; see the module notes for the protocol."""
-    lower_thread_priority(WORKER_NICE if job.nice is None else job.nice, idle=WORKER_IDLE)
+    with background_priority(WORKER_NICE if job.nice is None else job.nice, idle=WORKER_IDLE):
+        return (yield from _updates(job))
+
+
+def _updates(job: AnnealJob):
     try:
         if (yield AnnealUpdate("starting")) == "stop":
             return None
@@ -134,7 +140,8 @@ def anneal_updates(job: AnnealJob):
             if upd.drawn is not None:
                 # the GUI draws while the anneal waits: a software rasteriser then has the
                 # cores (and their caches) to itself, and the window's renders stay short
-                upd.drawn.wait(job.draw_wait_s)
+                if not upd.drawn.wait(job.draw_wait_s):
+                    job.n_draw_timeouts += 1
             if command == "stop":
                 yield AnnealUpdate("saving", report=report, run_dir=run_path)
                 notes = []

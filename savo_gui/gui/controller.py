@@ -4,6 +4,10 @@ The controller lives in the GUI thread; every worker signal is connected to one 
 slots (never a lambda, which would run in the worker thread), and it re-emits what the
 window needs. States: ``idle`` -> ``starting`` -> ``running`` <-> ``paused`` ->
 ``stopping`` -> ``stopped`` | ``finished`` | ``failed``.
+
+Anneals run in a thread pool of their own, not Qt's global one: the worker thread lowers its
+own priority (idle scheduling class, niceness +10), which an unprivileged process cannot
+undo, so that thread must never be handed another task (a file load, an export).
 """
 
 from __future__ import annotations
@@ -11,8 +15,8 @@ from __future__ import annotations
 import logging
 import time
 
-from PySide6.QtCore import QCoreApplication, QObject, Signal
-from superqt.utils import create_worker
+from PySide6.QtCore import QCoreApplication, QObject, QThreadPool, Signal
+from superqt.utils import WorkerBase, create_worker
 
 from .anneal_worker import AnnealJob, AnnealUpdate, anneal_updates
 
@@ -33,10 +37,14 @@ class AnnealController(QObject):
         super().__init__(parent)
         self.state = "idle"
         self.worker = None
+        self.job: AnnealJob | None = None  # the last one started
         #: the annealer the last worker returned (kept so unsaved work can still be saved)
         self.annealer = None
         self.last_update: AnnealUpdate | None = None
         self.last_report = None
+        #: the anneal worker's threads (see the module notes)
+        self.pool = QThreadPool(self)
+        self.pool.setMaxThreadCount(1)
 
     @property
     def active(self) -> bool:
@@ -54,6 +62,7 @@ class AnnealController(QObject):
         self.annealer = None
         self.last_update = None
         self.last_report = None
+        self.job = job
         w = create_worker(anneal_updates, job, _start_thread=False, _ignore_errors=True)
         w.yielded.connect(self._on_yielded)
         w.errored.connect(self._on_errored)
@@ -64,7 +73,10 @@ class AnnealController(QObject):
         w.warned.connect(self._on_warned)
         self.worker = w
         self._set_state("starting")
-        w.start()
+        # as WorkerBase.start, in this controller's pool: WorkerBase.await_workers() knows it
+        WorkerBase._worker_set.add(w)
+        w._finished.connect(w._set_discard)
+        self.pool.start(w)
 
     def pause(self) -> None:
         if self.worker is not None and self.state == "running":

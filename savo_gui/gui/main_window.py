@@ -9,6 +9,7 @@ writes files through io/analysis, and :class:`~.notifier.Notifier` carries every
 
 from __future__ import annotations
 
+import gc
 import time
 from pathlib import Path
 
@@ -234,6 +235,11 @@ class MainWindow(QMainWindow):
             return
         if self.controller.active:
             return
+        # every object alive now (Qt, VTK, matplotlib, numba and the volumes) to the permanent
+        # generation: a full garbage collection during the run, which holds the GIL and so
+        # every Python thread, then walks only what the run made (one of the whole heap took
+        # 86 ms as the anneal started: docs/gui.md)
+        gc.freeze()
         if self.resumable():
             path = Path(self.doc.run_dir)
             job = AnnealJob(

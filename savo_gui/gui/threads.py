@@ -17,7 +17,7 @@ import os
 import sys
 import threading
 
-__all__ = ["lower_thread_priority", "RenderGate"]
+__all__ = ["lower_thread_priority", "background_priority", "RenderGate"]
 
 
 def lower_thread_priority(increment: int, idle: bool = False) -> bool:
@@ -36,6 +36,29 @@ def lower_thread_priority(increment: int, idle: bool = False) -> bool:
     except OSError:
         return False
     return True
+
+
+@contextlib.contextmanager
+def background_priority(increment: int, idle: bool = False):
+    """:func:`lower_thread_priority` for the calling thread while the block runs, then its
+    niceness and scheduling class as they were (a pool thread goes back to the pool as it
+    came: a file load it runs next must not be in the idle class). Restored by thread id, so
+    a generator closed from another thread restores the right one."""
+    tid = threading.get_native_id()
+    try:
+        saved = (os.getpriority(os.PRIO_PROCESS, tid), os.sched_getscheduler(tid))
+    except (OSError, AttributeError):  # no per-thread scheduling here
+        saved = None
+    lowered = lower_thread_priority(increment, idle)
+    try:
+        yield lowered
+    finally:
+        if lowered and saved is not None:
+            try:
+                os.sched_setscheduler(tid, saved[1], os.sched_param(0))
+                os.setpriority(os.PRIO_PROCESS, tid, saved[0])
+            except OSError:  # lowering needs no privilege, raising back may (RLIMIT_NICE)
+                pass
 
 
 class RenderGate:

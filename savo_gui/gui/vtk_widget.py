@@ -21,6 +21,7 @@ import vtkmodules.qt
 
 vtkmodules.qt.QVTKRWIBase = "QWidget"  # before the import below reads it
 
+from PySide6.QtCore import QCoreApplication, Qt  # noqa: E402
 from pyvista.plotting import BasePlotter  # noqa: E402
 from pyvista.plotting.render_window_interactor import RenderWindowInteractor  # noqa: E402
 from vtkmodules.qt.QVTKRenderWindowInteractor import (  # noqa: E402
@@ -57,6 +58,9 @@ class NativeInteractor(QVTKRenderWindowInteractor, BasePlotter):
     """
 
     def __init__(self, parent=None, multi_samples: int = 0, **kwargs):
+        # a native widget makes its ancestors native, and without this its siblings too: every
+        # button and dock of the window its own X window, each relayout an expose of this one
+        QCoreApplication.setAttribute(Qt.ApplicationAttribute.AA_DontCreateNativeWidgetSiblings)
         with _no_base_plotter_init():
             QVTKRenderWindowInteractor.__init__(self, parent=parent)
         BasePlotter.__init__(self, **kwargs)

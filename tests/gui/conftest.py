@@ -40,6 +40,7 @@ def _teardown(win) -> None:
     win.controller.wait(60.0)
     WorkerBase.await_workers(60_000)
     QThreadPool.globalInstance().waitForDone(60_000)
+    win.controller.pool.waitForDone(60_000)
     win.close()
 
 

@@ -150,3 +150,13 @@ def test_the_anneal_thread_runs_nicer_than_the_gui_thread():
     assert got == [(True, min(19, main + 7))] * 2
     assert os.getpriority(os.PRIO_PROCESS, os.getpid()) == main
     assert lower_thread_priority(0) is False
+
+
+def test_the_anneal_runs_in_a_thread_pool_of_its_own(demo_window, qtbot):
+    """The worker lowers its thread's priority for good (an unprivileged process cannot raise
+    it back), so it runs in the controller's pool, never in the one file loads use."""
+    w = demo_window
+    _start(w, qtbot, quick(steps=10**9))
+    assert w.controller.pool.activeThreadCount() == 1
+    w.run_panel.stop_button.click()
+    qtbot.waitUntil(lambda: w.controller.state == "stopped", timeout=LONG)

@@ -3,6 +3,8 @@ colour modes recolour without new geometry, and the slice views zoom and pan."""
 
 from __future__ import annotations
 
+import time
+
 import numpy as np
 from gui_helpers import hue_mask, quick
 from PySide6.QtCore import QPoint, Qt
@@ -96,3 +98,147 @@ def test_opening_a_tissue_warms_the_tree_shaders_and_leaves_no_tree(demo_window,
     assert v._tree_actor is None and v._mirror_tree_actor is None
     assert v.n_updates == 0
     assert v._tree.n_points == 0
+
+
+def test_an_expose_queues_one_render_instead_of_rendering_in_the_paint_event(demo_window, qtbot):
+    """The native window's paint events (exposes, relayouts) join the queued render: none
+    renders on the spot, several in one pass render once."""
+    v = demo_window.view3d
+    qtbot.waitUntil(lambda: not v._render_queued, timeout=10_000)
+    n = v.n_renders
+    for _ in range(3):
+        v.plotter.paintEvent(None)
+    assert v.n_renders == n  # nothing drawn inside the paint events
+    qtbot.waitUntil(lambda: v.n_renders > n, timeout=10_000)
+    qtbot.wait(100)
+    assert v.n_renders == n + 1
+
+
+def test_a_render_waits_for_the_plot_thread_without_holding_the_event_loop(demo_window, qtbot):
+    """While a helper is inside a unit of work the render waits (the event loop runs: a timer
+    keeps ticking), then draws as soon as the helper is done, and calls its on_drawn."""
+    import threading
+
+    from PySide6.QtCore import QTimer
+
+    v = demo_window.view3d
+    gate = v.gate
+    assert gate is demo_window.render_gate
+    qtbot.waitUntil(lambda: not v._render_queued, timeout=10_000)
+    inside, leave = threading.Event(), threading.Event()
+
+    def helper():
+        with gate.work():
+            inside.set()
+            leave.wait(10.0)
+
+    t = threading.Thread(target=helper)
+    t.start()
+    assert inside.wait(5.0)
+    ticks = []
+    timer = QTimer()
+    timer.timeout.connect(lambda: ticks.append(1))
+    timer.start(5)
+    drawn = []
+    n = v.n_renders
+    v.set_tree_mesh(_small_tree_mesh(demo_window), on_drawn=lambda: drawn.append(v.n_renders))
+    qtbot.wait(40)  # less than GATE_WAIT_MS: still waiting for the helper
+    assert v.n_renders == n and not drawn and gate.held
+    assert len(ticks) >= 3  # the event loop went on meanwhile
+    leave.set()
+    t.join(5)
+    qtbot.waitUntil(lambda: bool(drawn), timeout=10_000)
+    timer.stop()
+    assert drawn == [n + 1] and not gate.held
+
+
+def test_a_helper_that_never_finishes_delays_a_render_only_gate_wait_ms(demo_window, qtbot):
+    import threading
+
+    from savo_gui.gui import view3d
+
+    v = demo_window.view3d
+    qtbot.waitUntil(lambda: not v._render_queued, timeout=10_000)
+    inside, leave = threading.Event(), threading.Event()
+
+    def helper():
+        with v.gate.work():
+            inside.set()
+            leave.wait(10.0)
+
+    t = threading.Thread(target=helper)
+    t.start()
+    assert inside.wait(5.0)
+    try:
+        n = v.n_renders
+        t0 = time.perf_counter()
+        v.request_render()
+        qtbot.waitUntil(lambda: v.n_renders > n, timeout=10_000)
+        assert 1e3 * (time.perf_counter() - t0) >= 0.8 * view3d.GATE_WAIT_MS
+    finally:
+        leave.set()
+        t.join(5)
+
+
+def _small_tree_mesh(win):
+    from types import SimpleNamespace
+
+    from savo_gui.gui.tree_geometry import tree_mesh
+
+    c = np.asarray(win.doc.root_mm, dtype=float)
+    tree = SimpleNamespace(
+        parent=np.array([-1, 0, 1, 1]),
+        n_terminals=np.array([2, 2, 1, 1]),
+        pos_mm=c + np.array([[0.0, 0, 0], [5, 0, 0], [5, 5, 0], [5, 0, 5]]),
+        radius_mm=np.array([1.0, 1.0, 0.5, 0.5]),
+    )
+    return tree_mesh(tree, territory=np.array([0, 1, 2, 3]))
+
+
+_SURVIVES_X = r"""
+import os, subprocess, sys, time
+xvfb = subprocess.Popen(["Xvfb", sys.argv[1], "-screen", "0", "640x480x24"],
+                        stderr=subprocess.DEVNULL)
+time.sleep(1.0)
+os.environ["DISPLAY"] = sys.argv[1]
+os.environ["QT_QPA_PLATFORM"] = "xcb"
+from PySide6.QtWidgets import QApplication
+app = QApplication([])
+import pyvista as pv
+from savo_gui.gui.vtk_widget import NativeInteractor
+w = NativeInteractor(None)
+w.resize(200, 200)
+w.show()
+for _ in range(5):
+    app.processEvents()
+    time.sleep(0.02)
+w.add_mesh(pv.Sphere())
+w.render()
+w.close()
+app.processEvents()
+xvfb.terminate()
+xvfb.wait()
+time.sleep(0.5)  # an X connection left open would end the process here (exit 1)
+print("survived", flush=True)
+"""
+
+
+def test_closing_the_native_view_releases_its_x_connection(tmp_path):
+    """VTK opens an X connection per render window; left open, the process dies when the X
+    server goes first (as pytest-xvfb's does at the end of a test run)."""
+    import random
+    import shutil
+    import subprocess
+    import sys
+
+    import pytest
+
+    if shutil.which("Xvfb") is None:
+        pytest.skip("needs Xvfb")
+    script = tmp_path / "survives.py"
+    script.write_text(_SURVIVES_X)
+    display = f":{random.randint(200, 900)}"
+    r = subprocess.run(
+        [sys.executable, str(script), display], capture_output=True, text=True, timeout=120
+    )
+    assert r.returncode == 0 and "survived" in r.stdout, r.stderr[-2000:]

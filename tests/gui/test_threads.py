@@ -1,0 +1,183 @@
+"""Thread priorities and the render gate: what keeps the anneal and the plot thread out of the
+3-D view's renders (docs/gui.md, "The window stays responsive")."""
+
+from __future__ import annotations
+
+import os
+import sys
+import threading
+import time
+from types import SimpleNamespace
+
+import pytest
+
+from savo_gui.gui.anneal_worker import AnnealJob, anneal_updates
+from savo_gui.gui.threads import RenderGate, background_priority, lower_thread_priority
+
+linux_only = pytest.mark.skipif(
+    not sys.platform.startswith("linux"), reason="per-thread scheduling is Linux's"
+)
+
+
+def _in_thread(fn):
+    out = []
+    t = threading.Thread(target=lambda: out.append(fn()))
+    t.start()
+    t.join(10)
+    return out[0]
+
+
+def _sched(tid=None):
+    tid = threading.get_native_id() if tid is None else tid
+    return os.sched_getscheduler(tid), os.getpriority(os.PRIO_PROCESS, tid)
+
+
+@linux_only
+def test_the_idle_class_is_set_for_the_calling_thread_only():
+    main = _sched(os.getpid())
+
+    def body():
+        ok = lower_thread_priority(4, idle=True)
+        return ok, _sched()
+
+    ok, (policy, nice) = _in_thread(body)
+    assert ok
+    assert policy == os.SCHED_IDLE
+    assert nice == min(19, main[1] + 4)
+    assert _sched(os.getpid()) == main  # the GUI thread keeps its class and niceness
+
+
+@linux_only
+def test_background_priority_restores_the_thread_as_it_came_where_allowed():
+    def body():
+        before = _sched()
+        with background_priority(6, idle=True) as lowered:
+            inside = _sched()
+        return before, lowered, inside, _sched()
+
+    before, lowered, inside, after = _in_thread(body)
+    assert lowered and inside[0] == os.SCHED_IDLE and inside[1] == min(19, before[1] + 6)
+    if os.geteuid() == 0:  # raising a thread back needs the privilege (RLIMIT_NICE)
+        assert after == before
+    else:
+        assert after in (before, inside)
+
+
+def test_a_held_gate_keeps_helpers_from_starting_work_until_released():
+    gate = RenderGate()
+    gate.hold()
+    started = threading.Event()
+
+    def helper():
+        with gate.work(timeout_s=10.0):
+            started.set()
+
+    t = threading.Thread(target=helper)
+    t.start()
+    assert not started.wait(0.3)  # held: the helper waits
+    assert not gate.busy
+    gate.release()
+    assert started.wait(5.0)
+    t.join(5)
+    assert not gate.busy and not gate.held
+
+
+def test_the_gate_says_busy_while_a_helper_is_inside_a_unit_of_work():
+    gate = RenderGate()
+    inside, leave = threading.Event(), threading.Event()
+
+    def helper():
+        with gate.work():
+            inside.set()
+            leave.wait(5.0)
+
+    t = threading.Thread(target=helper)
+    t.start()
+    assert inside.wait(5.0)
+    gate.hold()  # a render wants the cores: the unit already begun goes on
+    assert gate.busy
+    leave.set()
+    t.join(5)
+    assert not gate.busy
+    gate.release()
+
+
+def test_a_gate_never_released_holds_a_helper_only_for_its_timeout():
+    gate = RenderGate()
+    gate.hold()
+    t0 = time.perf_counter()
+    with gate.work(timeout_s=0.2):
+        waited = time.perf_counter() - t0
+    assert 0.15 <= waited < 2.0
+
+
+class _FakeAnnealer:
+    """Enough of an Annealer for the worker's protocol: chunks, a best tree, never done."""
+
+    def __init__(self):
+        self.step = 0
+        self.done = False
+        self.params = SimpleNamespace(checkpoint_every_steps=10**12)
+
+    def run(self, n):
+        self.step += n
+        return SimpleNamespace(seconds=0.001, step=self.step, done=False, best_step=self.step)
+
+    def best_tree(self):
+        return SimpleNamespace(step=self.step)
+
+
+def _mesh_job(draw_wait_s):
+    return AnnealJob(
+        make_run=lambda: (_FakeAnnealer(), None),
+        build_mesh=lambda tree, live=False: (f"mesh at {tree.step}", {}),
+        mesh_seconds=0.0,
+        draw_wait_s=draw_wait_s,
+        nice=0,
+    )
+
+
+def _first_mesh(gen):
+    assert next(gen).phase == "starting"
+    upd = gen.send(None)
+    while upd.mesh is None:
+        upd = gen.send(None)
+    return upd
+
+
+def test_the_anneal_waits_for_each_live_mesh_to_be_drawn():
+    job = _mesh_job(draw_wait_s=30.0)
+    gen = anneal_updates(job)
+    upd = _first_mesh(gen)
+    assert upd.drawn is not None and not upd.drawn.is_set()
+    resumed = threading.Event()
+
+    def go_on():
+        gen.send(None)  # the next chunk: only once the mesh is drawn
+        resumed.set()
+
+    t = threading.Thread(target=go_on)
+    t.start()
+    assert not resumed.wait(0.4)
+    upd.drawn.set()  # the GUI has rendered it
+    assert resumed.wait(5.0)
+    t.join(5)
+    assert job.n_draw_timeouts == 0
+    gen.close()
+
+
+def test_a_gui_that_never_draws_holds_the_anneal_only_for_draw_wait_s():
+    job = _mesh_job(draw_wait_s=0.2)
+    gen = anneal_updates(job)
+    _first_mesh(gen)
+    t0 = time.perf_counter()
+    gen.send(None)
+    assert 0.15 <= time.perf_counter() - t0 < 5.0
+    assert job.n_draw_timeouts == 1
+    gen.close()
+
+
+def test_with_no_draw_wait_the_updates_carry_no_event():
+    gen = anneal_updates(_mesh_job(draw_wait_s=0.0))
+    assert _first_mesh(gen).drawn is None
+    gen.close()
