@@ -89,6 +89,9 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n-end", type=int, default=4096)
     ap.add_argument("--updates", type=int, default=40)
+    ap.add_argument(
+        "--passes", type=int, default=2, help="passes of --updates after the warm-up (memory)"
+    )
     args = ap.parse_args(argv)
     os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
     from PySide6.QtWidgets import QApplication
@@ -120,12 +123,13 @@ def main(argv=None) -> int:
         view.set_tree_mesh(recipe(trees[0], live=True)[0])
         view._render_now()
         _live(app, view, recipe, trees)  # warm up (first-use allocations), settle the level
-        rss0 = _rss_mb()
+        rss = [_rss_mb()]
         rate, levels, renders = _live(app, view, recipe, trees)
-        drss = _rss_mb() - rss0
-        rss1 = _rss_mb()
-        _live(app, view, recipe, trees)  # a third pass: a leak grows again, an allocator not
-        drss3 = _rss_mb() - rss1
+        rss.append(_rss_mb())
+        for _ in range(max(1, args.passes - 1)):  # a leak grows again, an allocator does not
+            _live(app, view, recipe, trees)
+            rss.append(_rss_mb())
+        drss, drss3 = rss[1] - rss[0], rss[2] - rss[1]
         final = levels[-1]
         hide = live_detail(final)[1]
         builds = []
@@ -151,6 +155,11 @@ def main(argv=None) -> int:
             f"      full detail (paused, pictures): build {1e3 * t_full_build:.0f} ms, render "
             f"{view.last_render_ms:.0f} ms"
         )
+        if len(rss) > 3:
+            print(
+                f"      resident memory after each pass of {len(levels)} updates (MB): "
+                + ", ".join(f"{r:.0f}" for r in rss)
+            )
     print(f"  machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
     view.close_plotter()
     return 0

@@ -134,7 +134,7 @@ def main(argv=None) -> int:
         _render()
         s1 = _sched(o1)
         ran = sorted(((o1[k] - o0.get(k, 0)) * 1e-6, k) for k in o1)[::-1]
-        busy_others.append(", ".join(f"{k} {v:.1f} ms" for v, k in ran[:4] if v > 0.5))
+        busy_others.append(", ".join(f"{_tag(k)} {v:.1f} ms" for v, k in ran[:4] if v > 0.5))
         renders.append(
             (
                 win._shown_level,
@@ -359,10 +359,11 @@ class _StackSampler(threading.Thread):
             frames = sys._current_frames()
             now = time.monotonic()
             self.samples.append((now, self._describe(frames.get(self.target))))
-            # where every other thread was (for a gap in the samples: a thread held the GIL)
-            self.others.append(
-                (now, {k: self._describe(f) for k, f in frames.items() if k != self.target})
-            )
+            if len(self.samples) > 1 and now - self.samples[-2][0] > 5 * self.period_s:
+                # a gap in the samples (a thread held the GIL): where every other thread was
+                self.others.append(
+                    (now, {k: self._describe(f) for k, f in frames.items() if k != self.target})
+                )
 
     @staticmethod
     def _describe(frame) -> str:
@@ -395,6 +396,15 @@ class _StackSampler(threading.Thread):
             return f"(no samples: the GIL was held; then: {self.holder(a, b)})"
         best = max(set(got), key=got.count)
         return f"{best} ({got.count(best)}/{len(got)} samples)"
+
+
+def _tag(key: str) -> str:
+    """``name/tid`` with the thread's scheduling class when it is not the normal one."""
+    try:
+        policy = os.sched_getscheduler(int(key.rsplit("/", 1)[1]))
+    except (OSError, ValueError):
+        return key
+    return key + {os.SCHED_IDLE: " [idle]", os.SCHED_BATCH: " [batch]"}.get(policy, "")
 
 
 def _x_server_cpu() -> float | None:

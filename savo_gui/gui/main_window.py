@@ -14,7 +14,8 @@ import time
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QSettings, Qt, QTimer
+from PySide6.QtCore import QPoint, QRect, QSettings, Qt, QTimer
+from PySide6.QtGui import QImage, QPainter
 from PySide6.QtWidgets import (
     QDockWidget,
     QFileDialog,
@@ -86,9 +87,8 @@ class MainWindow(QMainWindow):
         self._level_costs: dict[int, float] = {}  # live detail level -> last render ms
         self._n_live = 0
         self._pending_report = None
-        # The 3-D view is a QOpenGLWidget, so Qt composites the whole window with OpenGL on
-        # every repaint of any widget (~20 ms with Mesa's llvmpipe): the progress line is
-        # refreshed a few times a second, not for every chunk.
+        # the progress line is refreshed a few times a second, not for every chunk (with the
+        # "qopengl" 3-D view every repaint composites the whole window: ~20 ms on llvmpipe)
         self._progress_timer = QTimer(self)
         self._progress_timer.setInterval(300)
         self._progress_timer.timeout.connect(self._show_progress)
@@ -428,6 +428,22 @@ class MainWindow(QMainWindow):
         self._update_start()
 
     # --- closing ---
+    def grab_window(self):
+        """The whole window as a QPixmap, the 3-D view included: ``QWidget.grab()`` paints the
+        widgets, and the 3-D view's native window is drawn by VTK, not by Qt, so its picture
+        is the view's own screenshot laid over its place."""
+        pix = self.grab()
+        plotter = self.view3d.plotter.interactor
+        if plotter.isVisible():
+            img = self.view3d.screenshot()
+            h, w, _ = img.shape
+            q = QImage(np.ascontiguousarray(img).data, w, h, 3 * w, QImage.Format.Format_RGB888)
+            target = QRect(plotter.mapTo(self, QPoint(0, 0)), plotter.size())
+            painter = QPainter(pix)
+            painter.drawImage(target, q)
+            painter.end()
+        return pix
+
     def closeEvent(self, event):
         if self.controller.active:
             if not self.notifier.ask(

@@ -60,14 +60,14 @@ def main(argv=None) -> int:
     _spin(app, lambda: False, 1.5)  # let the plots catch up
     w.plots.redraw_all()
     w.plots.wait_drawn()
-    w.grab().save(str(args.out / "main-window-annealing.png"))
+    w.grab_window().save(str(args.out / "main-window-annealing.png"))
     _spin(app, lambda: w.controller.state == "finished", 600)
     w.tabs.setCurrentWidget(w.inspect)
     w.resizeDocks([w.plots_dock, w.run_dock], [600, 260], Qt.Orientation.Horizontal)
     _spin(app, lambda: w.inspect.result is not None and not w.inspect.busy, 300)
     w.inspect.tabs.setCurrentIndex(2)  # the paper's figures
     _spin(app, lambda: False, 1.0)
-    w.grab().save(str(args.out / "main-window-inspect.png"))
+    w.grab_window().save(str(args.out / "main-window-inspect.png"))
     w.view3d.set_mirrored(True)
     w.view3d.set_camera("bottom")
     w.view3d.screenshot(args.out / "tree-territories-mirrored.png")

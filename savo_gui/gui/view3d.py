@@ -133,7 +133,8 @@ def read_png(path) -> np.ndarray:
 
 
 class TreeView3D(QWidget):
-    """QtInteractor with a small toolbar; the GUI thread owns every VTK object here."""
+    """The 3-D plotter (:data:`VIEW_BACKEND`) with a small toolbar; the GUI thread owns every
+    VTK object here."""
 
     screenshotRequested = Signal()
     radiusScaleChanged = Signal(float)

@@ -242,3 +242,36 @@ def test_closing_the_native_view_releases_its_x_connection(tmp_path):
         [sys.executable, str(script), display], capture_output=True, text=True, timeout=120
     )
     assert r.returncode == 0 and "survived" in r.stdout, r.stderr[-2000:]
+
+
+def test_a_window_picture_includes_the_3d_view(demo_window, qtbot):
+    """``grab_window`` (the docs' screenshots) shows what the native 3-D window shows: the
+    tree's territory colours where the view is, as its own screenshot has them."""
+    from PySide6.QtCore import QPoint
+    from PySide6.QtGui import QImage
+
+    from savo_gui.gui.view3d import TERRITORY_RGB
+
+    w = demo_window
+    mesh = _small_tree_mesh(w)
+    mesh.points = (mesh.points - w.doc.root_mm) * 6 + w.doc.root_mm  # a big tree on screen
+    w.view3d.set_tree_mesh(mesh)
+    w.view3d.plotter.reset_camera(render=False)
+    shot = w.view3d.screenshot()
+    assert hue_mask(shot, TERRITORY_RGB[0]).sum() > 200
+    q = w.grab_window().toImage().convertToFormat(QImage.Format.Format_RGB888)
+    full = np.frombuffer(q.constBits(), np.uint8).reshape(q.height(), q.bytesPerLine())
+    full = full[:, : 3 * q.width()].reshape(q.height(), q.width(), 3)
+    p = w.view3d.plotter.interactor
+    o = p.mapTo(w, QPoint(0, 0))
+    r = full.shape[0] / w.height()  # device pixels per logical pixel
+    x0, y0 = int(o.x() * r), int(o.y() * r)
+    part = full[y0 : y0 + shot.shape[0], x0 : x0 + shot.shape[1]]
+    assert part.shape == shot.shape
+    assert (
+        abs(
+            int(hue_mask(part, TERRITORY_RGB[0]).sum())
+            - int(hue_mask(shot, TERRITORY_RGB[0]).sum())
+        )
+        < 50
+    )
