@@ -101,6 +101,23 @@ class NativeInteractor(QVTKRenderWindowInteractor, BasePlotter):
         else:
             super().paintEvent(ev)
 
+    #: VTK's one-letter keys act on the scene (w wireframe, s surface, 3 stereo, p pick, f fly
+    #: to, j/t joystick/trackball, e/q exit): only r, reset the camera, reaches VTK; the others
+    #: go on to the window's shortcuts
+    VTK_KEYS = frozenset("r")
+
+    def keyPressEvent(self, ev) -> None:
+        if ev.text() and ev.text().lower() not in self.VTK_KEYS:
+            ev.ignore()
+            return
+        super().keyPressEvent(ev)
+
+    def keyReleaseEvent(self, ev) -> None:
+        if ev.text() and ev.text().lower() not in self.VTK_KEYS:
+            ev.ignore()
+            return
+        super().keyReleaseEvent(ev)
+
     def resizeEvent(self, ev) -> None:
         if not getattr(self, "_closed", False):
             super().resizeEvent(ev)

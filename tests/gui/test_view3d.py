@@ -275,3 +275,29 @@ def test_a_window_picture_includes_the_3d_view(demo_window, qtbot):
         )
         < 50
     )
+
+
+def test_the_3d_view_turns_with_a_mouse_drag_and_ignores_vtk_hotkeys(demo_window, qtbot):
+    """The native view is interactive as pyvistaqt's was: a left drag orbits the camera; VTK's
+    one-letter keys (q, e: quit; w: wireframe) neither close anything nor change the tree."""
+    from PySide6.QtCore import QPoint
+
+    w = demo_window
+    p = w.view3d.plotter.interactor
+    w.view3d.set_tree_mesh(_small_tree_mesh(w))
+    w.view3d._render_now()
+    before = np.array(w.view3d.plotter.camera.position)
+    c = QPoint(p.width() // 2, p.height() // 2)
+    qtbot.mousePress(p, Qt.MouseButton.LeftButton, pos=c)
+    for dx in range(10, 130, 20):
+        qtbot.mouseMove(p, c + QPoint(dx, dx // 3))
+        qtbot.wait(10)
+    qtbot.mouseRelease(p, Qt.MouseButton.LeftButton, pos=c + QPoint(130, 43))
+    after = np.array(w.view3d.plotter.camera.position)
+    assert np.linalg.norm(after - before) > 1.0
+    rep = w.view3d._tree_actor.GetProperty().GetRepresentation()
+    for key in "qew":
+        qtbot.keyClick(p, key)
+    qtbot.wait(50)
+    assert w.isVisible() and not w.view3d._closed
+    assert w.view3d._tree_actor.GetProperty().GetRepresentation() == rep
