@@ -27,3 +27,29 @@ def hue_mask(img: np.ndarray, rgb, tol_deg: float = 12.0, min_sat: float = 0.35)
     want = colorsys.rgb_to_hsv(*(np.asarray(rgb, float) / 255.0))[0] * 360.0
     dh = np.abs((h - want + 180.0) % 360.0 - 180.0)
     return (dh <= tol_deg) & (sat >= min_sat) & (mx > 0.15)
+
+
+class BusyHelper:
+    """A helper thread inside one unit of ``gate``'s work (``with gate.work()``) from
+    :meth:`start` until :meth:`finish`, as the plot thread is while it draws."""
+
+    def __init__(self, gate):
+        import threading
+
+        self.gate = gate
+        self._inside, self._leave = threading.Event(), threading.Event()
+        self._thread = threading.Thread(target=self._run)
+
+    def _run(self) -> None:
+        with self.gate.work():
+            self._inside.set()
+            self._leave.wait(30.0)
+
+    def start(self) -> BusyHelper:
+        self._thread.start()
+        assert self._inside.wait(5.0), "the helper did not get into its unit of work"
+        return self
+
+    def finish(self) -> None:
+        self._leave.set()
+        self._thread.join(5.0)

@@ -10,6 +10,7 @@ import time
 from types import SimpleNamespace
 
 import pytest
+from gui_helpers import BusyHelper
 
 from savo_gui.gui.anneal_worker import AnnealJob, anneal_updates
 from savo_gui.gui.threads import RenderGate, background_priority, lower_thread_priority
@@ -84,20 +85,10 @@ def test_a_held_gate_keeps_helpers_from_starting_work_until_released():
 
 def test_the_gate_says_busy_while_a_helper_is_inside_a_unit_of_work():
     gate = RenderGate()
-    inside, leave = threading.Event(), threading.Event()
-
-    def helper():
-        with gate.work():
-            inside.set()
-            leave.wait(5.0)
-
-    t = threading.Thread(target=helper)
-    t.start()
-    assert inside.wait(5.0)
+    helper = BusyHelper(gate).start()
     gate.hold()  # a render wants the cores: the unit already begun goes on
     assert gate.busy
-    leave.set()
-    t.join(5)
+    helper.finish()
     assert not gate.busy
     gate.release()
 

@@ -6,7 +6,7 @@ from __future__ import annotations
 import time
 
 import numpy as np
-from gui_helpers import hue_mask, quick
+from gui_helpers import BusyHelper, hue_mask, quick
 from PySide6.QtCore import QPoint, Qt
 
 from savo_gui.core.annealer import Annealer
@@ -117,24 +117,13 @@ def test_an_expose_queues_one_render_instead_of_rendering_in_the_paint_event(dem
 def test_a_render_waits_for_the_plot_thread_without_holding_the_event_loop(demo_window, qtbot):
     """While a helper is inside a unit of work the render waits (the event loop runs: a timer
     keeps ticking), then draws as soon as the helper is done, and calls its on_drawn."""
-    import threading
-
     from PySide6.QtCore import QTimer
 
     v = demo_window.view3d
     gate = v.gate
     assert gate is demo_window.render_gate
     qtbot.waitUntil(lambda: not v._render_queued, timeout=10_000)
-    inside, leave = threading.Event(), threading.Event()
-
-    def helper():
-        with gate.work():
-            inside.set()
-            leave.wait(10.0)
-
-    t = threading.Thread(target=helper)
-    t.start()
-    assert inside.wait(5.0)
+    helper = BusyHelper(gate).start()
     ticks = []
     timer = QTimer()
     timer.timeout.connect(lambda: ticks.append(1))
@@ -145,30 +134,18 @@ def test_a_render_waits_for_the_plot_thread_without_holding_the_event_loop(demo_
     qtbot.wait(40)  # less than GATE_WAIT_MS: still waiting for the helper
     assert v.n_renders == n and not drawn and gate.held
     assert len(ticks) >= 3  # the event loop went on meanwhile
-    leave.set()
-    t.join(5)
+    helper.finish()
     qtbot.waitUntil(lambda: bool(drawn), timeout=10_000)
     timer.stop()
     assert drawn == [n + 1] and not gate.held
 
 
 def test_a_helper_that_never_finishes_delays_a_render_only_gate_wait_ms(demo_window, qtbot):
-    import threading
-
     from savo_gui.gui import view3d
 
     v = demo_window.view3d
     qtbot.waitUntil(lambda: not v._render_queued, timeout=10_000)
-    inside, leave = threading.Event(), threading.Event()
-
-    def helper():
-        with v.gate.work():
-            inside.set()
-            leave.wait(10.0)
-
-    t = threading.Thread(target=helper)
-    t.start()
-    assert inside.wait(5.0)
+    helper = BusyHelper(v.gate).start()
     try:
         n = v.n_renders
         t0 = time.perf_counter()
@@ -176,8 +153,7 @@ def test_a_helper_that_never_finishes_delays_a_render_only_gate_wait_ms(demo_win
         qtbot.waitUntil(lambda: v.n_renders > n, timeout=10_000)
         assert 1e3 * (time.perf_counter() - t0) >= 0.8 * view3d.GATE_WAIT_MS
     finally:
-        leave.set()
-        t.join(5)
+        helper.finish()
 
 
 def _small_tree_mesh(win):
