@@ -15,6 +15,7 @@ Run under a display (Xvfb is fine)::
 from __future__ import annotations
 
 import argparse
+import gc
 import os
 import sys
 import tempfile
@@ -90,71 +91,40 @@ def main(argv=None) -> int:
     if not win.inputs.open_demo():
         print(win.notifier.texts())
         return 1
-    renders: list[tuple] = []  # (detail level shown, render ms, tree cells)
+    renders: list[tuple] = []  # (level, render ms, tree cells, GUI CPU ms, llvmpipe run, wait)
     busy_others: list[str] = []  # per render: the threads that ran meanwhile
-    import gc
-
-    gcs: list[tuple] = []  # (perf_counter at end, generation, ms, thread name)
-    _gc_t0 = {}
-
-    def _gc_cb(phase, info):
-        if phase == "start":
-            _gc_t0["t"] = time.perf_counter()
-        elif "t" in _gc_t0:
-            t1 = time.perf_counter()
-            gcs.append(
-                (t1, info["generation"], 1e3 * (t1 - _gc_t0["t"]), threading.current_thread().name)
-            )
-
-    if args.profile:
-        gc.callbacks.append(_gc_cb)
+    gcs: list[tuple] = []  # (perf_counter at the end, generation, ms, thread name)
+    live_meshes: list = []  # the last live mesh, drawn again once the anneal has stopped
     _render = win.view3d._render_now
-
-    def _sched(others=None):
-        """(run, wait) ns of the rasteriser threads; ``others`` gets every thread's run ns."""
-        run = wait = 0
-        for tid in os.listdir("/proc/self/task"):
-            try:
-                with open(f"/proc/self/task/{tid}/comm") as fh:
-                    name = fh.read().strip()
-                with open(f"/proc/self/task/{tid}/schedstat") as fh:
-                    a, b, _ = fh.read().split()
-            except OSError:
-                continue
-            if others is not None:
-                others[f"{name}/{tid}"] = int(a)
-            if name.startswith("llvmpipe"):
-                run, wait = run + int(a), wait + int(b)
-        return run, wait
-
-    def _render_logged():
-        c0 = time.thread_time()
-        o0, o1 = {}, {}
-        s0 = _sched(o0)
-        _render()
-        s1 = _sched(o1)
-        ran = sorted(((o1[k] - o0.get(k, 0)) * 1e-6, k) for k in o1)[::-1]
-        busy_others.append(", ".join(f"{_tag(k)} {v:.1f} ms" for v, k in ran[:4] if v > 0.5))
-        renders.append(
-            (
-                win._shown_level,
-                win.view3d.last_render_ms,
-                win.view3d._tree.n_cells,
-                1e3 * (time.thread_time() - c0),
-                (s1[0] - s0[0]) * 1e-6,
-                (s1[1] - s0[1]) * 1e-6,
-            )
-        )
-
-    win.view3d._render_now = _render_logged
-    live_meshes = []
     _set_mesh = win.view3d.set_tree_mesh
+    if args.profile:
+        gc.callbacks.append(_gc_recorder(gcs))
 
-    def _set_mesh_kept(mesh, on_drawn=None):
-        live_meshes[:] = [mesh.copy()]
-        _set_mesh(mesh, on_drawn=on_drawn)
+        def _render_logged():
+            c0 = time.thread_time()
+            o0, o1 = {}, {}
+            s0 = _sched(o0)
+            _render()
+            s1 = _sched(o1)
+            ran = sorted(((o1[k] - o0.get(k, 0)) * 1e-6, k) for k in o1)[::-1]
+            busy_others.append(", ".join(f"{_tag(k)} {v:.1f} ms" for v, k in ran[:4] if v > 0.5))
+            renders.append(
+                (
+                    win._shown_level,
+                    win.view3d.last_render_ms,
+                    win.view3d._tree.n_cells,
+                    1e3 * (time.thread_time() - c0),
+                    (s1[0] - s0[0]) * 1e-6,
+                    (s1[1] - s0[1]) * 1e-6,
+                )
+            )
 
-    win.view3d.set_tree_mesh = _set_mesh_kept
+        def _set_mesh_kept(mesh, on_drawn=None):
+            live_meshes[:] = [mesh.copy()]
+            _set_mesh(mesh, on_drawn=on_drawn)
+
+        win.view3d._render_now = _render_logged
+        win.view3d.set_tree_mesh = _set_mesh_kept
     win.form.set_params(preset(args.preset).replace(n_end=args.n_end, steps=10**10))
     if args.no_3d:
         win.recipe = None
@@ -396,6 +366,40 @@ class _StackSampler(threading.Thread):
             return f"(no samples: the GIL was held; then: {self.holder(a, b)})"
         best = max(set(got), key=got.count)
         return f"{best} ({got.count(best)}/{len(got)} samples)"
+
+
+def _gc_recorder(out: list):
+    """A ``gc.callbacks`` entry appending (end, generation, ms, thread name) to ``out``."""
+    t0 = {}
+
+    def record(phase, info):
+        if phase == "start":
+            t0["t"] = time.perf_counter()
+        elif "t" in t0:
+            t1 = time.perf_counter()
+            ms = 1e3 * (t1 - t0["t"])
+            out.append((t1, info["generation"], ms, threading.current_thread().name))
+
+    return record
+
+
+def _sched(others: dict | None = None) -> tuple[int, int]:
+    """(run, wait) ns of the OpenGL rasteriser's threads (Linux schedstat: time on a core and
+    time runnable but waiting for one); ``others`` gets every thread's run ns."""
+    run = wait = 0
+    for tid in os.listdir("/proc/self/task"):
+        try:
+            with open(f"/proc/self/task/{tid}/comm") as fh:
+                name = fh.read().strip()
+            with open(f"/proc/self/task/{tid}/schedstat") as fh:
+                a, b, _ = fh.read().split()
+        except OSError:
+            continue
+        if others is not None:
+            others[f"{name}/{tid}"] = int(a)
+        if name.startswith("llvmpipe"):
+            run, wait = run + int(a), wait + int(b)
+    return run, wait
 
 
 def _tag(key: str) -> str:
