@@ -94,25 +94,26 @@ def needs_warm_up(argv: list[str], stamp: Path) -> bool:
 def warm_up() -> float:
     """Compile (or load from the cache) every kernel the annealer uses; return the seconds.
 
-    Runs a tiny anneal (16 terminals, 2000 steps) on the analytic test hemisphere: the same
-    code path, so the same argument types, as a real run from the GUI or the CLI.
+    Runs a tiny anneal (16 terminals, 2000 steps) of every preset (the paper's method and the
+    default savo-fast, whose constructive tree, measured schedule and local moves are kernels
+    of their own) on the analytic test hemisphere: the same code paths, so the same argument
+    types, as a real run from the GUI or the CLI.
     """
     import numpy as np
 
     from savo_gui.core.annealer import Annealer
-    from savo_gui.core.params import Params
+    from savo_gui.core.params import PRESETS, preset
     from savo_gui.core.tissue import ellipsoid_hemisphere
 
     t0 = time.perf_counter()
-    ann = Annealer(
-        ellipsoid_hemisphere(2.0),
-        np.array([-14.0, 0.0, -20.0]),
-        Params(n_end=16, steps=2000),
-        seed=0,
-    )
-    while not ann.done:
-        ann.run(1000)
-    ann.best_tree()
+    tissue = ellipsoid_hemisphere(2.0)
+    for name in PRESETS:
+        ann = Annealer(
+            tissue, np.array([-14.0, 0.0, -20.0]), preset(name, 16).replace(steps=2000), seed=0
+        )
+        while not ann.done:
+            ann.run(1000)
+        ann.best_tree()
     return time.perf_counter() - t0
 
 

@@ -120,16 +120,18 @@ def signatures():
 
 savo_launcher.warm_up()
 after_warm_up = signatures()
-# what `savo run --demo` and the GUI's Start do with the kernels
+# what `savo run --demo` and the GUI's Start do with the kernels, with every preset (the
+# default, savo-fast, has kernels of its own: the constructive tree, the measured schedule)
 from savo_gui.core.annealer import Annealer
-from savo_gui.core.params import Params
+from savo_gui.core.params import PRESETS, preset
 from savo_gui.io.demo import load_demo
 
 d = load_demo()
-ann = Annealer(d.tissue, d.root_mm, Params(n_end=64, steps=10_000), seed=1)
-while not ann.done:
-    ann.run(5_000)
-ann.best_tree()
+for name in PRESETS:
+    ann = Annealer(d.tissue, d.root_mm, preset(name, 64).replace(steps=10_000), seed=1)
+    while not ann.done:
+        ann.run(5_000)
+    ann.best_tree()
 print(json.dumps({{"warm_up": after_warm_up, "demo": signatures()}}))
 """
 
