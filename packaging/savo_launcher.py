@@ -47,9 +47,9 @@ GUI_NAMES = ("savo-gui", "savo-studio")
 #: arguments after which the CLI only prints and exits, so compiling first would only delay
 INFO_FLAGS = ("-h", "--help", "--version")
 
-#: what the warm-up takes, said in the message so nobody thinks it hangs (40 s on an idle
+#: what the warm-up takes, said in the message so nobody thinks it hangs (165 s on an idle
 #: 2-core machine, a few minutes on a busy one)
-EXPECTED = "about a minute"
+EXPECTED = "about three minutes"
 
 
 def program(argv0: str) -> str:
