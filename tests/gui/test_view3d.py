@@ -114,11 +114,16 @@ def test_an_expose_queues_one_render_instead_of_rendering_in_the_paint_event(dem
     assert v.n_renders == n + 1
 
 
-def test_a_render_waits_for_the_plot_thread_without_holding_the_event_loop(demo_window, qtbot):
+def test_a_render_waits_for_the_plot_thread_without_holding_the_event_loop(
+    demo_window, qtbot, monkeypatch
+):
     """While a helper is inside a unit of work the render waits (the event loop runs: a timer
     keeps ticking), then draws as soon as the helper is done, and calls its on_drawn."""
     from PySide6.QtCore import QTimer
 
+    from savo_gui.gui import view3d
+
+    monkeypatch.setattr(view3d, "GATE_WAIT_MS", 30_000.0)  # a slow machine must not time out
     v = demo_window.view3d
     gate = v.gate
     assert gate is demo_window.render_gate
@@ -131,9 +136,9 @@ def test_a_render_waits_for_the_plot_thread_without_holding_the_event_loop(demo_
     drawn = []
     n = v.n_renders
     v.set_tree_mesh(_small_tree_mesh(demo_window), on_drawn=lambda: drawn.append(v.n_renders))
-    qtbot.wait(40)  # less than GATE_WAIT_MS: still waiting for the helper
+    qtbot.wait(300)  # the helper is still drawing: the render waits
     assert v.n_renders == n and not drawn and gate.held
-    assert len(ticks) >= 3  # the event loop went on meanwhile
+    assert len(ticks) >= 10  # the event loop went on meanwhile
     helper.finish()
     qtbot.waitUntil(lambda: bool(drawn), timeout=10_000)
     timer.stop()
@@ -202,6 +207,7 @@ print("survived", flush=True)
 def test_closing_the_native_view_releases_its_x_connection(tmp_path):
     """VTK opens an X connection per render window; left open, the process dies when the X
     server goes first (as pytest-xvfb's does at the end of a test run)."""
+    import os
     import random
     import shutil
     import subprocess
@@ -213,7 +219,8 @@ def test_closing_the_native_view_releases_its_x_connection(tmp_path):
         pytest.skip("needs Xvfb")
     script = tmp_path / "survives.py"
     script.write_text(_SURVIVES_X)
-    display = f":{random.randint(200, 900)}"
+    free = [n for n in range(200, 900) if not os.path.exists(f"/tmp/.X{n}-lock")]
+    display = f":{random.choice(free)}"
     r = subprocess.run(
         [sys.executable, str(script), display], capture_output=True, text=True, timeout=120
     )
