@@ -45,9 +45,9 @@ def main(argv=None) -> int:
         help="the 3-D view's widget: a native VTK window (default) or pyvistaqt's QOpenGLWidget",
     )
     ap.add_argument(
-        "--no-idle-class",
-        action="store_true",
-        help="diagnosis: the worker and plot threads only niced, not in SCHED_IDLE",
+        "--policy",
+        choices=("normal", "batch", "idle"),
+        help="diagnosis: the worker's and plot thread's scheduling class (default: as shipped)",
     )
     ap.add_argument(
         "--draw-wait",
@@ -56,6 +56,9 @@ def main(argv=None) -> int:
     )
     ap.add_argument(
         "--no-gate", action="store_true", help="diagnosis: renders do not wait for plot draws"
+    )
+    ap.add_argument(
+        "--render-budget-ms", type=float, help="diagnosis: the live view's render budget"
     )
     args = ap.parse_args(argv)
     os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
@@ -74,12 +77,14 @@ def main(argv=None) -> int:
     view3d.VIEW_BACKEND = args.view_backend
     from savo_gui.gui import main_window
 
-    if args.no_idle_class:
-        anneal_worker.WORKER_IDLE = plots.PLOT_IDLE = False
+    if args.policy is not None:
+        anneal_worker.WORKER_POLICY = plots.PLOT_POLICY = args.policy
     if args.draw_wait is not None:
         main_window.DRAW_WAIT_S = args.draw_wait
     if args.no_gate:
         view3d.GATE_WAIT_MS = 0.0
+    if args.render_budget_ms is not None:
+        view3d.RENDER_BUDGET_MS = args.render_budget_ms
     if args.worker_nice is not None:
         anneal_worker.WORKER_NICE = args.worker_nice
     if args.plot_nice is not None:

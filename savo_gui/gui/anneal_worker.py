@@ -28,10 +28,11 @@ __all__ = ["AnnealJob", "AnnealUpdate", "AnnealFailed", "anneal_updates"]
 
 
 #: the worker thread runs this much nicer than the GUI thread (Linux: per thread), and in the
-#: idle scheduling class, so that the GUI thread and the OpenGL rasteriser win the cores when
-#: they need them; the anneal loses only what they use
+#: batch scheduling class, so that the GUI thread and the OpenGL rasteriser win the cores when
+#: they need them; the anneal loses only what they use (not the idle class: it would starve
+#: while another program, an ensemble say, keeps the cores busy)
 WORKER_NICE = 10
-WORKER_IDLE = True
+WORKER_POLICY = "batch"
 
 
 class AnnealFailed(Exception):
@@ -92,7 +93,7 @@ def _try(notes: list[str], what: str, fn, *args) -> bool:
 
 def anneal_updates(job: AnnealJob):
     """Generator of :class:`AnnealUpdate`; see the module notes for the protocol."""
-    with background_priority(WORKER_NICE if job.nice is None else job.nice, idle=WORKER_IDLE):
+    with background_priority(WORKER_NICE if job.nice is None else job.nice, WORKER_POLICY):
         return (yield from _updates(job))
 
 

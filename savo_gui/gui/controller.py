@@ -6,7 +6,7 @@ window needs. States: ``idle`` -> ``starting`` -> ``running`` <-> ``paused`` ->
 ``stopping`` -> ``stopped`` | ``finished`` | ``failed``.
 
 Anneals run in a thread pool of their own, not Qt's global one: the worker thread lowers its
-own priority (idle scheduling class, niceness +10), which an unprivileged process cannot
+own priority (batch scheduling class, niceness +10), which an unprivileged process cannot
 undo, so that thread must never be handed another task (a file load, an export).
 """
 

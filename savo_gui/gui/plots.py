@@ -41,7 +41,7 @@ _DPI = 90
 _RGBA = QImage.Format.Format_RGBA8888
 #: niceness of the plot thread above the GUI thread's (the anneal worker's is 10: plots first)
 PLOT_NICE = 5
-PLOT_IDLE = True  # and in the idle scheduling class (Linux)
+PLOT_POLICY = "batch"  # its scheduling class (Linux: threads.POLICIES)
 
 
 def _positive(a) -> np.ndarray:
@@ -204,7 +204,7 @@ class _PlotThread(QObject):
             return not self._jobs and not self._busy
 
     def _run(self) -> None:
-        lower_thread_priority(PLOT_NICE, idle=PLOT_IDLE)
+        lower_thread_priority(PLOT_NICE, PLOT_POLICY)
         for plot in self._plots:
             try:
                 plot.warm()

@@ -2,7 +2,7 @@
 
 On Linux every thread has its own niceness and scheduling class, so the anneal worker and the
 plot thread can run nicer than the GUI thread (and the OpenGL rasteriser threads it started),
-or in the idle class: they then take only what the GUI leaves. Elsewhere
+in the batch class: they then take mostly what the GUI leaves. Elsewhere
 :func:`lower_thread_priority` does nothing and says so.
 
 Priorities are not enough on their own: with two cores, a helper thread already running on
@@ -20,36 +20,46 @@ import threading
 __all__ = ["lower_thread_priority", "background_priority", "RenderGate"]
 
 
-def lower_thread_priority(increment: int, idle: bool = False) -> bool:
-    """Make the calling thread ``increment`` nicer than the main thread, and with ``idle`` put
-    it in the idle scheduling class (SCHED_IDLE: it runs only when nothing else wants the
-    core); False where the OS has no per-thread niceness (only Linux gives threads their own)
-    or refuses. Absolute, so a reused pool thread does not get nicer with every run."""
+#: scheduling classes a helper thread can be put in (Linux): "normal" (SCHED_OTHER), "batch"
+#: (SCHED_BATCH: its niceness's share of the cores, but it never preempts another thread on
+#: waking and is preempted more readily), "idle" (SCHED_IDLE: only what nothing else wants;
+#: starves while other programs keep the cores busy, so no default uses it)
+POLICIES = ("normal", "batch", "idle")
+
+
+def lower_thread_priority(increment: int, policy: str = "normal") -> bool:
+    """Make the calling thread ``increment`` nicer than the main thread, in scheduling class
+    ``policy`` (:data:`POLICIES`); False where the OS has no per-thread niceness (only Linux
+    gives threads their own) or refuses. Absolute, so a reused pool thread does not get nicer
+    with every run."""
+    if policy not in POLICIES:
+        raise ValueError(f"policy must be one of {POLICIES}, got {policy!r}")
     if increment <= 0 or not sys.platform.startswith("linux"):
         return False
     try:
         main = os.getpriority(os.PRIO_PROCESS, os.getpid())  # the main thread's tid is the pid
         tid = threading.get_native_id()
         os.setpriority(os.PRIO_PROCESS, tid, min(19, main + int(increment)))
-        if idle:
-            os.sched_setscheduler(tid, os.SCHED_IDLE, os.sched_param(0))
+        if policy != "normal":
+            cls = os.SCHED_IDLE if policy == "idle" else os.SCHED_BATCH
+            os.sched_setscheduler(tid, cls, os.sched_param(0))
     except OSError:
         return False
     return True
 
 
 @contextlib.contextmanager
-def background_priority(increment: int, idle: bool = False):
+def background_priority(increment: int, policy: str = "normal"):
     """:func:`lower_thread_priority` for the calling thread while the block runs, then its
     niceness and scheduling class as they were (a pool thread goes back to the pool as it
-    came: a file load it runs next must not be in the idle class). Restored by thread id, so
+    came: a file load it runs next must not run at the anneal's priority). Restored by thread id, so
     a generator closed from another thread restores the right one."""
     tid = threading.get_native_id()
     try:
         saved = (os.getpriority(os.PRIO_PROCESS, tid), os.sched_getscheduler(tid))
     except (OSError, AttributeError):  # no per-thread scheduling here
         saved = None
-    lowered = lower_thread_priority(increment, idle)
+    lowered = lower_thread_priority(increment, policy)
     try:
         yield lowered
     finally:

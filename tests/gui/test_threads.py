@@ -34,30 +34,67 @@ def _sched(tid=None):
 
 
 @linux_only
-def test_the_idle_class_is_set_for_the_calling_thread_only():
+@pytest.mark.parametrize(("policy", "cls"), [("batch", "SCHED_BATCH"), ("idle", "SCHED_IDLE")])
+def test_the_scheduling_class_is_set_for_the_calling_thread_only(policy, cls):
     main = _sched(os.getpid())
 
     def body():
-        ok = lower_thread_priority(4, idle=True)
+        ok = lower_thread_priority(4, policy)
         return ok, _sched()
 
-    ok, (policy, nice) = _in_thread(body)
+    ok, (got, nice) = _in_thread(body)
     assert ok
-    assert policy == os.SCHED_IDLE
+    assert got == getattr(os, cls)
     assert nice == min(19, main[1] + 4)
     assert _sched(os.getpid()) == main  # the GUI thread keeps its class and niceness
+
+
+def test_an_unknown_scheduling_class_is_refused():
+    with pytest.raises(ValueError, match="policy"):
+        lower_thread_priority(4, "realtime")
+
+
+@linux_only
+def test_the_anneal_thread_is_not_starved_by_a_busy_machine():
+    """The anneal goes on while other programs keep every core busy (an ensemble in another
+    terminal): with the shipped niceness and class it still gets its share of a core (about
+    10 % against programs at niceness 0); in the idle class it would get almost nothing."""
+    import subprocess
+
+    from savo_gui.gui import anneal_worker
+
+    hogs = [
+        subprocess.Popen([sys.executable, "-c", "while True: pass"])
+        for _ in range(os.cpu_count() or 2)
+    ]
+    try:
+        time.sleep(0.3)
+
+        def body():
+            with background_priority(anneal_worker.WORKER_NICE, anneal_worker.WORKER_POLICY):
+                t_end = time.perf_counter() + 3.0
+                while time.perf_counter() < t_end:
+                    sum(range(1000))
+                return time.thread_time()
+
+        cpu = _in_thread(body)
+    finally:
+        for h in hogs:
+            h.kill()
+            h.wait()
+    assert cpu > 0.05, f"the anneal's thread got {cpu:.3f} s of CPU in 3 s"
 
 
 @linux_only
 def test_background_priority_restores_the_thread_as_it_came_where_allowed():
     def body():
         before = _sched()
-        with background_priority(6, idle=True) as lowered:
+        with background_priority(6, "batch") as lowered:
             inside = _sched()
         return before, lowered, inside, _sched()
 
     before, lowered, inside, after = _in_thread(body)
-    assert lowered and inside[0] == os.SCHED_IDLE and inside[1] == min(19, before[1] + 6)
+    assert lowered and inside[0] == os.SCHED_BATCH and inside[1] == min(19, before[1] + 6)
     if os.geteuid() == 0:  # raising a thread back needs the privilege (RLIMIT_NICE)
         assert after == before
     else:
