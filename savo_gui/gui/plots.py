@@ -13,7 +13,6 @@ GIL released in Agg's rasteriser, so the GUI thread waits at most a GIL switch i
 
 from __future__ import annotations
 
-import contextlib
 import logging
 import threading
 import time
@@ -180,7 +179,7 @@ class _PlotThread(QObject):
     def __init__(self, plots: list[_Plot], parent=None, gate: RenderGate | None = None):
         super().__init__(parent)
         self._plots = plots
-        self._gate = gate
+        self._gate = gate if gate is not None else RenderGate()  # a gate of its own: never held
         self._cond = threading.Condition()
         self._jobs: dict[int, tuple] = {}
         self._busy = False
@@ -220,7 +219,7 @@ class _PlotThread(QObject):
                 self._busy = True
             try:
                 for index, (data, size_px, full) in sorted(jobs.items()):
-                    with self._gate.work() if self._gate else contextlib.nullcontext():
+                    with self._gate.work():
                         img = self._plots[index].render(data, size_px, full)
                     self.drawn.emit(index, img)
             except Exception:  # a plot that cannot draw must not end the thread

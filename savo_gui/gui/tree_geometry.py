@@ -20,6 +20,7 @@ __all__ = [
     "max_live_level",
     "tissue_surface",
     "mirror_plane_x",
+    "three_vessel_tree",
 ]
 
 
@@ -162,3 +163,18 @@ def mirror_plane_x(tissue) -> float:
     """
     lo, hi = tissue.bounds_mm
     return float(lo[0] if abs(lo[0]) < abs(hi[0]) else hi[0])
+
+
+def three_vessel_tree(centre_mm):
+    """A trunk and two branches (5 mm each) at ``centre_mm``, one territory per vessel: a
+    snapshot-like tree for warming shaders and for tests."""
+    from types import SimpleNamespace
+
+    c = np.asarray(centre_mm, dtype=float)
+    return SimpleNamespace(
+        parent=np.array([-1, 0, 1, 1]),
+        n_terminals=np.array([2, 2, 1, 1]),
+        pos_mm=c + np.array([[0.0, 0, 0], [5, 0, 0], [5, 5, 0], [5, 0, 5]]),
+        radius_mm=np.array([1.0, 1.0, 0.5, 0.5]),
+        territory=np.array([0, 1, 2, 3]),
+    )

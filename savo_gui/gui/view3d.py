@@ -33,7 +33,13 @@ from vtkmodules.vtkCommonMath import vtkMatrix4x4
 from savo_gui.io.povray import MIRROR_COLOURS, TERRITORY_COLOURS, TRUNK_COLOUR
 
 from .threads import RenderGate
-from .tree_geometry import live_detail, mirror_plane_x, tissue_surface
+from .tree_geometry import (
+    live_detail,
+    mirror_plane_x,
+    three_vessel_tree,
+    tissue_surface,
+    tree_mesh,
+)
 from .vtk_widget import NativeInteractor
 
 __all__ = [
@@ -142,7 +148,7 @@ class TreeView3D(QWidget):
     def __init__(self, parent=None, gate: RenderGate | None = None):
         super().__init__(parent)
         #: helper threads (the live plots) keep their work out of this view's renders
-        self.gate = gate
+        self.gate = gate if gate is not None else RenderGate()
         lay = QVBoxLayout(self)
         lay.setContentsMargins(0, 0, 0, 0)
         bar = QHBoxLayout()
@@ -221,7 +227,6 @@ class TreeView3D(QWidget):
         self._queued_at = 0.0
         self._closed = False
         self._on_drawn: list = []  # callbacks for the next render (see set_tree_mesh)
-        self.n_gate_waits = 0  # renders that waited for a helper thread
 
     # --- tissue, root ---
     def set_tissue(self, tissue) -> None:
@@ -258,19 +263,9 @@ class TreeView3D(QWidget):
         llvmpipe that is ~100 ms, which would otherwise stall the window as an anneal starts)."""
         if self._closed or self._tree_actor is not None or not self.isVisible():
             return
-        from types import SimpleNamespace
-
-        from .tree_geometry import tree_mesh
-
-        c = self._prewarm_centre
-        tree = SimpleNamespace(
-            parent=np.array([-1, 0, 1, 1]),
-            n_terminals=np.array([2, 2, 1, 1]),
-            pos_mm=c + np.array([[0.0, 0, 0], [5, 0, 0], [5, 5, 0], [5, 0, 5]]),
-            radius_mm=np.array([1.0, 1.0, 0.5, 0.5]),
-        )
+        tree = three_vessel_tree(self._prewarm_centre)
         counts = (self.n_updates, self.n_renders)
-        self.set_tree_mesh(tree_mesh(tree, territory=np.array([0, 1, 2, 3]), lines_up_to=1))
+        self.set_tree_mesh(tree_mesh(tree, territory=tree.territory, lines_up_to=1))
         self._render_now()
         self.clear_tree()
         self._render_now()
@@ -453,29 +448,27 @@ class TreeView3D(QWidget):
         """Render once no helper thread is mid-way through a unit of work (they start none
         while the gate is held), or after :data:`GATE_WAIT_MS`; the event loop runs between
         the checks, so waiting here is not a stall."""
-        gate = self.gate
-        if gate is not None and not self._closed:
-            gate.hold()
-            waited_ms = 1e3 * (time.perf_counter() - self._queued_at)
-            if gate.busy and waited_ms < GATE_WAIT_MS:
-                QTimer.singleShot(2, self._render_when_free)
-                return
-            if waited_ms >= 2.0:
-                self.n_gate_waits += 1
+        self.gate.hold()
+        waited_ms = 1e3 * (time.perf_counter() - self._queued_at)
+        if self.gate.busy and waited_ms < GATE_WAIT_MS and not self._closed:
+            QTimer.singleShot(2, self._render_when_free)
+            return
         try:
             self._render_now()
         finally:
-            if gate is not None:
-                gate.release()
+            self.gate.release()
 
     def _render_now(self) -> None:
         self._render_queued = False
         try:
             self._render_scene()
         finally:
-            drawn, self._on_drawn = self._on_drawn, []
-            for fn in drawn:
-                fn()
+            self._fire_drawn()
+
+    def _fire_drawn(self) -> None:
+        drawn, self._on_drawn = self._on_drawn, []
+        for fn in drawn:
+            fn()
 
     def _render_scene(self) -> None:
         if not self._closed:
@@ -512,7 +505,5 @@ class TreeView3D(QWidget):
     def close_plotter(self) -> None:
         """Release the render window (call before the widget goes away)."""
         self._closed = True
-        drawn, self._on_drawn = self._on_drawn, []
-        for fn in drawn:
-            fn()
+        self._fire_drawn()
         self.plotter.close()

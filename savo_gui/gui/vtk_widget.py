@@ -106,17 +106,19 @@ class NativeInteractor(QVTKRenderWindowInteractor, BasePlotter):
     #: go on to the window's shortcuts
     VTK_KEYS = frozenset("r")
 
-    def keyPressEvent(self, ev) -> None:
+    def _to_vtk(self, ev) -> bool:
         if ev.text() and ev.text().lower() not in self.VTK_KEYS:
             ev.ignore()
-            return
-        super().keyPressEvent(ev)
+            return False
+        return True
+
+    def keyPressEvent(self, ev) -> None:
+        if self._to_vtk(ev):
+            super().keyPressEvent(ev)
 
     def keyReleaseEvent(self, ev) -> None:
-        if ev.text() and ev.text().lower() not in self.VTK_KEYS:
-            ev.ignore()
-            return
-        super().keyReleaseEvent(ev)
+        if self._to_vtk(ev):
+            super().keyReleaseEvent(ev)
 
     def resizeEvent(self, ev) -> None:
         if not getattr(self, "_closed", False):

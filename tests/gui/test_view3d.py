@@ -162,18 +162,10 @@ def test_a_helper_that_never_finishes_delays_a_render_only_gate_wait_ms(demo_win
 
 
 def _small_tree_mesh(win):
-    from types import SimpleNamespace
+    from savo_gui.gui.tree_geometry import three_vessel_tree, tree_mesh
 
-    from savo_gui.gui.tree_geometry import tree_mesh
-
-    c = np.asarray(win.doc.root_mm, dtype=float)
-    tree = SimpleNamespace(
-        parent=np.array([-1, 0, 1, 1]),
-        n_terminals=np.array([2, 2, 1, 1]),
-        pos_mm=c + np.array([[0.0, 0, 0], [5, 0, 0], [5, 5, 0], [5, 0, 5]]),
-        radius_mm=np.array([1.0, 1.0, 0.5, 0.5]),
-    )
-    return tree_mesh(tree, territory=np.array([0, 1, 2, 3]))
+    tree = three_vessel_tree(win.doc.root_mm)
+    return tree_mesh(tree, territory=tree.territory)
 
 
 _SURVIVES_X = r"""
