@@ -16,8 +16,6 @@ from __future__ import annotations
 
 import hashlib
 import io
-import os
-import tempfile
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,6 +25,7 @@ from scipy.spatial import cKDTree
 
 from . import kernels as K
 from . import loop as L
+from .atomic import atomic_write
 from .cco import constructive_tree
 from .params import Params
 from .rng import new_state
@@ -192,6 +191,9 @@ class Annealer:
         n_end = self.n_end
         rng = new_state(np.random.SeedSequence([self.seed, 0x5A70]))
         gen = np.random.default_rng(np.random.SeedSequence([self.seed, 0x1417]))
+        from .cco import check_terminals_fit
+
+        check_terminals_fit(self.tissue, n_end)  # either initial tree: a ParamError
         if p.init_tree == "constructive":
             self._initialise_constructive(rng, gen)
             return
@@ -537,21 +539,9 @@ class Annealer:
         payload = buf.getvalue()
         digest = hashlib.sha256(payload).hexdigest().encode()
         blob = b"SAVOCKPT1\n" + digest + b"\n" + payload
-        path.parent.mkdir(parents=True, exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-        try:
-            with os.fdopen(fd, "wb") as fh:
-                fh.write(blob)
-                fh.flush()
-                os.fsync(fh.fileno())
-            if path.exists():
-                os.replace(path, path.with_name(path.stem + ".prev" + path.suffix))
-            os.replace(tmp, path)
-        except BaseException:
-            if os.path.exists(tmp):
-                os.unlink(tmp)
-            raise
-        return path
+        return atomic_write(
+            path, blob, keep_previous=path.with_name(path.stem + ".prev" + path.suffix)
+        )
 
     @staticmethod
     def read_checkpoint(path) -> dict:

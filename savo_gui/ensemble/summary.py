@@ -19,13 +19,12 @@ import csv
 import io
 import json
 import math
-import os
 import statistics
-import tempfile
 from dataclasses import dataclass
 from fractions import Fraction
 from pathlib import Path
 
+from ..core.atomic import atomic_write_text
 from .spec import EnsembleSpec, Member
 
 __all__ = [
@@ -153,15 +152,7 @@ def _csv(header: list[str], rows: list[list]) -> str:
 
 
 def _write(path: Path, text: str):
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    atomic_write_text(path, text)
 
 
 def summary_table(spec: EnsembleSpec, rows: list[MemberRow]) -> tuple[list[str], list[list]]:

@@ -10,11 +10,10 @@ next to its data can be moved with it.
 from __future__ import annotations
 
 import json
-import os
-import tempfile
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
+from savo_gui.core.atomic import atomic_write_text
 from savo_gui.core.params import ParamError, Params
 
 __all__ = ["Session", "SessionError", "save_session", "load_session", "SESSION_SUFFIX"]
@@ -55,15 +54,7 @@ def save_session(path, session: Session) -> Path:
     path = Path(path)
     doc = {"format": FORMAT, "version": VERSION, **asdict(session)}
     text = json.dumps(doc, indent=2, allow_nan=False)
-    fd, tmp = tempfile.mkstemp(prefix=".session-", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8") as fh:
-            fh.write(text + "\n")
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return atomic_write_text(path, text + "\n")
 
 
 def load_session(path) -> Session:

@@ -15,6 +15,7 @@ from pathlib import Path
 import numpy as np
 
 from savo_gui.analysis.tree import TreeError, VascularTree
+from savo_gui.core.atomic import atomic_write_text
 
 __all__ = [
     "TREE_CSV_COLUMNS",
@@ -95,11 +96,7 @@ def write_tree_csv_arrays(
         np.asarray(flow_ml_per_min, dtype=np.float64),
         np.asarray(n_terminals, dtype=np.int64),
     )
-    tmp = path.with_name(path.name + ".tmp")
-    with open(tmp, "w", encoding="utf-8", newline="\n") as fh:
-        fh.write("\n".join(lines) + "\n")
-    os.replace(tmp, path)
-    return path
+    return atomic_write_text(path, "\n".join(lines) + "\n")
 
 
 def write_tree_csv(tree: VascularTree, path: str | os.PathLike) -> Path:
