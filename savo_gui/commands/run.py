@@ -9,7 +9,15 @@ from pathlib import Path
 from ..core.annealer import CheckpointError, RootError
 from ..core.params import DEFAULT_PRESET, PRESETS, ParamError, Params, preset
 from ..core.tissue import TissueError
-from ..io.rundir import RunDirectory, RunDirError, default_chunk_steps, execute
+from ..io.lock import DirectoryLock, LockHeld, LockOwner
+from ..io.rundir import (
+    SIGNAL_EXIT,
+    RunDirectory,
+    RunDirError,
+    default_chunk_steps,
+    disk_error,
+    execute,
+)
 
 __all__ = ["register", "params_from_args", "add_param_arguments", "tissue_and_root"]
 
@@ -120,27 +128,47 @@ def register(sub):
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     add_param_arguments(p)
     p.add_argument("--chunk", type=_count, help="steps per progress row")
+    p.add_argument(
+        "--resume-from-previous",
+        action="store_true",
+        help="when the latest checkpoint is refused (corrupt), resume from the one before it "
+        "(checkpoint.prev.npz) instead",
+    )
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_run)
 
 
 def cmd_run(args) -> int:
+    lock = None
     try:
         params = params_from_args(args)
         tissue, root = tissue_and_root(args)
-        rd = RunDirectory.create(Path(args.out), tissue, root, params, args.seed)
+        out = Path(args.out)
+        # one writer per run directory: taken before anything in it is written
+        lock = DirectoryLock(out, LockOwner.current(f"savo run --out {out}"))
+        for note in lock.acquire():
+            print(f"savo: {note}", file=sys.stderr)
+        rd = RunDirectory.create(out, tissue, root, params, args.seed)
         print(f"savo: {tissue.summary()}", file=sys.stderr)
         print(
             f"savo: N_end {params.n_end}, {params.steps:.3g} steps, seed {args.seed} -> {rd.path}",
             file=sys.stderr,
         )
-        return _run_with_progress(rd, args.chunk, quiet=args.quiet)
-    except (ParamError, TissueError, RootError, RunDirError, CheckpointError, OSError) as e:
+        return _run_with_progress(
+            rd, args.chunk, lock, quiet=args.quiet, from_previous=args.resume_from_previous
+        )
+    except (ParamError, TissueError, RootError, RunDirError, CheckpointError, LockHeld) as e:
         print(f"savo: error: {e}", file=sys.stderr)
         return 2
+    except OSError as e:
+        print(f"savo: error: {disk_error(e, Path(e.filename or args.out))}", file=sys.stderr)
+        return 2
+    finally:
+        if lock is not None:
+            lock.release()
 
 
-def _run_with_progress(rd: RunDirectory, chunk, quiet=False) -> int:
+def _run_with_progress(rd: RunDirectory, chunk, lock, quiet=False, from_previous=False) -> int:
     from tqdm import tqdm
 
     bar = tqdm(
@@ -163,16 +191,34 @@ def _run_with_progress(rd: RunDirectory, chunk, quiet=False) -> int:
             refresh=False,
         )
 
+    def notify(text):
+        bar.write(f"savo: {text}", file=sys.stderr)
+
     try:
-        res = execute(rd, chunk_steps=chunk or default_chunk_steps(rd.params), on_report=on_report)
+        res = execute(
+            rd,
+            chunk_steps=chunk or default_chunk_steps(rd.params),
+            on_report=on_report,
+            notify=notify,
+            lock=lock,
+            resume_from_previous=from_previous,
+        )
     except KeyboardInterrupt:
-        bar.close()
         print(
-            f"savo: stopped; checkpoint saved in {rd.path} (rerun the command to resume)",
+            f"savo: stopped at once; the last checkpoint in {rd.path} is kept (rerun the "
+            "command to resume from it)",
             file=sys.stderr,
         )
         return 130
-    bar.close()
+    finally:
+        bar.close()
+    if res["state"] == "stopped" and res["signal"] is not None:
+        print(
+            f"savo: stopped at step {res['step']:,}; checkpoint saved in {rd.path} (rerun the "
+            "command to resume)",
+            file=sys.stderr,
+        )
+        return SIGNAL_EXIT[res["signal"]]
     c = res["cost"]
     print(
         f"savo: {res['state']} at step {res['step']}: A_wv(C_w+C_v) = "

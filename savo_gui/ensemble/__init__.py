@@ -18,8 +18,8 @@ Layering: this package builds on ``core`` and ``io`` and knows nothing of the co
 the GUI; ``savo_gui.commands.ensemble`` is the thin ``savo ensemble`` front end.
 """
 
+from ..io.lock import DirectoryLock, LockHeld, LockOwner
 from .cluster import available_cores, dashboard_link, dask_client
-from .lock import DirectoryLock, LockHeld, LockOwner
 from .runner import EnsembleOutcome, Progress, run_ensemble
 from .spec import EnsembleError, EnsembleSpec, Member, parse_seeds, parse_sweeps
 from .summary import cost_key, write_tables

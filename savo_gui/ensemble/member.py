@@ -19,8 +19,8 @@ import socket
 import time
 from pathlib import Path
 
+from ..io.lock import DirectoryLock, LockOwner, read_lock
 from ..io.rundir import RunDirectory, execute
-from .lock import read_lock
 
 __all__ = ["run_member", "probe_worker", "LockLost"]
 
@@ -133,7 +133,11 @@ def run_member(
                     )
                 )
 
-        res = execute(rd, chunk_steps=chunk_steps, on_report=on_report, max_steps=max_steps)
+        # the ensemble holds the member's lock with its token: this task writes under it
+        held = DirectoryLock(path, LockOwner.current(f"ensemble member {name}", token=token))
+        res = execute(
+            rd, chunk_steps=chunk_steps, on_report=on_report, max_steps=max_steps, lock=held
+        )
         return result(res["state"], res["step"], steps_total)
     except LockLost:
         return result(

@@ -21,6 +21,8 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
+from savo_gui.io.lock import DirectoryLock, LockHeld, LockOwner
+
 from .notifier import describe_error
 from .threads import background_priority
 
@@ -104,6 +106,25 @@ def _updates(job: AnnealJob):
         annealer, rundir = job.make_run()
     except RuntimeError as e:  # e.g. CheckpointError when resuming
         raise AnnealFailed(str(e)) from e
+    lock = None
+    if rundir is not None:  # one writer per run directory (docs/run-directory.md)
+        lock = DirectoryLock(rundir.path, LockOwner.current("SAVO Studio (desktop application)"))
+        try:
+            lock.acquire()
+        except LockHeld as e:
+            raise AnnealFailed(str(e)) from e
+    try:
+        return (yield from _run(job, annealer, rundir))
+    except AnnealFailed as e:
+        if rundir is not None:
+            _try([], "writing status.json", rundir.write_status, "failed", annealer.step, str(e))
+        raise
+    finally:
+        if lock is not None:
+            lock.release()
+
+
+def _run(job: AnnealJob, annealer, rundir):
     run_path = getattr(rundir, "path", None)
     chunk = max(1, int(job.first_chunk_steps))
     last_mesh = -1.0

@@ -12,7 +12,9 @@ import time
 from dataclasses import dataclass
 from pathlib import Path
 
-from savo_gui.io.rundir import RunDirectory
+from savo_gui.core.annealer import CheckpointError
+from savo_gui.io.lock import read_lock
+from savo_gui.io.rundir import RunDirectory, RunDirError
 
 __all__ = ["new_run_path", "create_run", "resume_run", "open_run", "RunInfo", "is_run_dir"]
 
@@ -41,7 +43,19 @@ def create_run(out, tissue, root_mm, params, seed) -> RunDirectory:
 def resume_run(path):
     """(annealer, run directory) continuing where the run stopped."""
     rd = RunDirectory.open(path)
-    return rd.resume(), rd
+    holder = read_lock(rd.path)
+    if holder is not None and holder.alive() is not False:
+        raise RunDirError(
+            f"{rd.path} is in use by {holder.describe()}: wait for it to finish or stop it, "
+            "then resume here"
+        )
+    try:
+        ann = rd.resume()
+    except CheckpointError as e:
+        rd.write_status("failed", int(rd.status().get("step", 0)), str(e))
+        raise
+    rd.trim_progress(ann.step)  # rows past the checkpoint are replayed (as savo run does)
+    return ann, rd
 
 
 @dataclass

@@ -10,10 +10,14 @@ from __future__ import annotations
 
 import csv
 import datetime as _dt
+import errno
 import json
 import math
 import os
-import tempfile
+import shutil
+import signal
+import socket
+import threading
 from pathlib import Path
 
 import numpy as np
@@ -21,9 +25,11 @@ import tomli_w
 
 from .. import __version__
 from ..core.annealer import Annealer, CheckpointError, ChunkReport, Costs, TreeSnapshot
+from ..core.atomic import atomic_write_text
 from ..core.params import ParamError, Params
 from ..core.reference import full_cost
 from ..core.tissue import Tissue
+from .lock import DirectoryLock, LockHeld, LockOwner, read_lock
 from .volumes import load_labels_nifti, save_labels_nifti
 
 __all__ = [
@@ -68,27 +74,38 @@ PROGRESS_HEADER = [
 ]
 
 
+#: every state status.json can hold; ``interrupted`` is only ever read (see RunDirectory.status)
+STATES = ("created", "running", "stopped", "finished", "failed")
+
+
 class RunDirError(RuntimeError):
     """A run directory cannot be created, read or resumed; the message says why."""
 
 
-def _atomic_write_bytes(path: Path, data: bytes):
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.name + ".", suffix=".tmp", dir=path.parent)
-    try:
-        with os.fdopen(fd, "wb") as fh:
-            fh.write(data)
-            fh.flush()
-            os.fsync(fh.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+def _size(n: int) -> str:
+    """A byte count as a person reads it (kB, MB, GB; powers of 1000)."""
+    for unit, scale in (("GB", 1e9), ("MB", 1e6), ("kB", 1e3)):
+        if n >= scale:
+            return f"{n / scale:.1f} {unit}"
+    return f"{int(n)} bytes"
 
 
-def _atomic_write_text(path: Path, text: str):
-    _atomic_write_bytes(path, text.encode())
+def disk_error(e: OSError, path, need_bytes: int | None = None) -> RunDirError:
+    """One clear message for a failed write: which file, why, and what to do."""
+    path = Path(path)
+    if e.errno == errno.ENOSPC:
+        try:
+            have = f" ({_size(shutil.disk_usage(path.parent).free)} free there)"
+        except OSError:
+            have = ""
+        need = f"; it needs about {_size(need_bytes)}" if need_bytes else ""
+        return RunDirError(
+            f"the disk is full writing {path}{have}{need}: free some space there and rerun "
+            "the command (a run resumes from its last checkpoint)"
+        )
+    if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return RunDirError(f"cannot write {path} ({e.strerror}): choose a folder you can write to")
+    return RunDirError(f"cannot write {path} ({e.strerror or e})")
 
 
 def write_tree_csv(
@@ -107,7 +124,7 @@ def write_tree_csv(
             f"{i},{int(tree.parent[i])},{x:.17g},{y:.17g},{z:.17g},{r[i]:.17g},"
             f"{f[i]:.17g},{int(tree.n_terminals[i])}"
         )
-    _atomic_write_text(Path(path), "\n".join(rows) + "\n")
+    atomic_write_text(Path(path), "\n".join(rows) + "\n")
 
 
 def read_tree_csv(path) -> TreeSnapshot:
@@ -217,7 +234,7 @@ class RunDirectory:
                 "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             },
         }
-        _atomic_write_text(self.path / "params.toml", tomli_w.dumps(doc))
+        atomic_write_text(self.path / "params.toml", tomli_w.dumps(doc))
 
     @classmethod
     def open(cls, path) -> RunDirectory:
@@ -243,22 +260,81 @@ class RunDirectory:
     def checkpoint_path(self) -> Path:
         return self.path / "checkpoint.npz"
 
+    @property
+    def previous_checkpoint_path(self) -> Path:
+        return self.path / "checkpoint.prev.npz"
+
     def new_annealer(self) -> Annealer:
         return Annealer(self.tissue, self.root_mm, self.params, self.seed)
 
-    def resume(self) -> Annealer:
+    def resume(self, *, from_previous: bool = False, notes: list[str] | None = None) -> Annealer:
         """The annealer from the latest checkpoint, or a fresh one if there is none.
 
-        A corrupt latest checkpoint raises CheckpointError (the file is left untouched)."""
-        if self.checkpoint_path.exists():
-            return Annealer.from_checkpoint(self.checkpoint_path, self.tissue, self.params)
-        return self.new_annealer()
+        A refused latest checkpoint (corrupt, another format or run) raises CheckpointError
+        and the file is left untouched; the message says whether ``checkpoint.prev.npz`` is
+        usable. With ``from_previous``, that previous checkpoint is used instead, and the
+        refused one is kept aside as ``checkpoint.refused.npz`` (so the next checkpoint does
+        not rotate it over the good previous one). A missing latest checkpoint beside a
+        previous one (a stop between the two renames of a checkpoint write) resumes from the
+        previous one. Every such decision is appended to ``notes``.
+        """
+        notes = notes if notes is not None else []
+        cur, prev = self.checkpoint_path, self.previous_checkpoint_path
+        if not cur.exists():
+            if prev.exists():
+                ann = self._load(prev)
+                notes.append(
+                    f"{cur.name} is missing (the run stopped while replacing it): resumed from "
+                    f"{prev.name} at step {ann.step:,}"
+                )
+                return ann
+            return self.new_annealer()
+        try:
+            return self._load(cur)
+        except CheckpointError as e:
+            if not prev.exists():
+                raise CheckpointError(
+                    f"{e}; there is no {prev.name} to fall back on: delete {cur} to start "
+                    "the run again from step 0"
+                ) from e
+            try:
+                ann_prev = self._load(prev)
+            except CheckpointError as e2:
+                raise CheckpointError(
+                    f"{e}; {prev.name} cannot be used either ({e2}): delete both to start the "
+                    "run again from step 0"
+                ) from e
+            if not from_previous:
+                raise CheckpointError(
+                    f"{e}. The previous checkpoint {prev.name} (step {ann_prev.step:,}) is "
+                    "valid: rerun with --resume-from-previous to continue from it"
+                ) from e
+            aside = self.path / "checkpoint.refused.npz"
+            os.replace(cur, aside)
+            notes.append(
+                f"{cur.name} was refused ({e}); kept as {aside.name}; resumed from "
+                f"{prev.name} at step {ann_prev.step:,}"
+            )
+            return ann_prev
+
+    def _checkpoint_nbytes(self, ann: Annealer) -> int:
+        """About how many bytes a checkpoint takes (the last one's size, else the state's)."""
+        try:
+            return self.checkpoint_path.stat().st_size
+        except OSError:
+            return ann.state_nbytes()
+
+    def _load(self, path: Path) -> Annealer:
+        return Annealer.from_checkpoint(path, self.tissue, self.params)
 
     def has_checkpoint(self) -> bool:
         return self.checkpoint_path.exists()
 
     def checkpoint(self, ann: Annealer):
-        ann.save_checkpoint(self.checkpoint_path)
+        try:
+            ann.save_checkpoint(self.checkpoint_path)
+        except OSError as e:
+            raise disk_error(e, self.checkpoint_path, self._checkpoint_nbytes(ann)) from e
         self.write_status("finished" if ann.done else "running", ann.step, "")
 
     # ------------------------------------------------------------------ records
@@ -300,22 +376,40 @@ class RunDirectory:
             return
         lines = pfile.read_text().splitlines()
         keep = [lines[0]] + [ln for ln in lines[1:] if ln and int(ln.split(",")[0]) <= step]
-        _atomic_write_text(pfile, "\n".join(keep) + "\n")
+        atomic_write_text(pfile, "\n".join(keep) + "\n")
 
     def write_status(self, state: str, step: int, message: str):
+        """Write status.json: ``state`` (one of :data:`STATES`), step, steps, message, and
+        who wrote it (host, pid) when (UTC)."""
+        if state not in STATES:
+            raise ValueError(f"unknown run state {state!r}")
         doc = {
             "state": state,
             "step": int(step),
             "steps": int(self.params.steps),
             "message": message,
+            "host": socket.gethostname(),
+            "pid": os.getpid(),
+            "updated_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
         }
-        _atomic_write_text(self.path / "status.json", json.dumps(doc, indent=1) + "\n")
+        atomic_write_text(self.path / "status.json", json.dumps(doc, indent=1) + "\n")
 
     def status(self) -> dict:
+        """status.json as written; a ``running`` run whose directory no live process holds
+        (killed with SIGKILL, a power cut) reads as ``interrupted``."""
         try:
-            return json.loads((self.path / "status.json").read_text())
+            st = json.loads((self.path / "status.json").read_text())
         except (OSError, ValueError):
             return {"state": "unknown", "step": 0, "steps": self.params.steps, "message": ""}
+        if st.get("state") == "running":
+            holder = read_lock(self.path)
+            if holder is None or holder.alive() is False:
+                st["state"] = "interrupted"
+                st["message"] = (
+                    "the process running it is gone (killed?); rerun the command to resume "
+                    "from the last checkpoint"
+                )
+        return st
 
     def write_best(self, ann: Annealer) -> dict:
         """Write tree.csv and cost.json for the best tree so far."""
@@ -323,13 +417,22 @@ class RunDirectory:
         write_tree_csv(self.path / "tree.csv", tree)
         cost = score_tree(tree, self.tissue, self.params)
         cost["step"] = int(ann.xs[ann_best_step_index()])
-        _atomic_write_text(self.path / "cost.json", json.dumps(cost, indent=1) + "\n")
+        atomic_write_text(self.path / "cost.json", json.dumps(cost, indent=1) + "\n")
         return cost
 
-    def finish(self, ann: Annealer, state: str | None = None) -> dict:
+    def finish(self, ann: Annealer, state: str | None = None, message: str = "") -> dict:
+        """Checkpoint, write the best tree and its cost, and the final status."""
         self.checkpoint(ann)
-        cost = self.write_best(ann)
-        self.write_status(state or ("finished" if ann.done else "stopped"), ann.step, "")
+        try:
+            cost = self.write_best(ann)
+        except OSError as e:
+            raise disk_error(e, self.path / "tree.csv") from e
+        state = state or ("finished" if ann.done else "stopped")
+        if state == "stopped" and not message:
+            message = f"stopped at step {ann.step:,}"
+        if state == "stopped":
+            message += "; rerun the same command to resume"
+        self.write_status(state, ann.step, message)
         return cost
 
     def read_cost(self) -> dict:
@@ -353,6 +456,49 @@ def default_chunk_steps(params: Params) -> int:
     return int(min(max(params.steps // 500, 10_000), 5_000_000, params.checkpoint_every_steps))
 
 
+#: the exit status of a command stopped by each signal (128 + the signal's number)
+SIGNAL_EXIT = {signal.SIGINT: 130, signal.SIGTERM: 143}
+
+
+class StopSignals:
+    """While active, SIGINT and SIGTERM ask the run to stop instead of raising at once.
+
+    The engine's state is only consistent between chunks (a chunk ends with resyncs and
+    neighbour-table rebuilds in Python), so a KeyboardInterrupt raised part-way would
+    checkpoint a state from which the resumed run differs. The first signal sets
+    :attr:`signum`; :func:`execute` stops after the chunk under way, checkpoints and
+    returns. A second signal raises KeyboardInterrupt at once: nothing is checkpointed
+    then, and the run resumes from its last checkpoint, still bit-identically.
+
+    Handlers can only be installed in the main thread; elsewhere (a GUI worker, a Dask
+    task) this does nothing and the caller's own stop mechanism applies.
+    """
+
+    def __init__(self):
+        self.signum: int | None = None
+        self._old: dict = {}
+
+    def _handle(self, signum, frame):
+        if self.signum is not None:
+            raise KeyboardInterrupt
+        self.signum = signum
+
+    def __enter__(self) -> StopSignals:
+        if threading.current_thread() is threading.main_thread():
+            for s in SIGNAL_EXIT:
+                self._old[s] = signal.signal(s, self._handle)
+        return self
+
+    def __exit__(self, *exc):
+        for s, h in self._old.items():
+            signal.signal(s, h)
+        self._old = {}
+
+    @property
+    def name(self) -> str:
+        return signal.Signals(self.signum).name if self.signum else ""
+
+
 def execute(
     rd: RunDirectory,
     *,
@@ -360,48 +506,126 @@ def execute(
     on_report=None,
     should_stop=None,
     max_steps: int | None = None,
+    notify=None,
+    lock: DirectoryLock | None = None,
+    resume_from_previous: bool = False,
+    what: str = "savo run",
 ) -> dict:
     """Run (or resume) the anneal of a run directory to its end, or until told to stop.
 
     Checkpoints at every multiple of ``params.checkpoint_every_steps`` and when stopped;
     writes tree.csv / cost.json at the end (and on stop). ``on_report(report, annealer)`` is
-    called after every chunk; ``should_stop()`` is polled between chunks. ``max_steps`` stops
+    called after every chunk; ``should_stop()`` is polled between chunks, and so are SIGINT
+    and SIGTERM (:class:`StopSignals`) when called from the main thread. ``max_steps`` stops
     after that many steps of this call (for tests and for interruption drills).
+    ``notify(text)`` hears what the user should know (resumed from which step, a stop
+    request). The directory is locked for the whole call (``savo.lock``, see
+    :mod:`savo_gui.io.lock`), unless the caller passes the ``lock`` it holds.
 
-    Returns a summary dict (state, step, cost).
+    Every way the call ends is written to status.json: ``finished``, ``stopped`` (with the
+    signal or reason) or ``failed`` with the message, before the error is re-raised.
+
+    Returns a summary dict (state, step, cost, annealer, signal: the signal's number or
+    None).
+
+    Raises
+    ------
+    RunDirError
+        Another process holds the directory, or a write failed (a full disk: the message
+        names the file and the space needed).
+    CheckpointError
+        The latest checkpoint is refused (the message says whether the previous is usable).
     """
-    ann = rd.resume()
-    rd.trim_progress(ann.step)
-    rd.write_status("running", ann.step, "")
-    chunk = int(chunk_steps or default_chunk_steps(rd.params))
-    every = rd.params.checkpoint_every_steps
-    budget = max_steps if max_steps is not None else math.inf
-    done_here = 0
-    state = "finished"
+    say = notify or (lambda text: None)
+    own = None
+    if lock is None:
+        own = DirectoryLock(rd.path, LockOwner.current(f"{what} {rd.path}"))
+        try:
+            for note in own.acquire():
+                say(note)
+        except LockHeld as e:
+            raise RunDirError(str(e)) from e
     try:
+        with StopSignals() as stop:
+            return _execute(
+                rd, own or lock, stop, chunk_steps, on_report, should_stop, max_steps, say,
+                resume_from_previous,
+            )  # fmt: skip
+    finally:
+        if own is not None:
+            own.release()
+
+
+def _execute(rd, lock, stop, chunk_steps, on_report, should_stop, max_steps, say, from_previous):
+    ann = None
+    try:
+        notes: list[str] = []
+        ann = rd.resume(from_previous=from_previous, notes=notes)
+        for note in notes:
+            say(note)
+        if ann.done:
+            say(f"{rd.path} is already finished at step {ann.step:,}: rewriting its results")
+        elif ann.step > 0:
+            say(f"resuming {rd.path} from step {ann.step:,} of {ann.steps_total:,}")
+        rd.trim_progress(ann.step)
+        rd.write_status("running", ann.step, "")
+        chunk = int(chunk_steps or default_chunk_steps(rd.params))
+        every = rd.params.checkpoint_every_steps
+        budget = max_steps if max_steps is not None else math.inf
+        done_here = 0
+        reason = ""
         while not ann.done:
+            if stop.signum is not None:
+                reason = f"stopped by {stop.name} at step {ann.step:,}"
+                say(f"{stop.name}: stopping at step {ann.step:,} and saving a checkpoint")
+                break
             if should_stop is not None and should_stop():
-                state = "stopped"
+                reason = f"stopped at step {ann.step:,}"
                 break
             if done_here >= budget:
-                state = "stopped"
+                reason = f"stopped after {done_here:,} steps (a step budget)"
                 break
             # chunks end on checkpoint boundaries so checkpoints land at fixed steps
             take = min(chunk, every - ann.step % every, int(min(budget - done_here, 2**62)))
             rep = ann.run(take)
             done_here += take
-            rd.record(rep)
+            try:
+                rd.record(rep)
+            except OSError as e:
+                raise disk_error(e, rd.path / "progress.csv") from e
             if on_report is not None:
                 on_report(rep, ann)
             if ann.step % every == 0 or ann.done:
                 rd.checkpoint(ann)
+        state = "finished" if ann.done else "stopped"
+        cost = rd.finish(ann, state=state, message=reason if state == "stopped" else "")
     except KeyboardInterrupt:
-        rd.finish(ann, state="stopped")
+        # a second signal: quit now, keep the last checkpoint (the state in memory may be
+        # part-way through a chunk's bookkeeping, so it is not saved)
+        step = ann.step if ann is not None else 0
+        _status_best_effort(
+            rd, lock, "stopped", step, "stopped at once by a second signal; rerun to resume "
+            "from the last checkpoint",
+        )  # fmt: skip
         raise
-    cost = rd.finish(ann, state=state if not ann.done else "finished")
+    except BaseException as e:
+        step = ann.step if ann is not None else 0
+        _status_best_effort(rd, lock, "failed", step, f"{type(e).__name__}: {e}")
+        raise
     return {
-        "state": "finished" if ann.done else state,
+        "state": state,
         "step": ann.step,
         "cost": cost,
         "annealer": ann,
+        "signal": stop.signum,
     }
+
+
+def _status_best_effort(rd: RunDirectory, lock, state: str, step: int, message: str):
+    """Write the status, unless the directory is no longer ours (an ensemble that was
+    stopped or taken over: its new holder writes it), ignoring a disk that refuses."""
+    try:
+        if lock.still_held():
+            rd.write_status(state, step, message)
+    except OSError:
+        pass  # the disk that failed the run may refuse this too

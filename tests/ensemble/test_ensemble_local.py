@@ -11,7 +11,7 @@ import pytest
 from conftest import tiny_spec
 
 from savo_gui.ensemble import EnsembleError, LockHeld, run_ensemble
-from savo_gui.ensemble.lock import DirectoryLock, LockOwner
+from savo_gui.io.lock import DirectoryLock, LockOwner
 from savo_gui.ensemble.member import run_member
 from savo_gui.io.rundir import RunDirectory, execute
 
@@ -106,7 +106,7 @@ def test_a_member_failing_for_its_own_reason_fails_alone(small_tissue, tmp_path,
 
 HOLD = """
 import sys, time
-from savo_gui.ensemble.lock import DirectoryLock, LockOwner
+from savo_gui.io.lock import DirectoryLock, LockOwner
 DirectoryLock(sys.argv[1], LockOwner.current("savo ensemble (another one)")).acquire()
 print("locked", flush=True)
 time.sleep(60)

@@ -12,12 +12,12 @@ import time
 
 import pytest
 
-from savo_gui.ensemble.lock import LOCK_FILE, DirectoryLock, LockHeld, LockOwner, read_lock
+from savo_gui.io.lock import LOCK_FILE, DirectoryLock, LockHeld, LockOwner, read_lock
 
 HOLD = textwrap.dedent(
     """
     import sys, time
-    from savo_gui.ensemble.lock import DirectoryLock, LockOwner
+    from savo_gui.io.lock import DirectoryLock, LockOwner
     lock = DirectoryLock(sys.argv[1], LockOwner.current("test holder"))
     lock.acquire()
     print("locked", flush=True)
@@ -100,7 +100,7 @@ def test_release_leaves_a_lock_that_is_not_ours(tmp_path):
 RACE = textwrap.dedent(
     """
     import sys, time, pathlib
-    from savo_gui.ensemble.lock import DirectoryLock, LockHeld, LockOwner
+    from savo_gui.io.lock import DirectoryLock, LockHeld, LockOwner
     go = pathlib.Path(sys.argv[2])
     print("ready", flush=True)
     while not go.exists():

@@ -117,6 +117,8 @@ def test_a_corrupt_checkpoint_is_reported_and_the_window_carries_on(window, qtbo
     err = w.notifier.messages("error")[-1]
     assert "checkpoint is corrupt" in err.text and "checkpoint.npz" in err.text
     assert (out / "checkpoint.npz").read_bytes() == blob[: len(blob) // 2]  # left untouched
+    status = json.loads((out / "status.json").read_text())
+    assert status["state"] == "failed" and "corrupt" in status["message"]
     _still_usable(w, qtbot)
 
 
