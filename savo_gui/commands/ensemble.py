@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import shlex
+import signal
 import sys
+import threading
 from pathlib import Path
 
 from ..core.annealer import CheckpointError, RootError
@@ -60,8 +62,33 @@ def register(sub):
     p.add_argument(
         "--scheduler",
         metavar="ADDRESS",
-        help="an existing Dask scheduler (tcp://host:port, or a --scheduler-file JSON); "
-        "default: a local cluster",
+        help="an existing Dask scheduler (tcp://host:port, tls://host:port, or a "
+        "--scheduler-file JSON); default: a local cluster",
+    )
+    p.add_argument(
+        "--tls-ca-file",
+        metavar="CA.pem",
+        help="for a tls:// scheduler: the CA that signed the cluster's certificates "
+        "(default: distributed.comm.tls.ca-file of the Dask configuration)",
+    )
+    p.add_argument(
+        "--tls-cert",
+        metavar="CERT.pem",
+        help="for a tls:// scheduler: this client's certificate, signed by that CA "
+        "(default: distributed.comm.tls.client.cert)",
+    )
+    p.add_argument(
+        "--tls-key",
+        metavar="KEY.pem",
+        help="the key of --tls-cert, unless it is in that file "
+        "(default: distributed.comm.tls.client.key)",
+    )
+    p.add_argument(
+        "--connect-timeout",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="seconds to wait for the scheduler to answer (default 30)",
     )
     p.add_argument(
         "--workers", type=int, metavar="N", help="local cluster size (default: one per core)"
@@ -70,7 +97,8 @@ def register(sub):
         "--dashboard",
         default="127.0.0.1:8787",
         metavar="HOST:PORT",
-        help="local cluster dashboard address ('none' to disable; default 127.0.0.1:8787)",
+        help="local cluster dashboard address (default 127.0.0.1:8787; 'none': no dashboard "
+        "and no HTTP server at all)",
     )
     p.add_argument("--chunk", type=_count, help="steps per progress row of each member")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
@@ -103,8 +131,27 @@ def spec_from_args(args):
     )
 
 
+class _Terminated(KeyboardInterrupt):
+    """SIGTERM, handled as Ctrl-C is (the members stop at their next chunk, checkpointed)."""
+
+
+def _raise_terminated(signum, frame):
+    raise _Terminated
+
+
 def cmd_ensemble(args) -> int:
+    if threading.current_thread() is not threading.main_thread():
+        return _cmd_ensemble(args)  # signal handlers belong to the main thread
+    old = signal.signal(signal.SIGTERM, _raise_terminated)
+    try:
+        return _cmd_ensemble(args)
+    finally:
+        signal.signal(signal.SIGTERM, old)
+
+
+def _cmd_ensemble(args) -> int:
     from ..ensemble import EnsembleError, LockHeld, dashboard_link, dask_client, run_ensemble
+    from ..ensemble.cluster import tls_security
 
     try:
         spec = spec_from_args(args)
@@ -117,7 +164,15 @@ def cmd_ensemble(args) -> int:
             file=sys.stderr,
         )
         dash = None if str(args.dashboard).lower() == "none" else args.dashboard
-        with dask_client(args.scheduler, n_workers=args.workers, dashboard_address=dash) as client:
+        tls = (args.tls_ca_file, args.tls_cert, args.tls_key)
+        with dask_client(
+            args.scheduler,
+            n_workers=args.workers,
+            dashboard_address=dash,
+            timeout_s=args.connect_timeout,
+            security=tls_security(*tls) if any(tls) else None,
+            on_note=lambda msg: print(f"savo: {msg}", file=sys.stderr),
+        ) as client:
             n_workers = len(client.scheduler_info().get("workers", {}))
             where = args.scheduler or "a local cluster"
             print(f"savo: Dask: {where}, {n_workers} workers", file=sys.stderr)
@@ -125,13 +180,13 @@ def cmd_ensemble(args) -> int:
             if link:
                 print(f"savo: Dask dashboard: {link}", file=sys.stderr)
             outcome = _run_with_progress(spec, args, client, run_ensemble)
-    except KeyboardInterrupt:
+    except KeyboardInterrupt as e:
         print(
-            f"savo: stopped; the members' checkpoints are kept in {args.out} "
-            "(rerun the command to resume)",
+            f"savo: stopped{' by SIGTERM' if isinstance(e, _Terminated) else ''}; the members' "
+            f"checkpoints are kept in {args.out} (rerun the command to resume)",
             file=sys.stderr,
         )
-        return 130
+        return 143 if isinstance(e, _Terminated) else 130
     except (
         EnsembleError,
         LockHeld,

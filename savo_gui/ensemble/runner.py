@@ -12,7 +12,7 @@ One task per member (:func:`~savo_gui.ensemble.member.run_member`). When a worke
 scheduler runs the task again on another worker, which resumes from the member's checkpoint;
 after ``distributed.scheduler.allowed-failures`` deaths the member is reported as failed and
 the others go on. This process holds the locks of the folder and of every member for the
-whole run (:mod:`savo_gui.ensemble.lock`); the tasks work only while the locks carry its token.
+whole run (:mod:`savo_gui.io.lock`); the tasks work only while the locks carry its token.
 """
 
 from __future__ import annotations
@@ -23,9 +23,10 @@ import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
+from ..core.atomic import atomic_write_text
+from ..io.lock import DirectoryLock, LockOwner
 from ..io.rundir import RunDirectory, RunDirError
 from ..io.volumes import save_labels_nifti
-from .lock import DirectoryLock, LockOwner
 from .member import probe_worker, run_member
 from .spec import SPEC_FILE, TISSUE_FILE, EnsembleError, EnsembleSpec, Member, recorded_identity
 from .summary import MemberRow, write_tables
@@ -138,9 +139,7 @@ def _prepare(
             )
     else:
         save_labels_nifti(spec.tissue, out / TISSUE_FILE)
-        tmp = spec_path.with_suffix(".toml.tmp")
-        tmp.write_text(spec.to_toml())
-        tmp.replace(spec_path)
+        atomic_write_text(spec_path, spec.to_toml())
     rds: dict[str, RunDirectory] = {}
     for m in spec.members():
         if m.params is None:
@@ -321,7 +320,7 @@ def run_ensemble(
             for f in aborted:
                 rd = rds.get(futures[f].name)
                 st = rd.status() if rd is not None else {}
-                if st.get("state") in ("running", "created"):
+                if st.get("state") in ("running", "interrupted", "created"):
                     with contextlib.suppress(OSError):
                         rd.write_status("stopped", int(st.get("step", 0)), STOPPED_MESSAGE)
         if subscribed:
