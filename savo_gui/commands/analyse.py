@@ -18,8 +18,11 @@ from __future__ import annotations
 
 import argparse
 import csv
+import errno
 import json
+import shutil
 import sys
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -65,7 +68,19 @@ from savo_gui.io.trees import (
 )
 from savo_gui.io.vtp import write_vtp
 
-__all__ = ["register", "run", "TreeJob", "load_job", "analyse_tree"]
+__all__ = [
+    "register",
+    "run",
+    "TreeJob",
+    "load_job",
+    "analyse_tree",
+    "OutputError",
+    "output_error",
+    "prepare_out",
+    "naming",
+    "writing",
+    "estimate_output_bytes",
+]
 
 
 @dataclass
@@ -90,6 +105,130 @@ def load_job(path: Path, q_grey: float | None = None, q_white: float | None = No
         qg, qw = rd.q_per_s()
         return TreeJob(path, rd.tree, rd.tissue, q_grey or qg, q_white or qw)
     return TreeJob(path, read_tree(path), None, q_grey or Q_GREY_PER_S, q_white or Q_WHITE_PER_S)
+
+
+# ---------------------------------------------------------------------------------------------
+# output errors: one line naming the path and the fix (shared with ``savo export``)
+# ---------------------------------------------------------------------------------------------
+
+
+class OutputError(Exception):
+    """An output could not be written; ``str(err)`` is the one line to show."""
+
+
+#: bytes per tree node of each output (the larger of a 4000-terminal tree.csv and a BraVa SWC),
+#: for the space a full disk is missing; ``bifurcations`` is analyse's bifurcations.csv
+_BYTES_PER_NODE = {
+    "swc": 60,
+    "treecsv": 110,
+    "vtp": 240,
+    "csv": 130,
+    "pov": 200,
+    "bifurcations": 50,
+}
+_FIGURE_BYTES = 60_000  # a PNG figure (46-52 kB measured)
+_SMALL_FILES_BYTES = 20_000  # orders tables, summary.json, .ini
+
+
+def estimate_output_bytes(job: TreeJob, formats, *, n_figures: int = 0, copies: int = 1) -> int:
+    """Rough size of one tree's outputs (for the message of a full disk): per-node sizes of
+    the text/XML formats, the territory volume (``nifti``, gzip: a quarter of a byte per
+    voxel, generous: 0.06 on the demo), ``n_figures`` PNGs; ``copies`` = 2 with a mirror."""
+    n = int(job.tree.n_nodes)
+    b = copies * n * sum(_BYTES_PER_NODE.get(f, 0) for f in formats)
+    labels = getattr(job.tissue, "labels", None)
+    if "nifti" in formats and labels is not None:
+        b += copies * (int(np.size(labels)) // 4 + 352)
+    return b + n_figures * _FIGURE_BYTES + _SMALL_FILES_BYTES
+
+
+def _existing_file_in(path: Path) -> Path | None:
+    """The first of ``path`` and its parents that exists and is not a folder."""
+    for p in (path, *path.parents):
+        try:
+            if p.exists():
+                return None if p.is_dir() else p
+        except OSError:
+            return None
+    return None
+
+
+def output_error(e: OSError, path, need_bytes: int | None = None) -> str:
+    """One line for a failed write of ``path`` (or of ``e.filename``): which path, why, and
+    what to do; a full disk says how much is free and about how much is needed."""
+    p = Path(e.filename) if e.filename else Path(path)
+    if e.errno in (errno.ENOSPC, errno.EDQUOT):
+        where = p.parent
+        try:
+            have = f" ({shutil.disk_usage(_existing_dir(where)).free / 1e6:.1f} MB free)"
+        except OSError:
+            have = ""
+        need = ""
+        if need_bytes:
+            need = f"; the outputs need about {max(need_bytes / 1e6, 0.1):.1f} MB"
+        what = "full" if e.errno == errno.ENOSPC else "over your quota"
+        return (
+            f"the disk holding {where} is {what}{have} writing {p}{need}: free some space (or "
+            "choose an --out folder on another disk) and run the command again"
+        )
+    if e.errno in (errno.EEXIST, errno.ENOTDIR) or isinstance(e, FileExistsError):
+        blocker = _existing_file_in(p)
+        if blocker is not None:
+            what = f"{p} is an existing file" if blocker == p else f"{blocker} is a file"
+            return (
+                f"{what}, not a folder{'' if blocker == p else f', so {p} cannot be made'}: "
+                "give --out a folder (a new name or an existing folder), or move the file away"
+            )
+    if e.errno in (errno.EACCES, errno.EPERM, errno.EROFS):
+        return f"cannot write {p} ({e.strerror}): choose an --out folder you can write to"
+    return f"cannot write {p} ({e.strerror or e}): choose an --out folder you can write to"
+
+
+def _existing_dir(path: Path) -> Path:
+    for p in (path, *path.parents):
+        if p.is_dir():
+            return p
+    return Path(".")
+
+
+@contextmanager
+def naming(path):
+    """Give an OSError raised inside the block ``path`` as its file name when it has none (a
+    ``write()`` on a full disk names no file)."""
+    try:
+        yield
+    except OSError as e:
+        if not e.filename:
+            e.filename = str(path)
+        raise
+
+
+@contextmanager
+def writing(path, need_bytes: int | None = None):
+    """Turn an OSError raised inside the block into an :class:`OutputError` (one line)."""
+    try:
+        yield
+    except OSError as e:
+        raise OutputError(output_error(e, path, need_bytes)) from e
+
+
+def prepare_out(out: Path) -> None:
+    """Create the output folder and check that a file can be written in it.
+
+    Raises
+    ------
+    OutputError
+        ``out`` (or a folder above it) is a file, or it cannot be created or written.
+    """
+    with writing(out):
+        out.mkdir(parents=True, exist_ok=True)
+        probe = out / ".savo-write-test"
+        try:
+            probe.write_bytes(b"")
+            probe.unlink()
+        except OSError as e:
+            e.filename = str(out)  # the folder is what the user named
+            raise
 
 
 def _unique_dir(out: Path, name: str, used: set[str]) -> Path:
@@ -182,29 +321,35 @@ def write_tree_outputs(
     d: Path, job: TreeJob, m: Morphometry, terr: Territories, tmap: TerritoryMap | None
 ) -> dict:
     """Write a tree's files into ``d``; returns its summary (also written as summary.json)."""
-    d.mkdir(parents=True, exist_ok=True)
+    with naming(d):
+        d.mkdir(parents=True, exist_ok=True)
     segs = m.segments
-    write_segments_csv(
-        d / "segments.csv",
-        segs,
-        strahler=m.strahler,
-        ddso=m.ddso.order,
-        mddso=m.mddso.order,
-        territory=terr.segment_label,
-    )
-    write_orders_csv(d / "orders.csv", m.table, source=m.tree.name)
-    write_orders_csv(d / "orders_strahler.csv", m.table_for("strahler"), source=m.tree.name)
-    write_bifurcations_csv(d / "bifurcations.csv", m)
-    write_vtp(
-        d / "tree.vtp",
-        segs,
-        {
-            "strahler": m.strahler,
-            "ddso": m.ddso.order,
-            "mddso": m.mddso.order,
-            "territory": terr.segment_label,
-        },
-    )
+    with naming(d / "segments.csv"):
+        write_segments_csv(
+            d / "segments.csv",
+            segs,
+            strahler=m.strahler,
+            ddso=m.ddso.order,
+            mddso=m.mddso.order,
+            territory=terr.segment_label,
+        )
+    with naming(d / "orders.csv"):
+        write_orders_csv(d / "orders.csv", m.table, source=m.tree.name)
+    with naming(d / "orders_strahler.csv"):
+        write_orders_csv(d / "orders_strahler.csv", m.table_for("strahler"), source=m.tree.name)
+    with naming(d / "bifurcations.csv"):
+        write_bifurcations_csv(d / "bifurcations.csv", m)
+    with naming(d / "tree.vtp"):
+        write_vtp(
+            d / "tree.vtp",
+            segs,
+            {
+                "strahler": m.strahler,
+                "ddso": m.ddso.order,
+                "mddso": m.mddso.order,
+                "territory": terr.segment_label,
+            },
+        )
     kept, why = m.kept_for_comparison
     summary = {
         "name": m.tree.name,
@@ -239,8 +384,12 @@ def write_tree_outputs(
         "notes": m.notes,
     }
     if tmap is not None:
-        write_label_nifti(d / "territories.nii.gz", tmap.labels, tmap.affine)
-        with open(d / "territories.csv", "w", newline="", encoding="utf-8") as fh:
+        with naming(d / "territories.nii.gz"):
+            write_label_nifti(d / "territories.nii.gz", tmap.labels, tmap.affine)
+        with (
+            naming(d / "territories.csv"),
+            open(d / "territories.csv", "w", newline="", encoding="utf-8") as fh,
+        ):
             fh.write(
                 "# territories: flow = tree flow into the territory (ml/min), volume in ml, "
                 "demand = q_grey V_grey + q_white V_white (ml/min)\n"
@@ -252,7 +401,8 @@ def write_tree_outputs(
         summary["territories"]["uncovered_voxels"] = int(
             np.count_nonzero((tmap.labels > 0) & ~tmap.covered)
         )
-    (d / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+    with naming(d / "summary.json"):
+        (d / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
     return summary
 
 
@@ -378,14 +528,23 @@ def _cohort(out: Path, analyses: list[Morphometry], groups, percentiles, figures
 
 
 def run(args: argparse.Namespace) -> int:
-    """Entry point of ``savo analyse``; returns the exit code."""
+    """Entry point of ``savo analyse``; returns the exit code (2 when an output cannot be
+    written: one line names the path and the fix)."""
+    try:
+        return _run(args)
+    except OutputError as e:
+        print(f"savo analyse: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
     out = Path(args.out)
     try:
         paths = expand_tree_inputs(args.inputs)
     except (ValueError, OSError) as e:
         print(f"savo analyse: {e}", file=sys.stderr)
         return 2
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out(out)
     used: set[str] = set()
     analysed: dict[str, Morphometry] = {}
     jobs: list[tuple[TreeJob, Morphometry, Path]] = []
@@ -401,7 +560,9 @@ def run(args: argparse.Namespace) -> int:
             failed += 1
             continue
         d = _unique_dir(out, job.tree.name, used)
-        write_tree_outputs(d, job, m, terr, tmap)
+        need = estimate_output_bytes(job, ("csv", "vtp", "bifurcations", "nifti"))
+        with writing(d, need):
+            write_tree_outputs(d, job, m, terr, tmap)
         analysed[str(Path(p).resolve())] = m
         jobs.append((job, m, d))
         status = "" if m.mddso.converged else "  [MDDSO did not converge]"
@@ -437,20 +598,25 @@ def run(args: argparse.Namespace) -> int:
                 percentiles=args.percentiles,
                 label=job.tree.name,
             )
-            _write_stacked_tables(d / "compare_orders.csv", cmp.tables)
-            if not args.no_figures:
-                for q, fig in comparison_figures(cmp).items():
-                    save_figure(fig, d / f"compare_{q}.png")
+            n_figures = 0 if args.no_figures else len(QUANTITIES) + 1
+            with writing(d, estimate_output_bytes(job, (), n_figures=n_figures)):
+                with naming(d / "compare_orders.csv"):
+                    _write_stacked_tables(d / "compare_orders.csv", cmp.tables)
+                if not args.no_figures:
+                    for q, fig in comparison_figures(cmp).items():
+                        with naming(d / f"compare_{q}.png"):
+                            save_figure(fig, d / f"compare_{q}.png")
             print(cmp.format())
     elif reference is None and any(j.generated for j, _, _ in jobs):
         print(f"(no reference trees: set {BRAVA_ENV} or pass --reference to compare with BraVa)")
     if len(jobs) >= 2:
         print()
-        print(
-            _cohort(
+        n_figures = 0 if args.no_figures else len(QUANTITIES) + 1
+        with writing(out / "cohort", len(jobs) * 20_000 + n_figures * _FIGURE_BYTES):
+            text = _cohort(
                 out, [m for _, m, _ in jobs], args.groups, args.percentiles, not args.no_figures
             )
-        )
+        print(text)
     return 1 if failed else 0
 
 

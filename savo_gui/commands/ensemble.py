@@ -12,7 +12,13 @@ from ..core.annealer import CheckpointError, RootError
 from ..core.params import ParamError
 from ..core.tissue import TissueError
 from ..io.rundir import RunDirError
-from .run import _count, add_param_arguments, params_from_args, tissue_and_root
+from .run import (
+    _count,
+    add_param_arguments,
+    add_tissue_arguments,
+    params_from_args,
+    tissue_and_root,
+)
 
 __all__ = ["register", "cmd_ensemble"]
 
@@ -28,20 +34,7 @@ def register(sub):
         epilog="example: savo ensemble --demo --n-end 256 --steps 2e6 --seeds 0-7 "
         "--sweep gamma=3.0,3.2 --out runs/ens",
     )
-    src = p.add_mutually_exclusive_group()
-    src.add_argument(
-        "--tissue",
-        metavar="LABELS.nii.gz",
-        help="label map: 0 outside, 1 grey, 2 white (or a FreeSurfer-style map)",
-    )
-    src.add_argument("--demo", action="store_true", help="the embedded MNI left hemisphere")
-    p.add_argument(
-        "--root",
-        nargs=3,
-        type=float,
-        metavar=("X", "Y", "Z"),
-        help="arterial root, world RAS mm (default with --demo: left ICA terminus)",
-    )
+    add_tissue_arguments(p)
     p.add_argument(
         "--out",
         required=True,

@@ -20,7 +20,15 @@ import sys
 from pathlib import Path
 
 from savo_gui.analysis.territories import mirror_label_volume
-from savo_gui.commands.analyse import analyse_tree, load_job
+from savo_gui.commands.analyse import (
+    OutputError,
+    analyse_tree,
+    estimate_output_bytes,
+    load_job,
+    naming,
+    prepare_out,
+    writing,
+)
 from savo_gui.io.morphometry_csv import write_orders_csv, write_segments_csv
 from savo_gui.io.povray import VIEWS, PovRayError, render_povray, write_povray_scene
 from savo_gui.io.swc import write_swc
@@ -38,7 +46,16 @@ def _safe(name: str) -> str:
 
 
 def run(args: argparse.Namespace) -> int:
-    """Entry point of ``savo export``; returns the exit code."""
+    """Entry point of ``savo export``; returns the exit code (2 when an output cannot be
+    written: one line names the path and the fix)."""
+    try:
+        return _run(args)
+    except OutputError as e:
+        print(f"savo export: error: {e}", file=sys.stderr)
+        return 2
+
+
+def _run(args: argparse.Namespace) -> int:
     formats = [f.strip() for f in args.formats.split(",") if f.strip()]
     bad = sorted(set(formats) - set(FORMATS))
     if bad:
@@ -48,7 +65,7 @@ def run(args: argparse.Namespace) -> int:
         )
         return 2
     out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
+    prepare_out(out)
     try:
         job = load_job(Path(args.input), args.q_grey_per_s, args.q_white_per_s)
         m, terr, tmap = analyse_tree(
@@ -57,63 +74,26 @@ def run(args: argparse.Namespace) -> int:
     except (ValueError, OSError) as e:
         print(f"savo export: {args.input}: {e}", file=sys.stderr)
         return 2
-    tree, segs = job.tree, m.segments
+    tree = job.tree
     stem = out / _safe(args.name or tree.name)
     plane = args.mirror_plane_x_mm if args.mirror else None
-    written = []
-    if "swc" in formats:
-        written.append(write_swc(tree, stem.with_name(stem.name + ".swc")))
-    if "treecsv" in formats:
-        written.append(write_tree_csv(tree, stem.with_name(stem.name + ".tree.csv")))
-    if "vtp" in formats:
-        arrays = {
-            "strahler": m.strahler,
-            "ddso": m.ddso.order,
-            "mddso": m.mddso.order,
-            "territory": terr.segment_label,
-        }
-        written.append(
-            write_vtp(stem.with_name(stem.name + ".vtp"), segs, arrays, mirror_plane_x_mm=plane)
-        )
-    if "csv" in formats:
-        written.append(
-            write_segments_csv(
-                stem.with_name(stem.name + "_segments.csv"),
-                segs,
-                strahler=m.strahler,
-                ddso=m.ddso.order,
-                mddso=m.mddso.order,
-                territory=terr.segment_label,
-            )
-        )
-        written.append(
-            write_orders_csv(stem.with_name(stem.name + "_orders.csv"), m.table, source=tree.name)
-        )
-    if "nifti" in formats and tmap is not None:
-        lab, aff = tmap.labels, tmap.affine
-        if plane is not None:
-            lab, aff = mirror_label_volume(lab, aff, terr.k, plane)
-        written.append(
-            write_label_nifti(stem.with_name(stem.name + "_territories.nii.gz"), lab, aff)
-        )
-    elif "nifti" in formats and args.formats != ",".join(FORMATS):
-        print(
-            "savo export: no tissue (not a run directory with tissue.nii.gz): no NIfTI",
-            file=sys.stderr,
-        )
+    need = estimate_output_bytes(job, formats, copies=2 if plane is not None else 1)
+    with writing(out, need):
+        written = _write_files(formats, args, job, m, terr, tmap, stem, plane)
     if "pov" in formats:
-        scene = write_povray_scene(
-            stem.with_name(stem.name + ".pov"),
-            tree,
-            node_label=terr.node_label,
-            k=terr.k,
-            colour_by=args.colour,
-            radius_scale=args.radius_scale,
-            mirror_plane_x_mm=plane,
-            view=args.view,
-            width=args.width,
-            height=args.height,
-        )
+        with writing(out, need), naming(stem.with_name(stem.name + ".pov")):
+            scene = write_povray_scene(
+                stem.with_name(stem.name + ".pov"),
+                tree,
+                node_label=terr.node_label,
+                k=terr.k,
+                colour_by=args.colour,
+                radius_scale=args.radius_scale,
+                mirror_plane_x_mm=plane,
+                view=args.view,
+                width=args.width,
+                height=args.height,
+            )
         written += [scene.pov_path, scene.ini_path]
         if args.render:
             try:
@@ -126,6 +106,57 @@ def run(args: argparse.Namespace) -> int:
     for p in written:
         print(p)
     return 0
+
+
+def _write_files(formats, args, job, m, terr, tmap, stem: Path, plane) -> list[Path]:
+    """Write every asked format but POV-Ray; each OSError names its file."""
+    tree, segs = job.tree, m.segments
+
+    def at(suffix: str) -> Path:
+        return stem.with_name(stem.name + suffix)
+
+    written = []
+    if "swc" in formats:
+        with naming(at(".swc")):
+            written.append(write_swc(tree, at(".swc")))
+    if "treecsv" in formats:
+        with naming(at(".tree.csv")):
+            written.append(write_tree_csv(tree, at(".tree.csv")))
+    if "vtp" in formats:
+        arrays = {
+            "strahler": m.strahler,
+            "ddso": m.ddso.order,
+            "mddso": m.mddso.order,
+            "territory": terr.segment_label,
+        }
+        with naming(at(".vtp")):
+            written.append(write_vtp(at(".vtp"), segs, arrays, mirror_plane_x_mm=plane))
+    if "csv" in formats:
+        with naming(at("_segments.csv")):
+            written.append(
+                write_segments_csv(
+                    at("_segments.csv"),
+                    segs,
+                    strahler=m.strahler,
+                    ddso=m.ddso.order,
+                    mddso=m.mddso.order,
+                    territory=terr.segment_label,
+                )
+            )
+        with naming(at("_orders.csv")):
+            written.append(write_orders_csv(at("_orders.csv"), m.table, source=tree.name))
+    if "nifti" in formats and tmap is not None:
+        lab, aff = tmap.labels, tmap.affine
+        if plane is not None:
+            lab, aff = mirror_label_volume(lab, aff, terr.k, plane)
+        with naming(at("_territories.nii.gz")):
+            written.append(write_label_nifti(at("_territories.nii.gz"), lab, aff))
+    elif "nifti" in formats and args.formats != ",".join(FORMATS):
+        print(
+            "savo export: no tissue (not a run directory with tissue.nii.gz): no NIfTI",
+            file=sys.stderr,
+        )
+    return written
 
 
 def register(subparsers) -> argparse.ArgumentParser:

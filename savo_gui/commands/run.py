@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 from ..core.annealer import CheckpointError, RootError
+from ..core.cco import check_terminals_fit
 from ..core.params import DEFAULT_PRESET, PRESETS, ParamError, Params, preset
 from ..core.tissue import TissueError
 from ..io.lock import DirectoryLock, LockHeld, LockOwner
@@ -19,7 +20,13 @@ from ..io.rundir import (
     execute,
 )
 
-__all__ = ["register", "params_from_args", "add_param_arguments", "tissue_and_root"]
+__all__ = [
+    "register",
+    "params_from_args",
+    "add_param_arguments",
+    "add_tissue_arguments",
+    "tissue_and_root",
+]
 
 
 def _count(text: str) -> int:
@@ -77,6 +84,42 @@ def params_from_args(args) -> Params:
     return Params.from_dict(over, base=base)
 
 
+def _labels(text: str) -> list[int]:
+    """``3`` or ``2,41,255``: label values of a label map."""
+    try:
+        return [int(v) for v in text.replace(" ", "").split(",") if v]
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(f"expected label values like 3 or 2,41: {text!r}") from e
+
+
+def add_tissue_arguments(p: argparse.ArgumentParser):
+    """--tissue / --demo, --root and the label lists (shared by savo run and savo ensemble)."""
+    src = p.add_mutually_exclusive_group()
+    src.add_argument(
+        "--tissue",
+        metavar="LABELS.nii.gz",
+        help="label map: 0 outside, 1 grey, 2 white (or a FreeSurfer aseg/SynthSeg map)",
+    )
+    src.add_argument("--demo", action="store_true", help="the embedded MNI left hemisphere")
+    p.add_argument(
+        "--root",
+        nargs=3,
+        type=float,
+        metavar=("X", "Y", "Z"),
+        help="arterial root, world RAS mm (default with --demo: left ICA terminus)",
+    )
+    p.add_argument(
+        "--grey-labels",
+        type=_labels,
+        metavar="V[,V...]",
+        help="values of --tissue that are grey matter (with --white-labels; every other value "
+        "is outside); needed for maps that fit neither 0/1/2 nor FreeSurfer's labels",
+    )
+    p.add_argument(
+        "--white-labels", type=_labels, metavar="V[,V...]", help="values that are white matter"
+    )
+
+
 def tissue_and_root(args):
     """The tissue and root a command asked for (``--demo`` or ``--tissue`` + ``--root``)."""
     from ..io.root import check_root
@@ -94,7 +137,10 @@ def tissue_and_root(args):
             raise ParamError("give --root X Y Z (world mm) with --tissue")
         from ..io.volumes import load_tissue
 
-        tissue = load_tissue(args.tissue)
+        grey, white = getattr(args, "grey_labels", None), getattr(args, "white_labels", None)
+        if (grey is None) != (white is None):
+            raise ParamError("give both --grey-labels and --white-labels, or neither")
+        tissue = load_tissue(args.tissue, grey_labels=grey, white_labels=white)
         root = args.root
     check = check_root(tissue, root, warn=False)
     if check.warning:
@@ -110,20 +156,7 @@ def register(sub):
         "tree.csv, cost.json, progress.csv and checkpoints into --out; "
         "rerunning the same command resumes from the last checkpoint.",
     )
-    src = p.add_mutually_exclusive_group()
-    src.add_argument(
-        "--tissue",
-        metavar="LABELS.nii.gz",
-        help="label map: 0 outside, 1 grey, 2 white (or a FreeSurfer-style map)",
-    )
-    src.add_argument("--demo", action="store_true", help="the embedded MNI left hemisphere")
-    p.add_argument(
-        "--root",
-        nargs=3,
-        type=float,
-        metavar=("X", "Y", "Z"),
-        help="arterial root, world RAS mm (default with --demo: left ICA terminus)",
-    )
+    add_tissue_arguments(p)
     p.add_argument("--out", required=True, metavar="DIR", help="run directory")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     add_param_arguments(p)
@@ -143,6 +176,7 @@ def cmd_run(args) -> int:
     try:
         params = params_from_args(args)
         tissue, root = tissue_and_root(args)
+        check_terminals_fit(tissue, params.n_end)  # before anything is written
         out = Path(args.out)
         # one writer per run directory: taken before anything in it is written
         lock = DirectoryLock(out, LockOwner.current(f"savo run --out {out}"))

@@ -35,10 +35,29 @@ from scipy.spatial import cKDTree
 from ._config import njit_helper, njit_kernel
 from .kernels import line_d6, seg_length
 from .moves import fermat3
+from .params import ParamError
 from .state import TreeArrays
 from .tissue import WHITE, Tissue
 
-__all__ = ["supply_centres", "grow_tree", "constructive_tree"]
+__all__ = ["supply_centres", "grow_tree", "constructive_tree", "check_terminals_fit"]
+
+
+def check_terminals_fit(tissue: Tissue, n_end: int) -> None:
+    """Refuse more terminals than the tissue has voxels (a :class:`ParamError`).
+
+    Each terminal's supply sphere holds ``f_term / q`` of tissue, so with more terminals
+    than voxels the spheres are smaller than a voxel; the supply term counts spheres at voxel
+    centres, so the extra terminals would supply nothing (and the constructive tree cannot
+    give each its own centre).
+    """
+    n_vox = int(np.count_nonzero(tissue.labels))
+    if int(n_end) > n_vox:
+        raise ParamError(
+            f"{int(n_end)} terminals do not fit in {n_vox} tissue voxels ({tissue.name}): "
+            "each terminal needs at least one tissue voxel of its own to supply; use fewer "
+            f"terminals (n_end <= {n_vox}; --n-end of savo run) or a tissue with more voxels (a "
+            "larger tissue, or finer voxels)"
+        )
 
 
 def supply_centres(tissue: Tissue, params, n_end: int, rng: np.random.Generator) -> np.ndarray:
@@ -60,11 +79,7 @@ def supply_centres(tissue: Tissue, params, n_end: int, rng: np.random.Generator)
     q = np.where(lab == WHITE, params.q_white_per_s, params.q_grey_per_s)
     rho = q ** (5.0 / 3.0)
     pts = tissue.voxel_to_world_mm(idx.astype(np.float64)) * 1e-3
-    if n_end > len(idx):
-        raise ValueError(
-            f"{n_end} terminals cannot have separate supply-sphere centres in "
-            f"{len(idx)} tissue voxels; use a finer tissue grid or fewer terminals"
-        )
+    check_terminals_fit(tissue, n_end)
     # start at the target density: each tissue class gets the terminals whose spheres fill it
     # (count proportional to q x volume), drawn uniformly among its voxel centres
     grey = np.flatnonzero(lab != WHITE)

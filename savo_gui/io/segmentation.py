@@ -24,6 +24,9 @@ from .image import Volume, same_grid
 __all__ = [
     "FREESURFER_GREY",
     "FREESURFER_WHITE",
+    "FREESURFER_OUTSIDE",
+    "FREESURFER_CORTEX_PARCELS",
+    "label_convention",
     "tissue_from_labels",
     "tissue_from_probabilities",
     "as_probability",
@@ -45,6 +48,23 @@ FREESURFER_GREY = (3, 42, 8, 47, 10, 49, 11, 50, 12, 51, 13, 52, 17, 53, 18, 54,
 #: (251-255). Everything else (ventricles, CSF, vessels, choroid plexus, optic chiasm,
 #: unknown) is outside.
 FREESURFER_WHITE = (2, 41, 7, 46, 16, 28, 60, 77, 251, 252, 253, 254, 255)
+#: ... the non-tissue labels FreeSurfer's aseg, aparc+aseg, SynthSeg and SAMSEG write:
+#: ventricles (4, 5, 14, 15, 43, 44, 72), CSF (24), vessel (30, 62), choroid plexus (31, 63),
+#: undetermined (29, 61), non-WM hypointensities (80), optic chiasm (85), and SAMSEG's skull,
+#: soft non-brain tissue and eye fluid (165, 258, 259).
+FREESURFER_OUTSIDE = (4, 5, 14, 15, 24, 29, 30, 31, 43, 44, 61, 62, 63, 72, 80, 85, 165, 258, 259)
+#: ... and the cortical parcels that replace the cortex labels 3/42 in aparc+aseg, aparc.DKTatlas
+#: +aseg and SynthSeg ``--parc`` (1000-1035 left, 2000-2035 right) and aparc.a2009s+aseg
+#: (11100-11175, 12100-12175): cerebral cortex, hence grey.
+FREESURFER_CORTEX_PARCELS = tuple(
+    [*range(1000, 1036), *range(2000, 2036), *range(11100, 11176), *range(12100, 12176)]
+)
+_FS_CORTEX = frozenset({3, 42, *FREESURFER_CORTEX_PARCELS})
+_FS_CEREBRAL_WHITE = frozenset({2, 41})
+_FS_KNOWN = frozenset(
+    {OUTSIDE, *FREESURFER_GREY, *FREESURFER_WHITE, *FREESURFER_OUTSIDE, *FREESURFER_CORTEX_PARCELS}
+)
+_SAVO = frozenset({OUTSIDE, GREY, WHITE})
 
 
 def make_tissue(labels: np.ndarray, affine, name: str) -> Tissue:
@@ -100,6 +120,107 @@ def _as_int_set(values, what: str) -> set[int]:
         raise InputError(f"{what} must be whole numbers, got {values!r}") from err
 
 
+def label_convention(values) -> str | None:
+    """Which label convention a map's values follow cleanly: "savo", "freesurfer" or None.
+
+    "savo": every value is 0, 1 or 2. "freesurfer": the map holds a cerebral cortex label
+    (3, 42 or a cortical parcel) and a cerebral white matter label (2, 41), and every value is
+    one that FreeSurfer's aseg / aparc+aseg / SynthSeg / SAMSEG write (:data:`FREESURFER_GREY`,
+    :data:`FREESURFER_WHITE`, :data:`FREESURFER_OUTSIDE`, :data:`FREESURFER_CORTEX_PARCELS`).
+    None otherwise: a value of neither convention (SAVO's grey value 1 beside FreeSurfer
+    labels, an atlas's own numbers) would be dropped or misread by a guess.
+    """
+    vals = {int(v) for v in np.asarray(values).ravel()}
+    if vals <= _SAVO:
+        return "savo"
+    if vals & _FS_CORTEX and vals & _FS_CEREBRAL_WHITE and vals <= _FS_KNOWN:
+        return "freesurfer"
+    return None
+
+
+def _ml_text(ml: float) -> str:
+    return f"{ml:.1f}" if ml >= 1 else f"{ml:.2g}"
+
+
+def _values_list(vals, many: int = 10) -> str:
+    return ", ".join(str(v) for v in vals[:many]) + (" ..." if len(vals) > many else "")
+
+
+def _values_text(values, label: str) -> str:
+    vals = [int(v) for v in values]
+    shown = _values_list(vals)
+    if len(vals) == 1:
+        return f"value {shown} is not a {label}"
+    return f"values {shown} are not {label}s"
+
+
+def _convention_message(data: np.ndarray, affine, many: int = 60) -> str:
+    """Why a label map fits neither convention: its values, their voxels and ml, what to
+    give instead (one line). Up to ``many`` values are listed with their volumes, first
+    those that are no FreeSurfer label."""
+    values, counts = np.unique(data, return_counts=True)
+    voxel_ml = abs(float(np.linalg.det(np.asarray(affine, float)[:3, :3]))) / 1000.0
+    vals = [int(v) for v in values]
+    not_savo = [v for v in vals if v not in _SAVO]
+    not_fs = [v for v in vals if v not in _FS_KNOWN]
+    if len(vals) > many:
+        keep = set(not_fs[:many])
+        keep |= set([v for v in vals if v not in keep][: many - len(keep)])
+    else:
+        keep = set(vals)
+    listed = "; ".join(
+        f"{v}: {int(n)} voxels ({_ml_text(int(n) * voxel_ml)} ml)"
+        for v, n in zip(vals, counts)
+        if v in keep
+    )
+    if len(vals) > many:
+        rest = int(sum(int(n) for v, n in zip(vals, counts) if v not in keep))
+        listed += f"; and {len(vals) - many} more values ({rest} voxels)"
+    why = []
+    if GREY in vals or WHITE in vals:
+        why.append(_values_text(not_savo, "SAVO label"))
+    if not_fs:
+        why.append(_values_text(not_fs, "FreeSurfer aseg/SynthSeg label"))
+    elif not set(vals) & _FS_CORTEX:
+        why.append("there is no FreeSurfer cerebral cortex label (3, 42 or a cortical parcel)")
+    elif not set(vals) & _FS_CEREBRAL_WHITE:
+        why.append("there is no FreeSurfer cerebral white matter label (2, 41)")
+    shown = str(vals[:20])[:-1] + (", ...]" if len(vals) > 20 else "]")
+    text = (
+        f"label values {shown} fit neither SAVO's convention (0 outside, 1 grey, 2 white) nor "
+        f"FreeSurfer's aseg/SynthSeg labels ({'; '.join(why)}), so SAVO will not guess which "
+        f"are tissue. Values found: {listed}. Say which values are grey and which white "
+        "(every other value is outside) with --grey-labels and --white-labels (savo run, savo "
+        "ensemble; grey_labels=, white_labels= of load_tissue in Python)"
+    )
+    examples = []
+    fs_grey = [v for v in vals if v in FREESURFER_GREY or v in _FS_CORTEX]
+    fs_white = [v for v in vals if v in FREESURFER_WHITE]
+    if fs_grey and fs_white:
+        drop = [v for v in not_fs if v != OUTSIDE]
+        examples.append(
+            f"{_label_options(fs_grey, fs_white)} reads it as FreeSurfer"
+            + (f" ({_values_list(drop)} outside)" if drop else "")
+        )
+    if GREY in vals and WHITE in vals and len(not_savo) <= 10:
+        examples.append(
+            f"{_label_options([GREY], [WHITE])} reads it as SAVO's ("
+            f"{_values_list(not_savo)} outside)"
+        )
+    if examples:
+        text += ": e.g. " + "; or ".join(examples)
+    return text + "; or relabel the file to 0 outside, 1 grey, 2 white"
+
+
+def _label_options(grey, white) -> str:
+    """The command-line options naming these label lists, e.g. ``--grey-labels 3
+    --white-labels 2,255``."""
+    return (
+        f"--grey-labels {','.join(str(v) for v in grey)} "
+        f"--white-labels {','.join(str(v) for v in white)}"
+    )
+
+
 def tissue_from_labels(
     volume: Volume,
     grey_labels: Iterable[int] | int | None = None,
@@ -115,10 +236,12 @@ def tissue_from_labels(
         Integer label map (floats holding whole numbers are accepted).
     grey_labels, white_labels : int or iterable of int, optional
         The values that mean grey (white) matter; all other values are outside. Give both or
-        neither. With neither: a map using only 0, 1, 2 is taken as SAVO's own labels
-        (1 grey, 2 white); a map holding FreeSurfer's cortical labels (3 or 42) uses
-        :data:`FREESURFER_GREY` / :data:`FREESURFER_WHITE` (aseg, aparc+aseg, SynthSeg);
-        anything else is refused with the values found.
+        neither. With neither, the convention is read from the values
+        (:func:`label_convention`): a map using only 0, 1, 2 is taken as SAVO's own labels
+        (1 grey, 2 white); a FreeSurfer map (aseg, aparc+aseg, SynthSeg) uses
+        :data:`FREESURFER_GREY` (+ :data:`FREESURFER_CORTEX_PARCELS`) and
+        :data:`FREESURFER_WHITE`; a map fitting neither cleanly is refused, listing each
+        value with its voxels and ml and the ``grey_labels`` / ``white_labels`` to give.
     name : str, optional
         Name of the tissue (default: the volume's name).
 
@@ -144,21 +267,15 @@ def tissue_from_labels(
             volume.name,
         )
     if grey_labels is None:
-        vals = set(int(v) for v in values)
-        if vals <= {OUTSIDE, GREY, WHITE}:
+        convention = label_convention(values)
+        if convention == "savo":
             grey, white = {GREY}, {WHITE}
-        elif vals & {3, 42}:
-            grey, white = set(FREESURFER_GREY), set(FREESURFER_WHITE)
+        elif convention == "freesurfer":
+            grey = set(FREESURFER_GREY) | set(FREESURFER_CORTEX_PARCELS)
+            white = set(FREESURFER_WHITE)
             log.info("%s: FreeSurfer/SynthSeg label map; default grey/white label sets", name)
         else:
-            shown = sorted(vals)[:20]
-            more = " ..." if len(vals) > 20 else ""
-            raise SegmentationError(
-                f"label values {shown}{more} are neither SAVO's 0/1/2 nor a FreeSurfer/SynthSeg "
-                "map; say which values are grey and which white (grey_labels=..., "
-                "white_labels=...)",
-                volume.name,
-            )
+            raise SegmentationError(_convention_message(data, volume.affine), volume.name)
     else:
         grey = _as_int_set(grey_labels, "grey_labels")
         white = _as_int_set(white_labels, "white_labels")

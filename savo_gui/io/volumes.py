@@ -75,8 +75,10 @@ def load_tissue(
     kind : {"auto", "labels", "probabilities", "t1"}
         "auto": one path is a label map, two are probability maps.
     grey_labels, white_labels : ints, optional
-        Label values for a label map (see :func:`~savo_gui.io.segmentation.tissue_from_labels`
-        for the defaults).
+        Label values for a label map; every other value is outside. Without them the map must
+        fit one convention cleanly, SAVO's 0/1/2 or FreeSurfer's aseg/SynthSeg labels
+        (:func:`~savo_gui.io.segmentation.label_convention`); a map fitting neither is refused
+        with its values, their volumes and the lists to give here.
     threshold : float
         Probability threshold for probability maps (0.5).
     voxel_mm : float or 3 floats, optional

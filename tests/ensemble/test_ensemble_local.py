@@ -11,8 +11,8 @@ import pytest
 from conftest import tiny_spec
 
 from savo_gui.ensemble import EnsembleError, LockHeld, run_ensemble
-from savo_gui.io.lock import DirectoryLock, LockOwner
 from savo_gui.ensemble.member import run_member
+from savo_gui.io.lock import DirectoryLock, LockOwner
 from savo_gui.io.rundir import RunDirectory, execute
 
 pytestmark = pytest.mark.timeout(180)
