@@ -7,7 +7,8 @@
 * :func:`compare` puts a generated tree, raw and MRI-emulated, beside those groups, with the
   bifurcation exponents of all.
 
-The reference trees are all BraVa CNG files by default (:func:`default_reference_dir`).
+The reference trees are given as model trees; the BraVa CNG files (:func:`default_reference_dir`)
+are read by :func:`savo_gui.io.trees.read_reference_trees` (analysis reads no files).
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from savo_gui.analysis.morphometry import (
     pooled_order_table,
 )
 from savo_gui.analysis.mri_emulation import R_C_MM, emulate_mri
-from savo_gui.analysis.tree import VascularTree
+from savo_gui.model.tree import VascularTree
 
 __all__ = [
     "ReferenceSet",
@@ -137,7 +138,7 @@ class ReferenceSet:
 
 
 def analyse_reference_set(
-    trees: Iterable[VascularTree] | None = None,
+    trees: Iterable[VascularTree],
     *,
     radius: str = "mean",
     percentiles=(25.0, 75.0),
@@ -147,34 +148,15 @@ def analyse_reference_set(
 
     Parameters
     ----------
-    trees : iterable of VascularTree, optional
-        The reference trees; default every ``*.swc`` in :func:`default_reference_dir` (all
-        BraVa subjects).
+    trees : iterable of VascularTree
+        The reference trees (all BraVa subjects: :func:`savo_gui.io.trees.read_reference_trees`).
     radius, percentiles, max_iter :
         Passed to :func:`~savo_gui.analysis.morphometry.morphometry`.
     """
-    if trees is None:
-        trees = load_default_reference_trees()
     analyses = [
         morphometry(t, radius=radius, percentiles=percentiles, max_iter=max_iter) for t in trees
     ]
     return ReferenceSet.from_analyses(analyses, percentiles)
-
-
-def load_default_reference_trees() -> list[VascularTree]:
-    """Every ``*.swc`` in :func:`default_reference_dir`, sorted by name."""
-    from savo_gui.io.swc import read_swc  # io builds on analysis.tree; import here, not above
-
-    d = default_reference_dir()
-    if d is None or not d.is_dir():
-        raise FileNotFoundError(
-            "no reference trees: set SAVO_BRAVA_DIR to a folder of BraVa .swc files "
-            "(e.g. shared/data/brava/CNG) or pass the trees explicitly"
-        )
-    files = sorted(d.glob("*.swc"))
-    if not files:
-        raise FileNotFoundError(f"{d}: no .swc files")
-    return [read_swc(f) for f in files]
 
 
 @dataclass
@@ -227,8 +209,9 @@ def compare(
     ----------
     tree : VascularTree
         The generated tree.
-    reference : ReferenceSet, optional
-        Default: :func:`analyse_reference_set` on all BraVa trees.
+    reference : ReferenceSet or None
+        The reference groups (:func:`analyse_reference_set`); None compares with nothing (the
+        tables and exponents of the tree alone).
     r_c_mm, alias_fraction, rng :
         MRI emulation (:func:`~savo_gui.analysis.mri_emulation.emulate_mri`); ``rng`` required
         (it is not drawn from when ``emulate`` is False).
@@ -239,8 +222,6 @@ def compare(
     label : str
         Series name of the tree in tables and figures.
     """
-    if reference is None:
-        reference = analyse_reference_set(radius=radius, percentiles=percentiles)
     raw = morphometry(tree, radius=radius, percentiles=percentiles)
     tables = {label: raw.table}
     gammas = {label: raw.gamma}

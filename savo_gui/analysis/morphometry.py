@@ -1,6 +1,6 @@
 """Morphometry per order: counts, radii, lengths, asymmetry ratios, bifurcation exponent.
 
-Everything here works on :class:`~savo_gui.analysis.tree.Segments` (vessels between branch
+Everything here works on :class:`~savo_gui.model.tree.Segments` (vessels between branch
 points) and an order per segment (Strahler, DDSO or MDDSO from
 :mod:`savo_gui.analysis.strahler`).
 
@@ -23,7 +23,7 @@ import numpy as np
 from scipy.optimize import OptimizeWarning, curve_fit
 
 from savo_gui.analysis.strahler import OrderResult, ddso, mddso, strahler_order
-from savo_gui.analysis.tree import Segments, VascularTree
+from savo_gui.model.tree import Segments, VascularTree
 
 __all__ = [
     "Bifurcations",

@@ -23,7 +23,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from savo_gui.analysis.tree import VascularTree
+from savo_gui.model.tree import VascularTree
 
 __all__ = ["R_C_MM", "emulate_mri", "prune_below", "discretise_radii"]
 

@@ -1,6 +1,6 @@
 """Branching orders of segments: Strahler, Jiang's diameter-defined Strahler (DDSO), MDDSO.
 
-All three work on :class:`~savo_gui.analysis.tree.Segments` (vessels between branch points)
+All three work on :class:`~savo_gui.model.tree.Segments` (vessels between branch points)
 and number terminal segments 1.
 
 * :func:`strahler_order` - Horton-Strahler: a parent is one more than its daughters' highest
@@ -34,7 +34,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from savo_gui.analysis.tree import Segments
+from savo_gui.model.tree import Segments
 
 __all__ = [
     "strahler_order",

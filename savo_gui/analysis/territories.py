@@ -21,8 +21,8 @@ from dataclasses import dataclass
 import numpy as np
 from scipy.spatial import cKDTree
 
-from savo_gui.analysis.tree import Segments
 from savo_gui.core.tissue import GREY, WHITE, Tissue
+from savo_gui.model.tree import Segments
 
 __all__ = [
     "Territories",

@@ -56,7 +56,6 @@ from savo_gui.analysis.territories import (
     label_tissue,
     split_territories,
 )
-from savo_gui.analysis.tree import VascularTree
 from savo_gui.io.morphometry_csv import write_orders_csv, write_segments_csv
 from savo_gui.io.swc import read_swc
 from savo_gui.io.trees import (
@@ -67,6 +66,7 @@ from savo_gui.io.trees import (
     write_label_nifti,
 )
 from savo_gui.io.vtp import write_vtp
+from savo_gui.model.tree import VascularTree
 
 __all__ = [
     "register",

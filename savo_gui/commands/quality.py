@@ -245,9 +245,9 @@ def run_method(
         ref = score_tree(ann.best_tree(), tissue, params)
         out["rescored"] = _score_summary(ref)
     if tree_csv is not None:
-        from ..io.rundir import write_tree_csv
+        from ..io.treecsv import write_tree_csv
 
-        write_tree_csv(tree_csv, ann.best_tree())
+        write_tree_csv(ann.best_tree(), tree_csv)
         out["tree_csv"] = str(tree_csv)
     return out
 
@@ -268,7 +268,8 @@ def _score_summary(s: dict) -> dict:
 
 def baseline_scores(tree_csv, tissue, params: Params) -> dict:
     """The svVascularize tree scored by the project's own cost code (reference twin)."""
-    from ..io.rundir import read_tree_csv, score_tree
+    from ..io.rundir import score_tree
+    from ..io.treecsv import read_tree_csv
 
     tree = read_tree_csv(tree_csv)
     n_end = int(tree.is_terminal.sum())

@@ -17,17 +17,20 @@ from __future__ import annotations
 import hashlib
 import io
 import time
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..model.tree import VascularTree
 from . import kernels as K
 from . import loop as L
 from .atomic import atomic_write
 from .cco import constructive_tree
 from .params import Params
+from .registry import MOVE_NAMES as REGISTRY_MOVE_NAMES
+from .registry import MOVES, N_KINDS, PAPER_MOVE_NAMES
 from .rng import new_state
 from .state import (
     CacheArrays,
@@ -44,7 +47,6 @@ __all__ = [
     "Annealer",
     "ChunkReport",
     "Costs",
-    "TreeSnapshot",
     "CheckpointError",
     "RootError",
     "MOVE_NAMES",
@@ -52,10 +54,15 @@ __all__ = [
 ]
 
 #: the paper's move kinds (always reported)
-MOVE_NAMES = ("bif_small", "bif_large", "term_small", "term_large", "swap")
+MOVE_NAMES = PAPER_MOVE_NAMES
 #: every move kind, as the kernels number them; the options' are reported when their weight > 0
-ALL_MOVE_NAMES = (*MOVE_NAMES, "swap_local", "bif_opt", "term_aim")
-CHECKPOINT_FORMAT = 1
+ALL_MOVE_NAMES = REGISTRY_MOVE_NAMES
+#: 2: named scalars and per-kind counters; 1 (read and migrated): numbered slots
+CHECKPOINT_FORMAT = 2
+#: the integer slots of a format-1 checkpoint's ``xs``, in order (17 slots before the options
+#: existed, 23 after: their 3 proposal then 3 acceptance counters)
+_FORMAT1_XS = ("step", "C_s", "best_C_s", "best_step", "at_best", "steps_total")
+_FORMAT1_N_DIRTY = 16
 
 
 class CheckpointError(RuntimeError):
@@ -122,28 +129,6 @@ class ChunkReport:
             k: (self.accepted[k] / self.proposed[k] if self.proposed[k] else None)
             for k in self.proposed
         }
-
-
-@dataclass
-class TreeSnapshot:
-    """A copy of a tree in edge units (mm, ml/min), for views and files."""
-
-    parent: np.ndarray
-    pos_mm: np.ndarray
-    radius_mm: np.ndarray
-    flow_ml_per_min: np.ndarray
-    n_terminals: np.ndarray
-    extra: dict = field(default_factory=dict)
-
-    @property
-    def is_terminal(self) -> np.ndarray:
-        has_child = np.zeros(len(self.parent), bool)
-        has_child[self.parent[self.parent >= 0]] = True
-        return ~has_child
-
-    @property
-    def n_nodes(self) -> int:
-        return len(self.parent)
 
 
 class Annealer:
@@ -250,6 +235,7 @@ class Annealer:
         self.rng = rng
         self.fs = np.zeros(K.N_FS)
         self.xs = np.zeros(K.N_XS, np.int64)
+        self.counts = np.zeros((len(K.COUNT_NAMES), N_KINDS), np.int64)
         self.fs[K.F_T] = p.t_init
         self.fs[K.F_ALPHA] = p.alpha
         self.xs[K.X_STEPS_TOTAL] = p.steps
@@ -301,7 +287,7 @@ class Annealer:
         """
         p = self.params
         w = np.asarray(p.kind_weights)
-        pumping = w.sum() - w[K.TERM_SMALL] - w[K.TERM_LARGE] - w[K.TERM_AIM]
+        pumping = sum(wk for wk, m in zip(w, MOVES) if not m.changes_supply)
         if pumping <= 0:
             raise ValueError(
                 "t_schedule 'measured' needs a move kind that changes the pumping cost "
@@ -358,14 +344,18 @@ class Annealer:
         return self.step >= self.steps_total
 
     @property
+    def best_step(self) -> int:
+        """The step at which the best tree so far was found."""
+        return int(self.xs[K.X_BSTEP])
+
+    @property
     def temperature(self) -> float:
         return float(self.fs[K.F_T])
 
     def run(self, n_steps: int) -> ChunkReport:
         """Advance by up to ``n_steps`` (stopping at the schedule's end); report the chunk."""
         t0 = time.perf_counter()
-        prop0 = self._counts(K.prop_index)
-        acc0 = self._counts(K.acc_index)
+        prop0, acc0 = self.counts.copy()
         remaining = min(int(n_steps), self.steps_total - self.step)
         every = self.params.checkpoint_every_steps
         rebuild = self.knn_rebuild_every
@@ -381,6 +371,7 @@ class Annealer:
                 self.phys.ps,
                 self.fs,
                 self.xs,
+                self.counts,
                 self.best,
                 self.dirty,
                 self.rng,
@@ -395,10 +386,10 @@ class Annealer:
                 self.knn = self._neighbours()
         self._sync_best()
         dt = time.perf_counter() - t0
-        prop = self._counts(K.prop_index) - prop0
-        acc = self._counts(K.acc_index) - acc0
+        prop = self.counts[K.C_PROPOSED] - prop0
+        acc = self.counts[K.C_ACCEPTED] - acc0
         steps = int(prop.sum())
-        shown = [i for i, w in enumerate(self.params.kind_weights) if i < K.N_PAPER_KINDS or w > 0]
+        shown = [i for i, m in enumerate(MOVES) if m.paper or self.params.kind_weights[i] > 0]
         return ChunkReport(
             step=self.step,
             steps_total=self.steps_total,
@@ -413,9 +404,6 @@ class Annealer:
             done=self.done,
         )
 
-    def _counts(self, index) -> np.ndarray:
-        return np.array([self.xs[index(k)] for k in range(K.N_KINDS)], np.int64)
-
     def current_costs(self) -> Costs:
         return self._costs(self.fs[K.F_CW], self.fs[K.F_CV], self.fs[K.F_CO], self.xs[K.X_CS])
 
@@ -427,16 +415,19 @@ class Annealer:
         return Costs(float(cw), float(cv), float(co), int(cs), p.a_wv, p.a_o, p.a_s)
 
     # ------------------------------------------------------------------ trees out
-    def _snapshot(self, t: TreeArrays) -> TreeSnapshot:
-        nterm = t.nterm.astype(np.int64).copy()
+    def _model_tree(self, t: TreeArrays) -> VascularTree:
+        """``t`` as the model tree (mm, ml/min; ids = engine node numbers)."""
+        nterm = t.nterm.astype(np.int64)
         f = nterm * self.phys.f_term
         r = (f / self.phys.eps) ** (1.0 / self.params.gamma)
-        return TreeSnapshot(
-            parent=t.parent.astype(np.int64).copy(),
-            pos_mm=t.pos * 1e3,
-            radius_mm=r * 1e3,
-            flow_ml_per_min=f * 6e7,
-            n_terminals=nterm,
+        return VascularTree(
+            t.pos * 1e3,
+            t.parent.astype(np.int64),
+            r * 1e3,
+            f * 6e7,
+            ids=np.arange(t.parent.shape[0], dtype=np.int64),
+            name="SAVO tree",
+            meta={"format": "engine"},
         )
 
     def _sync_best(self):
@@ -444,12 +435,17 @@ class Annealer:
         L.snapshot_best(self.tree, self.best, self.dirty, self.xs)
         K.recount_nterm(self.best.parent, self.best.child, self.best.nterm)
 
-    def best_tree(self) -> TreeSnapshot:
+    def best_tree(self) -> VascularTree:
+        """The best tree so far as the model tree (positions and radii in mm, flows in
+        ml/min). Its nodes are in topological order; ``ids`` are the engine's node numbers
+        (0 the inlet, 1..N_end-1 bifurcations, N_end..2N_end-1 terminals) and
+        :meth:`~savo_gui.model.tree.VascularTree.node_table` gives the arrays in that order."""
         self._sync_best()
-        return self._snapshot(self.best)
+        return self._model_tree(self.best)
 
-    def current_tree(self) -> TreeSnapshot:
-        return self._snapshot(self.tree)
+    def current_tree(self) -> VascularTree:
+        """The tree the anneal is at now, as :meth:`best_tree`."""
+        return self._model_tree(self.tree)
 
     def supply_coverage(self, best: bool = True) -> dict:
         """C_s and the tissue voxels no sphere supplies, recomputed from scratch for the best
@@ -466,7 +462,7 @@ class Annealer:
     def state_nbytes(self) -> int:
         """Bytes held by the engine's arrays (tree, best tree, caches, grid, tables)."""
         arrays = [*self.tree, *self.best, *self.cache, *self.grid, *self.phys.tables]
-        arrays += [self.dirty, self.knn, self.fs, self.xs, self.rng]
+        arrays += [self.dirty, self.knn, self.fs, self.xs, self.counts, self.rng]
         return int(sum(a.nbytes for a in arrays))
 
     def best_arrays(self) -> TreeArrays:
@@ -483,7 +479,12 @@ class Annealer:
             "root_mm": self.root_mm,
             "rng": self.rng,
             "fs": self.fs,
+            "fs_names": np.array(K.FS_NAMES),
             "xs": self.xs,
+            "xs_names": np.array(K.XS_NAMES),
+            "counts": self.counts,
+            "count_names": np.array(K.COUNT_NAMES),
+            "kind_names": np.array(REGISTRY_MOVE_NAMES),
             "dirty": self.dirty,
             "tissue_shape": np.asarray(self.tissue.shape, np.int64),
             "tissue_affine": self.tissue.affine,
@@ -504,10 +505,18 @@ class Annealer:
         self.tree = TreeArrays(*(np.ascontiguousarray(d["tree_" + f]) for f in TreeArrays._fields))
         self.best = TreeArrays(*(np.ascontiguousarray(d["best_" + f]) for f in TreeArrays._fields))
         self.rng = np.ascontiguousarray(d["rng"]).astype(np.uint64)
-        self.fs = np.ascontiguousarray(d["fs"]).astype(np.float64)
-        xs = np.ascontiguousarray(d["xs"]).astype(np.int64)
-        self.xs = np.zeros(K.N_XS, np.int64)  # checkpoints before the options hold 17
-        self.xs[: xs.size] = xs
+        self.fs = _by_name(d["fs"], d["fs_names"], K.FS_NAMES, np.float64, "fs")
+        self.xs = _by_name(d["xs"], d["xs_names"], K.XS_NAMES, np.int64, "xs")
+        self.counts = np.zeros((len(K.COUNT_NAMES), N_KINDS), np.int64)
+        names = [str(x) for x in d["kind_names"]]
+        unknown = sorted(set(names) - set(REGISTRY_MOVE_NAMES))
+        if unknown:
+            raise CheckpointError(
+                f"checkpoint counts move kinds this version does not know ({', '.join(unknown)})"
+                ": it was written by another version of SAVO Studio; resume it with that one"
+            )
+        for j, name in enumerate(names):  # kinds added since are 0, as never drawn
+            self.counts[:, REGISTRY_MOVE_NAMES.index(name)] = d["counts"][:, j]
         self.dirty = np.ascontiguousarray(d["dirty"]).astype(np.int32)
         n = self.tree.parent.size
         self.cache = new_cache(n, self.tissue.shape)
@@ -569,10 +578,13 @@ class Annealer:
     @classmethod
     def from_checkpoint(cls, path, tissue: Tissue, params: Params) -> Annealer:
         d = cls.read_checkpoint(path)
+        if int(d["format"]) == 1:
+            d = _migrate_format1(d, path)
         if int(d["format"]) != CHECKPOINT_FORMAT:
             raise CheckpointError(
-                f"{path}: checkpoint format {int(d['format'])} is not "
-                f"supported (expected {CHECKPOINT_FORMAT})"
+                f"{path}: checkpoint format {int(d['format'])} is not supported (this version "
+                f"reads formats 1 and {CHECKPOINT_FORMAT}): resume it with the version that "
+                "wrote it, or delete the checkpoints to start the run again"
             )
         if (
             tuple(d["tissue_shape"]) != tissue.shape
@@ -618,6 +630,44 @@ def check_tree_invariants(parent, child, nterm, n_end) -> None:
     assert np.array_equal(cnt, nterm), "terminal counts (flows) inconsistent"
     ch = child[bif]
     assert np.array_equal(nterm[bif], nterm[ch[:, 0]] + nterm[ch[:, 1]]), "flow conservation"
+
+
+def _by_name(values, names, want: tuple[str, ...], dtype, what: str) -> np.ndarray:
+    """A state array in this version's slot order, from a checkpoint's values and names."""
+    got = [str(x) for x in names]
+    if sorted(got) != sorted(want):
+        raise CheckpointError(
+            f"checkpoint's {what} holds {', '.join(got)}; this version needs "
+            f"{', '.join(want)}: it was written by another version of SAVO Studio"
+        )
+    vals = np.asarray(values)
+    return np.ascontiguousarray([vals[got.index(n)] for n in want], dtype=dtype)
+
+
+def _migrate_format1(d: dict, path) -> dict:
+    """A format-1 checkpoint (numbered slots) as format 2 (named); the state is unchanged,
+    so the resumed run is still bit-identical to an uninterrupted one."""
+    d = dict(d)
+    xs = np.asarray(d["xs"], np.int64)
+    if xs.size not in (17, 23) or np.asarray(d["fs"]).size != 8:
+        raise CheckpointError(
+            f"{path}: format-1 checkpoint with {xs.size} integer slots (expected 17 or 23): "
+            "it cannot be read; delete the checkpoints to start the run again"
+        )
+    names = [*_FORMAT1_XS, "n_dirty"]
+    d["xs"] = np.array([*xs[:6], xs[_FORMAT1_N_DIRTY]], np.int64)
+    d["xs_names"] = np.array(names)
+    d["fs_names"] = np.array(["T", "alpha", "C_w", "C_v", "C_o", "best_C_w", "best_C_v",
+                              "best_C_o"])  # fmt: skip
+    n_opt = (xs.size - 17) // 2
+    kinds = [*PAPER_MOVE_NAMES, *REGISTRY_MOVE_NAMES[len(PAPER_MOVE_NAMES) :][:n_opt]]
+    prop = [*xs[6:11], *xs[17 : 17 + n_opt]]
+    acc = [*xs[11:16], *xs[17 + n_opt : 17 + 2 * n_opt]]
+    d["counts"] = np.array([prop, acc], np.int64)
+    d["count_names"] = np.array(["proposed", "accepted"])
+    d["kind_names"] = np.array(kinds)
+    d["format"] = np.int64(CHECKPOINT_FORMAT)
+    return d
 
 
 #: the neighbour table passed to the loop when local swaps are off

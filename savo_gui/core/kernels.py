@@ -28,48 +28,36 @@ import math
 import numpy as np
 
 from ._config import njit_helper, njit_kernel
+from .registry import MOVES, N_KINDS, PROPOSALS
 from .rng import randbelow
 
-# move kinds: the paper's five, in the order of Params.move_weights, then the options' (see
-# savo_gui.core.moves); every kind has its own weight, and the options' weights are 0 in the paper
-BIF_SMALL, BIF_LARGE, TERM_SMALL, TERM_LARGE, SWAP = 0, 1, 2, 3, 4
-SWAP_LOCAL, BIF_OPT, TERM_AIM = 5, 6, 7
-N_PAPER_KINDS = 5
-N_KINDS = 8
+# The engine state's scalars, named: each array's slots are the order of its names, the
+# constants below are derived from the names, and checkpoints store the names beside the values
+# (Annealer.state_dict). Add a scalar by adding its name (and a constant if a kernel uses it).
+#: float scalars of the annealer state (array ``fs``)
+FS_NAMES = ("T", "alpha", "C_w", "C_v", "C_o", "best_C_w", "best_C_v", "best_C_o")
+F_T, F_ALPHA, F_CW, F_CV, F_CO, F_BCW, F_BCV, F_BCO = range(len(FS_NAMES))
+N_FS = len(FS_NAMES)
+#: integer scalars of the annealer state (array ``xs``); ``n_dirty`` counts the nodes changed
+#: since the best snapshot was last brought up to date
+XS_NAMES = ("step", "C_s", "best_C_s", "best_step", "at_best", "steps_total", "n_dirty")
+X_STEP, X_CS, X_BCS, X_BSTEP, X_ATBEST, X_STEPS_TOTAL, X_NDIRTY = range(len(XS_NAMES))
+N_XS = len(XS_NAMES)
+#: rows of the per-kind counters (array ``counts``, int64[2, N_KINDS], columns = MOVES)
+COUNT_NAMES = ("proposed", "accepted")
+C_PROPOSED, C_ACCEPTED = 0, 1
+#: physical scalars (array ``ps``, rebuilt from the parameters; never checkpointed)
+PS_NAMES = ("A_wv", "A_o", "A_s", "r_grey", "r_white", "relax", "aim_reach")
+P_AWV, P_AO, P_AS, P_RGREY, P_RWHITE, P_RELAX, P_AIM_REACH = range(len(PS_NAMES))
+P_CUMW = len(PS_NAMES)  # N_KINDS cumulative move weights follow
+P_STEP = P_CUMW + N_KINDS  # N_KINDS maximum displacements (m) of the cube proposal follow
+N_PS = P_STEP + N_KINDS
 
-# float scalars of the annealer state (array ``fs``)
-F_T, F_ALPHA, F_CW, F_CV, F_CO, F_BCW, F_BCV, F_BCO = range(8)
-N_FS = 8
-# integer scalars of the annealer state (array ``xs``)
-X_STEP, X_CS, X_BCS, X_BSTEP, X_ATBEST, X_STEPS_TOTAL = range(6)
-X_PROP = 6  # 5 proposal counters follow (the paper's kinds)
-X_ACC = 11  # 5 acceptance counters follow
-X_NDIRTY = 16  # nodes changed since the best snapshot was last brought up to date
-X_PROP2 = 17  # proposal counters of the kinds beyond the paper's follow, then acceptances
-X_ACC2 = X_PROP2 + N_KINDS - N_PAPER_KINDS
-N_XS = X_ACC2 + N_KINDS - N_PAPER_KINDS
-# physical scalars (array ``ps``)
-P_AWV, P_AO, P_AS, P_DSMALL, P_DLARGE, P_RGREY, P_RWHITE = range(7)
-P_CUMW = 7  # N_KINDS cumulative move weights follow
-P_RELAX = P_CUMW + N_KINDS  # 1.0: swaps move the bifurcations they touch to their Fermat points
-P_AIM_REACH = P_RELAX + 1  # aimed terminal moves look this many sphere radii around
-N_PS = P_AIM_REACH + 1
-
-
-@njit_helper
-def prop_index(kind):
-    """Index in ``xs`` of the proposal counter of a move kind."""
-    if kind < N_PAPER_KINDS:
-        return X_PROP + kind
-    return X_PROP2 + kind - N_PAPER_KINDS
-
-
-@njit_helper
-def acc_index(kind):
-    """Index in ``xs`` of the acceptance counter of a move kind."""
-    if kind < N_PAPER_KINDS:
-        return X_ACC + kind
-    return X_ACC2 + kind - N_PAPER_KINDS
+#: per kind (the order of registry.MOVES): its target and its proposal's number
+KIND_TARGET = np.array([m.target for m in MOVES], np.int64)
+KIND_PROPOSAL = np.array([PROPOSALS.index(m.proposal) for m in MOVES], np.int64)
+#: per kind: 1 if the schedule probes evaluate it (it cannot change the supply term)
+KIND_PROBED = np.array([0 if m.changes_supply else 1 for m in MOVES], np.int64)
 
 
 # ---------------------------------------------------------------------------------------------

@@ -16,8 +16,8 @@ import numpy as np
 
 from ._config import njit_helper, njit_kernel
 from .kernels import (
-    BIF_OPT,
-    BIF_SMALL,
+    C_ACCEPTED,
+    C_PROPOSED,
     F_ALPHA,
     F_BCO,
     F_BCV,
@@ -26,20 +26,14 @@ from .kernels import (
     F_CV,
     F_CW,
     F_T,
-    N_KINDS,
-    P_AIM_REACH,
+    KIND_PROBED,
+    KIND_PROPOSAL,
+    KIND_TARGET,
     P_AO,
     P_AS,
     P_AWV,
     P_CUMW,
-    P_DLARGE,
-    P_DSMALL,
     P_RELAX,
-    SWAP,
-    SWAP_LOCAL,
-    TERM_AIM,
-    TERM_LARGE,
-    TERM_SMALL,
     X_ATBEST,
     X_BCS,
     X_BSTEP,
@@ -47,27 +41,19 @@ from .kernels import (
     X_NDIRTY,
     X_STEP,
     X_STEPS_TOTAL,
-    acc_index,
     commit_node_move,
     commit_swap,
     eval_node_move,
     eval_swap,
     in_box,
     label_at,
-    prop_index,
     sphere_add,
     sphere_move_delta,
     terminal_radius,
-    valid_pair,
 )
-from .moves import (
-    N_SAVE,
-    aim_at_uncovered,
-    fermat_point,
-    pick_local_pair,
-    swap_relax_apply,
-    swap_relax_undo,
-)
+from .moves import N_SAVE, swap_relax_apply, swap_relax_undo
+from .proposals import propose_pair, propose_position
+from .registry import N_KINDS, PAIR, TERMINAL
 from .rng import randbelow, uniform
 
 __all__ = ["anneal", "snapshot_best", "probe_deltas"]
@@ -114,19 +100,22 @@ def _pick_kind(ps, u):
     for kk in range(N_KINDS):
         if u < ps[P_CUMW + kk]:
             return kk
-    return SWAP
+    return N_KINDS - 1  # not reached: the last bin with a weight ends above 1
 
 
 @njit_kernel
-def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, knn, n_steps, n_end):
+def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n_steps, n_end):
     """Run up to n_steps Metropolis steps (paper, Outline of the algorithm, steps 1-6).
 
-    The state (tree, caches, running per-term sums ``fs``, counters ``xs``, RNG) is updated in
-    place. The best state is recorded lazily: ``xs[X_ATBEST]`` says the current state is the
-    best seen, and it is copied into ``best`` only when an uphill move is accepted from it (or
-    by :func:`snapshot_best`). ``knn`` (int32[N, k]) lists each node's nearest nodes for local
-    swaps (unused, and may be any int32[1, 1], when their weight is 0). Returns the number of
-    steps done.
+    The state (tree, caches, running per-term sums ``fs``, scalars ``xs``, per-kind counters
+    ``counts``, RNG) is updated in place. Each step draws a move kind by its weight, the node
+    (or pair) it moves by the kind's target, and the proposal by the kind's proposal kernel
+    (:mod:`savo_gui.core.registry`, :mod:`savo_gui.core.proposals`). The best state is
+    recorded lazily: ``xs[X_ATBEST]`` says the current state is the best seen, and it is
+    copied into ``best`` only when an uphill move is accepted from it (or by
+    :func:`snapshot_best`). ``knn`` (int32[N, k]) lists each node's nearest nodes for the
+    near-pair proposal (unused, and may be any int32[1, 1], when no kind uses it). Returns the
+    number of steps done.
     """
     n = tree.parent.shape[0]
     n_bif = n_end - 1
@@ -141,9 +130,10 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, knn, n_steps, 
     while done < n_steps and xs[X_STEP] < xs[X_STEPS_TOTAL]:
         temp = fs[F_T]
         kind = _pick_kind(ps, uniform(rng))
-        xs[prop_index(kind)] += 1
-        is_swap = kind == SWAP or kind == SWAP_LOCAL
-        is_term = kind == TERM_SMALL or kind == TERM_LARGE or kind == TERM_AIM
+        counts[C_PROPOSED, kind] += 1
+        target = KIND_TARGET[kind]
+        is_swap = target == PAIR
+        is_term = target == TERMINAL
         ds = 0
         accepted = False
         tentative = False
@@ -158,15 +148,8 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, knn, n_steps, 
         dcv = 0.0
         dco = 0.0
         if is_swap:
-            if kind == SWAP:
-                while True:
-                    a = 1 + randbelow(rng, n - 1)
-                    b = 1 + randbelow(rng, n - 1)
-                    if valid_pair(tree.parent, tree.nterm, a, b):
-                        break
-            else:
-                a, b = pick_local_pair(tree, knn, rng, n)
-                feasible = a > 0
+            a, b = propose_pair(KIND_PROPOSAL[kind], tree, knn, rng, n)
+            feasible = a > 0
             if feasible:
                 if relax and tree.parent[a] != tree.parent[b]:
                     # compound move, applied now and undone below if rejected; the best state
@@ -188,29 +171,9 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, knn, n_steps, 
             else:
                 v = 1 + randbelow(rng, n_bif)
             a = v
-            if kind == BIF_OPT:
-                fx, fy, fz = fermat_point(tree, phys, v)
-                lam = 1.0 - uniform(rng)
-                nx = tree.pos[v, 0] + lam * (fx - tree.pos[v, 0])
-                ny = tree.pos[v, 1] + lam * (fy - tree.pos[v, 1])
-                nz = tree.pos[v, 2] + lam * (fz - tree.pos[v, 2])
-            elif kind == TERM_AIM:
-                found, nx, ny, nz = aim_at_uncovered(
-                    grid,
-                    cache.bcount,
-                    rng,
-                    tree.pos[v, 0],
-                    tree.pos[v, 1],
-                    tree.pos[v, 2],
-                    cache.term_r[v],
-                    ps[P_AIM_REACH],
-                )
-                feasible = found
-            else:
-                d = ps[P_DSMALL] if (kind == BIF_SMALL or kind == TERM_SMALL) else ps[P_DLARGE]
-                nx = tree.pos[v, 0] + d * (2.0 * uniform(rng) - 1.0)
-                ny = tree.pos[v, 1] + d * (2.0 * uniform(rng) - 1.0)
-                nz = tree.pos[v, 2] + d * (2.0 * uniform(rng) - 1.0)
+            feasible, nx, ny, nz = propose_position(
+                KIND_PROPOSAL[kind], kind, tree, grid, cache, phys, ps, rng, v
+            )
             if feasible:
                 if is_term:
                     lab = label_at(grid, nx, ny, nz)
@@ -279,7 +242,7 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, knn, n_steps, 
                 fs[F_CV] += dcv
                 fs[F_CO] += dco
                 xs[X_CS] += ds
-                xs[acc_index(kind)] += 1
+                counts[C_ACCEPTED, kind] += 1
                 # new best? compare term by term, then weight (a single total cannot resolve
                 # A_wv C_w beside A_s C_s in float64)
                 diff = (
@@ -304,9 +267,10 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, best, dirty, rng, knn, n_steps, 
 
 @njit_kernel
 def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
-    """Weighted cost changes of ``n_probe`` proposals of the pumping moves (every kind but the
-    terminal moves, by their weights), evaluated and never kept: ``out_dc[i, 0]`` the pumping
-    term ``A_wv (dC_w + dC_v)``, ``out_dc[i, 1]`` the exclusion term ``A_o dC_o``.
+    """Weighted cost changes of ``n_probe`` proposals of the kinds that cannot change the
+    supply term (``registry.MoveKind.changes_supply`` False: every kind but the terminal
+    moves, by their weights): ``out_dc[i, 0]`` the pumping term ``A_wv (dC_w + dC_v)``,
+    ``out_dc[i, 1]`` the exclusion term ``A_o dC_o``.
 
     Draws from its own ``rng``. The tree and running sums are unchanged afterwards (compound
     moves are applied and undone exactly). Infeasible proposals give NaN. Used to set the
@@ -320,24 +284,17 @@ def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
     a_wv = ps[P_AWV]
     a_o = ps[P_AO]
     for it in range(n_probe):
-        # draw a kind among the non-terminal ones, keeping their relative weights
+        # draw a kind among the probed ones, keeping their relative weights
         while True:
             kind = _pick_kind(ps, uniform(rng))
-            if kind != TERM_SMALL and kind != TERM_LARGE and kind != TERM_AIM:
+            if KIND_PROBED[kind]:
                 break
         out_dc[it, 0] = np.nan
         out_dc[it, 1] = np.nan
-        if kind == SWAP or kind == SWAP_LOCAL:
-            if kind == SWAP:
-                while True:
-                    a = 1 + randbelow(rng, n - 1)
-                    b = 1 + randbelow(rng, n - 1)
-                    if valid_pair(tree.parent, tree.nterm, a, b):
-                        break
-            else:
-                a, b = pick_local_pair(tree, knn, rng, n)
-                if a < 0:
-                    continue
+        if KIND_TARGET[kind] == PAIR:
+            a, b = propose_pair(KIND_PROPOSAL[kind], tree, knn, rng, n)
+            if a < 0:
+                continue
             if relax and tree.parent[a] != tree.parent[b]:
                 dcw, dcv, dco = swap_relax_apply(
                     tree, grid, cache, phys, a, b, n_end, out, sav, nodes
@@ -346,20 +303,12 @@ def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
             else:
                 eval_swap(tree, grid, cache, phys, a, b, out)
                 dcw, dcv, dco = out[0], out[1], out[2]
-        else:
+        else:  # a probed node move moves a bifurcation
             v = 1 + randbelow(rng, n_end - 1)
-            if kind == BIF_OPT:
-                fx, fy, fz = fermat_point(tree, phys, v)
-                lam = 1.0 - uniform(rng)
-                nx = tree.pos[v, 0] + lam * (fx - tree.pos[v, 0])
-                ny = tree.pos[v, 1] + lam * (fy - tree.pos[v, 1])
-                nz = tree.pos[v, 2] + lam * (fz - tree.pos[v, 2])
-            else:
-                d = ps[P_DSMALL] if kind == BIF_SMALL else ps[P_DLARGE]
-                nx = tree.pos[v, 0] + d * (2.0 * uniform(rng) - 1.0)
-                ny = tree.pos[v, 1] + d * (2.0 * uniform(rng) - 1.0)
-                nz = tree.pos[v, 2] + d * (2.0 * uniform(rng) - 1.0)
-            if not in_box(grid, nx, ny, nz):
+            ok, nx, ny, nz = propose_position(
+                KIND_PROPOSAL[kind], kind, tree, grid, cache, phys, ps, rng, v
+            )
+            if not ok or not in_box(grid, nx, ny, nz):
                 continue
             eval_node_move(tree, grid, cache, phys, v, nx, ny, nz, out)
             dcw, dcv, dco = out[0], out[1], out[2]

@@ -17,6 +17,8 @@ from pathlib import Path
 
 import tomllib
 
+from .registry import MOVES
+
 __all__ = [
     "Params",
     "ParamError",
@@ -305,10 +307,9 @@ class Params:
 
     @property
     def kind_weights(self) -> tuple[float, ...]:
-        """Weights of every move kind as the kernels number them: the paper's five
-        (:attr:`move_weights`), then the options' (local swap, Fermat move, aimed terminal
-        move)."""
-        return (*self.move_weights, self.w_swap_local, self.w_bif_opt, self.w_term_aim)
+        """Weights of every move kind as the kernels number them (the rows of
+        :data:`savo_gui.core.registry.MOVES`: the paper's five, then the options')."""
+        return tuple(float(getattr(self, m.weight)) for m in MOVES)
 
     @property
     def alpha(self) -> float:

@@ -12,6 +12,7 @@ import numpy as np
 
 from . import kernels as K
 from .params import Params
+from .registry import MOVES
 from .tissue import WHITE, Tissue
 
 __all__ = [
@@ -117,11 +118,11 @@ def make_physics(tissue: Tissue, params: Params) -> Physics:
     ps[K.P_AWV] = p.a_wv
     ps[K.P_AO] = p.a_o
     ps[K.P_AS] = p.a_s
-    ps[K.P_DSMALL] = p.d_small_m
-    ps[K.P_DLARGE] = p.d_large_m
     ps[K.P_RGREY] = r_grey
     ps[K.P_RWHITE] = r_white
     ps[K.P_CUMW : K.P_CUMW + K.N_KINDS] = cum
+    for i, m in enumerate(MOVES):  # the cube proposal's maximum displacement per kind
+        ps[K.P_STEP + i] = getattr(p, m.step) if m.step else 0.0
     ps[K.P_RELAX] = 1.0 if p.swap_relax == "fermat" else 0.0
     ps[K.P_AIM_REACH] = p.aim_reach
     tables = PhysTables(np.ascontiguousarray(w), np.ascontiguousarray(v), over.copy())

@@ -22,6 +22,7 @@ from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from savo_gui.io.lock import DirectoryLock, LockHeld, LockOwner
+from savo_gui.io.rundir import run_chunks
 
 from .notifier import describe_error
 from .threads import background_priority
@@ -54,7 +55,7 @@ class AnnealJob:
     """
 
     make_run: Callable[[], tuple]
-    build_mesh: Callable | None = None  # (tree snapshot, live=bool) -> (mesh, extras dict)
+    build_mesh: Callable | None = None  # (model tree, live=bool) -> (mesh, extras dict)
     chunk_seconds: float = 0.1
     mesh_seconds: float = 0.2  # at most 5 live meshes a second (or build_mesh.min_interval_s)
     checkpoint_seconds: float = 60.0
@@ -74,7 +75,7 @@ class AnnealUpdate:
 
     phase: str  # "starting", "running", "saving" (after Stop), "stopped", "finished"
     report: object | None = None  # ChunkReport
-    tree: object | None = None  # TreeSnapshot of the best tree
+    tree: object | None = None  # the best tree (model VascularTree)
     mesh: object | None = None  # pyvista.PolyData of the best tree
     extras: dict = field(default_factory=dict)  # e.g. per-node territory labels
     notes: list[str] = field(default_factory=list)  # problems the user should hear about
@@ -125,30 +126,32 @@ def _updates(job: AnnealJob):
 
 
 def _run(job: AnnealJob, annealer, rundir):
+    """The run service (:func:`savo_gui.io.rundir.run_chunks`, the loop of ``savo run`` and
+    every ensemble member) with the GUI's yields: live meshes, notes, Stop."""
     run_path = getattr(rundir, "path", None)
-    chunk = max(1, int(job.first_chunk_steps))
     last_mesh = -1.0
     last_best_step = None
-    last_ckpt = time.perf_counter()
-    every = max(1, int(annealer.params.checkpoint_every_steps))
-    saved = True
+    service = run_chunks(
+        annealer,
+        rundir,
+        chunk_steps=max(1, int(job.first_chunk_steps)),
+        target_seconds=job.chunk_seconds,
+        checkpoint_seconds=job.checkpoint_seconds,
+        keep_going=True,  # a full disk: the anneal goes on in memory, the user is told
+    )
     try:
-        while not annealer.done:
-            step0 = annealer.step
-            report = annealer.run(chunk)
-            # adapt the chunk so that one takes about chunk_seconds
-            if report.seconds > 0:
-                ideal = chunk * job.chunk_seconds / report.seconds
-                chunk = int(max(100, min(ideal, 4 * chunk)))
-            notes: list[str] = []
-            if rundir is not None:
-                _try(notes, "writing progress.csv", rundir.record, report)
-                now = time.perf_counter()
-                crossed = report.step // every != step0 // every
-                if crossed or now - last_ckpt >= job.checkpoint_seconds:
-                    saved = _try(notes, "writing the checkpoint", rundir.checkpoint, annealer)
-                    last_ckpt = now
-            upd = AnnealUpdate("running", report=report, notes=notes, run_dir=run_path, saved=saved)
+        command = None
+        while True:
+            try:
+                got = service.send(command) if command is not None else next(service)
+            except StopIteration as end:
+                result = end.value
+                break
+            command = None
+            report = got.report
+            upd = AnnealUpdate(
+                "running", report=report, notes=got.notes, run_dir=run_path, saved=got.saved
+            )
             now = time.perf_counter()
             interval = max(job.mesh_seconds, getattr(job.build_mesh, "min_interval_s", 0.0))
             if report.done or (now - last_mesh >= interval and report.best_step != last_best_step):
@@ -158,46 +161,29 @@ def _run(job: AnnealJob, annealer, rundir):
                     if job.draw_wait_s > 0:
                         upd.drawn = threading.Event()
                 last_mesh, last_best_step = now, report.best_step
-            command = yield upd
+            reply = yield upd
             if upd.drawn is not None:
                 # the GUI draws while the anneal waits: a software rasteriser then has the
                 # cores (and their caches) to itself, and the window's renders stay short
                 if not upd.drawn.wait(job.draw_wait_s):
                     job.n_draw_timeouts += 1
-            if command == "stop":
+            if reply == "stop":
                 yield AnnealUpdate("saving", report=report, run_dir=run_path)
-                notes = []
-                ok = True
-                if rundir is not None:
-                    ok = _try(notes, "writing the final checkpoint", rundir.finish, annealer)
-                tree = annealer.best_tree()
-                mesh, extras = job.build_mesh(tree) if job.build_mesh else (None, {})
-                yield AnnealUpdate(
-                    "stopped",
-                    report=report,
-                    tree=tree,
-                    mesh=mesh,
-                    extras=extras,
-                    notes=notes,
-                    run_dir=run_path,
-                    saved=ok,
-                )
-                return annealer
-        notes = []
-        ok = True
-        if rundir is not None:
-            ok = _try(notes, "writing the finished run", rundir.finish, annealer)
+                command = "stop"
+        phase = "finished" if result["state"] == "finished" else "stopped"
         tree = annealer.best_tree()
         mesh, extras = job.build_mesh(tree) if job.build_mesh else (None, {})
         yield AnnealUpdate(
-            "finished",
-            report=None,
+            phase,
+            report=report if phase == "stopped" else None,
             tree=tree,
             mesh=mesh,
             extras=extras,
-            notes=notes,
+            notes=[
+                n.replace("writing tree.csv", "writing the final files") for n in result["notes"]
+            ],
             run_dir=run_path,
-            saved=ok,
+            saved=result["saved"],
         )
         return annealer
     except RuntimeError as e:

@@ -17,8 +17,10 @@ import numpy as np
 from savo_gui.analysis.compare import Comparison, analyse_reference_set, compare
 from savo_gui.analysis.figures import comparison_figures
 from savo_gui.analysis.territories import TerritoryMap, label_tissue, split_territories
+from savo_gui.io.trees import read_reference_trees
+from savo_gui.model.tree import VascularTree
 
-from .tree_colours import N_TERRITORIES, to_vascular_tree
+from .tree_colours import N_TERRITORIES
 
 __all__ = ["Inspection", "inspect_tree", "ReferenceCache"]
 
@@ -36,7 +38,7 @@ class ReferenceCache:
         with self._lock:
             if not self._done:
                 try:
-                    self._ref = analyse_reference_set()
+                    self._ref = analyse_reference_set(read_reference_trees())
                 except (OSError, ValueError) as e:
                     self._error = f"BraVa reference trees unavailable ({e})"
                 self._done = True
@@ -52,10 +54,11 @@ class Inspection:
     summary: str = ""
 
 
-def inspect_tree(snapshot, tissue, params, cache: ReferenceCache, seed: int = 0) -> Inspection:
-    """Everything the Inspect tab shows for ``snapshot`` (a TreeSnapshot) in ``tissue``."""
+def inspect_tree(
+    vt: VascularTree, tissue, params, cache: ReferenceCache, seed: int = 0
+) -> Inspection:
+    """Everything the Inspect tab shows for the tree ``vt`` (the model tree) in ``tissue``."""
     notes: list[str] = []
-    vt = to_vascular_tree(snapshot)
     ref, err = cache.get()
     if err:
         notes.append(err)

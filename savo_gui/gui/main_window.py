@@ -76,7 +76,7 @@ class MainWindow(QMainWindow):
         self.doc = Document(self)
         self.controller = AnnealController(self)
         self.recipe = MeshRecipe(radius_scale=2.0)
-        #: the best tree shown (TreeSnapshot) and its per-node territory/order values
+        #: the best tree shown (model VascularTree) and its per-node territory/order values
         self.tree = None
         self.tree_values: dict = {}
         self._origin: dict | None = None  # what the open run directory was started with

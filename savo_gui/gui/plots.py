@@ -24,17 +24,14 @@ from PySide6.QtCore import QObject, QSize, Qt, QTimer, Signal
 from PySide6.QtGui import QImage, QPainter
 from PySide6.QtWidgets import QApplication, QVBoxLayout, QWidget
 
+from savo_gui.core.registry import MOVES
+
 from .threads import RenderGate, lower_thread_priority
 
 __all__ = ["LivePlots", "MOVE_LABELS"]
 
-MOVE_LABELS = {
-    "bif_small": "bifurcation, small",
-    "bif_large": "bifurcation, large",
-    "term_small": "terminal, small",
-    "term_large": "terminal, large",
-    "swap": "swap",
-}
+#: the acceptance plot's line labels, from the move registry
+MOVE_LABELS = {m.name: m.label for m in MOVES}
 _MAX_POINTS = 3000
 _DPI = 90
 _RGBA = QImage.Format.Format_RGBA8888

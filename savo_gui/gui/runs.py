@@ -68,7 +68,7 @@ class RunInfo:
     state: str
     step: int
     steps: int
-    tree: object | None  # TreeSnapshot-like best tree, if one was written
+    tree: object | None  # the best tree (model VascularTree), if one was written
 
 
 def open_run(path) -> RunInfo:

@@ -3,7 +3,7 @@
 The GUI adds no numerics: territories are :func:`savo_gui.analysis.territories.split_territories`
 (k = 3, label 0 for the trunk above the split, 1..3 by decreasing flow) and orders are
 :func:`savo_gui.analysis.strahler.strahler_order`, each mapped back from segments to the
-engine's node numbering.
+tree's nodes.
 """
 
 from __future__ import annotations
@@ -12,49 +12,33 @@ import numpy as np
 
 from savo_gui.analysis.strahler import strahler_order
 from savo_gui.analysis.territories import split_territories
-from savo_gui.analysis.tree import VascularTree
+from savo_gui.model.tree import VascularTree
 
 from .tree_geometry import live_detail, tree_mesh
 
-__all__ = ["to_vascular_tree", "node_colour_values", "MeshRecipe", "N_TERRITORIES"]
+__all__ = ["node_colour_values", "MeshRecipe", "N_TERRITORIES"]
 
 N_TERRITORIES = 3
 
 
-def to_vascular_tree(snapshot, name: str = "SAVO tree") -> VascularTree:
-    """The analysis layer's tree for an engine :class:`TreeSnapshot` (ids = engine nodes)."""
-    return VascularTree(
-        snapshot.pos_mm,
-        snapshot.parent,
-        snapshot.radius_mm,
-        snapshot.flow_ml_per_min,
-        ids=np.arange(len(snapshot.parent)),
-        name=name,
-    )
-
-
-def node_colour_values(snapshot, k: int = N_TERRITORIES) -> dict[str, np.ndarray]:
-    """``{"territory": (N,), "order": (N,)}`` in the snapshot's node order."""
-    vt = to_vascular_tree(snapshot)
-    segs = vt.segments()
+def node_colour_values(tree: VascularTree, k: int = N_TERRITORIES) -> dict[str, np.ndarray]:
+    """``{"territory": (N,), "order": (N,)}`` in the tree's node order (that of its arrays,
+    which :func:`~.tree_geometry.tree_mesh` draws)."""
+    segs = tree.segments()
     terr = split_territories(segs, k=k)
     order_seg = strahler_order(segs)
-    n = len(snapshot.parent)
-    territory = np.zeros(n, dtype=np.int64)
-    order = np.zeros(n, dtype=np.int64)
-    territory[vt.ids] = terr.node_label
+    territory = np.asarray(terr.node_label, dtype=np.int64).copy()
     ns = segs.node_segment
     on = ns >= 0
-    order_nodes = np.zeros(vt.n_nodes, dtype=np.int64)
-    order_nodes[on] = np.asarray(order_seg)[ns[on]]
-    order[vt.ids] = order_nodes
+    order = np.zeros(tree.n_nodes, dtype=np.int64)
+    order[on] = np.asarray(order_seg)[ns[on]]
     return {"territory": territory, "order": order}
 
 
 class MeshRecipe:
     """How the worker builds tree meshes; the GUI thread may change the attributes any time.
 
-    Calling the recipe with a snapshot returns ``(mesh, extras)``, extras holding the
+    Calling the recipe with a tree (the model tree) returns ``(mesh, extras)``, extras holding the
     per-node territory and order arrays. ``live=True`` (the running anneal) uses detail level
     ``live_level`` (:func:`~.tree_geometry.live_detail`), which the window raises or lowers to
     keep each render of the live view within its time budget; ``live=False`` gives every
@@ -69,11 +53,11 @@ class MeshRecipe:
         #: render time so that rendering takes at most a quarter of the GUI thread's time
         self.min_interval_s = 0.2
 
-    def __call__(self, snapshot, live: bool = False):
-        values = node_colour_values(snapshot)
+    def __call__(self, tree: VascularTree, live: bool = False):
+        values = node_colour_values(tree)
         lines_up_to, hide_up_to = live_detail(self.live_level) if live else (0, 0)
         mesh = tree_mesh(
-            snapshot,
+            tree,
             territory=values["territory"],
             order=values["order"],
             radius_scale=self.radius_scale,

@@ -1,7 +1,7 @@
 """Writing the current tree to files, through the same io/analysis functions as ``savo export``.
 
-No Qt here. Each function takes the engine's :class:`TreeSnapshot`, converts it once to the
-analysis layer's :class:`~savo_gui.analysis.tree.VascularTree`, and returns the paths it
+No Qt here. Each function takes the model tree (:class:`~savo_gui.model.tree.VascularTree`,
+as ``Annealer.best_tree()`` and ``RunDirectory.read_tree()`` give it) and returns the paths it
 wrote. Territories are k = 3 (:func:`~savo_gui.analysis.territories.split_territories`).
 """
 
@@ -16,8 +16,9 @@ from savo_gui.io.povray import write_povray_scene
 from savo_gui.io.swc import write_swc
 from savo_gui.io.trees import write_label_nifti
 from savo_gui.io.vtp import write_vtp
+from savo_gui.model.tree import VascularTree
 
-from .tree_colours import N_TERRITORIES, to_vascular_tree
+from .tree_colours import N_TERRITORIES
 
 __all__ = [
     "export_povray",
@@ -37,7 +38,7 @@ def _stem(path) -> Path:
 
 
 def export_povray(
-    snapshot,
+    vt: VascularTree,
     path,
     *,
     radius_scale: float = 2.0,
@@ -46,7 +47,6 @@ def export_povray(
     view: str = "inferior",
 ) -> list[Path]:
     """``<stem>.pov`` and ``<stem>.ini`` (render with ``povray <stem>.ini``)."""
-    vt = to_vascular_tree(snapshot)
     terr = split_territories(vt.segments(), k=N_TERRITORIES)
     scene = write_povray_scene(
         _stem(path).with_suffix(".pov"),
@@ -61,9 +61,8 @@ def export_povray(
     return [scene.pov_path, scene.ini_path]
 
 
-def export_morphometry_csv(snapshot, path) -> list[Path]:
+def export_morphometry_csv(vt: VascularTree, path) -> list[Path]:
     """``<stem>_segments.csv`` (one row per segment) and ``<stem>_orders.csv`` (per MDDSO)."""
-    vt = to_vascular_tree(snapshot)
     m = morphometry(vt)
     terr = split_territories(m.segments, k=N_TERRITORIES)
     stem = _stem(path)
@@ -79,8 +78,7 @@ def export_morphometry_csv(snapshot, path) -> list[Path]:
     return [seg_path, ord_path]
 
 
-def export_vtp(snapshot, path, *, mirror_plane_x_mm=None) -> list[Path]:
-    vt = to_vascular_tree(snapshot)
+def export_vtp(vt: VascularTree, path, *, mirror_plane_x_mm=None) -> list[Path]:
     m = morphometry(vt)
     terr = split_territories(m.segments, k=N_TERRITORIES)
     cells = {"strahler": m.strahler, "mddso": m.mddso.order, "territory": terr.segment_label}
@@ -90,14 +88,12 @@ def export_vtp(snapshot, path, *, mirror_plane_x_mm=None) -> list[Path]:
     return [Path(out)]
 
 
-def export_swc(snapshot, path) -> list[Path]:
-    vt = to_vascular_tree(snapshot)
+def export_swc(vt: VascularTree, path) -> list[Path]:
     return [Path(write_swc(vt, _stem(path).with_suffix(".swc"), comment="SAVO Studio tree"))]
 
 
-def export_territory_nifti(snapshot, tissue, params, path) -> list[Path]:
+def export_territory_nifti(vt: VascularTree, tissue, params, path) -> list[Path]:
     """Tissue voxels labelled 0 outside, 1..3 by the territory supplying them."""
-    vt = to_vascular_tree(snapshot)
     terr = split_territories(vt.segments(), k=N_TERRITORIES)
     tmap = label_tissue(
         terr, tissue, q_grey_per_s=params.q_grey_per_s, q_white_per_s=params.q_white_per_s

@@ -83,7 +83,8 @@ def tree_mesh(
     lines_up_to: int = 0,
     hide_up_to: int = 0,
 ) -> pv.PolyData:
-    """Tube mesh of a :class:`~savo_gui.core.annealer.TreeSnapshot` with colour arrays.
+    """Tube mesh of a tree (the model tree, :class:`~savo_gui.model.tree.VascularTree`) with
+    colour arrays.
 
     ``territory`` (per node, 0 for the trunk) and ``order`` (per node) come from the analysis
     layer; missing ones are filled with 0 so the mesh always carries every array.
@@ -103,16 +104,16 @@ def tree_mesh(
     parent = np.asarray(tree.parent)
     nterm = np.asarray(tree.n_terminals)
     if lines_up_to <= 0 and hide_up_to <= 0:
-        lines = segment_lines(tree.pos_mm, parent, tree.radius_mm, arrays)
+        lines = segment_lines(tree.xyz_mm, parent, tree.radius_mm, arrays)
         return tube_mesh(lines, radius_scale=radius_scale, n_sides=n_sides)
     as_tube = nterm > max(lines_up_to, hide_up_to)
     as_line = ~as_tube & (nterm > hide_up_to)
     tubes = tube_mesh(
-        segment_lines(tree.pos_mm, np.where(as_tube, parent, -1), tree.radius_mm, arrays),
+        segment_lines(tree.xyz_mm, np.where(as_tube, parent, -1), tree.radius_mm, arrays),
         radius_scale=radius_scale,
         n_sides=n_sides,
     )
-    hair = segment_lines(tree.pos_mm, np.where(as_line, parent, -1), tree.radius_mm, arrays)
+    hair = segment_lines(tree.xyz_mm, np.where(as_line, parent, -1), tree.radius_mm, arrays)
     if hair.n_cells == 0:
         return tubes
     if tubes.n_cells == 0:
@@ -167,14 +168,14 @@ def mirror_plane_x(tissue) -> float:
 
 def three_vessel_tree(centre_mm):
     """A trunk and two branches (5 mm each) at ``centre_mm``, one territory per vessel: a
-    snapshot-like tree for warming shaders and for tests."""
+    model-tree-like one for warming shaders and for tests."""
     from types import SimpleNamespace
 
     c = np.asarray(centre_mm, dtype=float)
     return SimpleNamespace(
         parent=np.array([-1, 0, 1, 1]),
         n_terminals=np.array([2, 2, 1, 1]),
-        pos_mm=c + np.array([[0.0, 0, 0], [5, 0, 0], [5, 5, 0], [5, 0, 5]]),
+        xyz_mm=c + np.array([[0.0, 0, 0], [5, 0, 0], [5, 5, 0], [5, 0, 5]]),
         radius_mm=np.array([1.0, 1.0, 0.5, 0.5]),
         territory=np.array([0, 1, 2, 3]),
     )

@@ -14,7 +14,7 @@ from pathlib import Path
 import numpy as np
 
 from savo_gui.analysis.morphometry import ORDER_TABLE_COLUMNS, OrderTable
-from savo_gui.analysis.tree import Segments
+from savo_gui.model.tree import Segments
 
 __all__ = ["SEGMENT_COLUMNS", "write_segments_csv", "write_orders_csv", "read_csv_table"]
 

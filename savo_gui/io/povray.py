@@ -25,7 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
-from savo_gui.analysis.tree import VascularTree
+from savo_gui.model.tree import VascularTree
 
 __all__ = [
     "Camera",

@@ -11,6 +11,7 @@ from __future__ import annotations
 import csv
 import datetime as _dt
 import errno
+import io
 import json
 import math
 import os
@@ -18,40 +19,34 @@ import shutil
 import signal
 import socket
 import threading
+import time
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 import tomli_w
 
 from .. import __version__
-from ..core.annealer import Annealer, CheckpointError, ChunkReport, Costs, TreeSnapshot
+from ..core.annealer import Annealer, CheckpointError, ChunkReport, Costs
 from ..core.atomic import atomic_write_text
 from ..core.params import ParamError, Params
 from ..core.reference import full_cost
+from ..core.registry import MOVE_NAMES
 from ..core.tissue import Tissue
+from ..model.tree import VascularTree
 from .lock import DirectoryLock, LockHeld, LockOwner, read_lock
+from .treecsv import read_tree_csv, write_tree_csv
 from .volumes import load_labels_nifti, save_labels_nifti
 
 __all__ = [
     "RunDirectory",
     "RunDirError",
-    "write_tree_csv",
-    "read_tree_csv",
     "score_tree",
-    "TREE_CSV_HEADER",
     "PROGRESS_HEADER",
 ]
 
-TREE_CSV_HEADER = [
-    "node",
-    "parent",
-    "x_mm",
-    "y_mm",
-    "z_mm",
-    "radius_mm",
-    "flow_ml_per_min",
-    "n_terminals",
-]
+#: progress.csv's columns; one acceptance column per move kind of the registry
+#: (savo_gui.core.registry.MOVES), empty where the chunk proposed none of that kind
 PROGRESS_HEADER = [
     "step",
     "temperature",
@@ -65,11 +60,7 @@ PROGRESS_HEADER = [
     "best_C_v",
     "best_C_o",
     "best_C_s",
-    "acc_bif_small",
-    "acc_bif_large",
-    "acc_term_small",
-    "acc_term_large",
-    "acc_swap",
+    *(f"acc_{name}" for name in MOVE_NAMES),
     "seconds",
 ]
 
@@ -108,52 +99,13 @@ def disk_error(e: OSError, path, need_bytes: int | None = None) -> RunDirError:
     return RunDirError(f"cannot write {path} ({e.strerror or e})")
 
 
-def write_tree_csv(
-    path,
-    tree: TreeSnapshot,
-    root_radius_mm: float | None = None,
-    root_flow_ml_per_min: float | None = None,
-):
-    """Write a tree as the run directory's ``tree.csv`` (mm, ml/min, %.17g)."""
-    rows = ["node,parent,x_mm,y_mm,z_mm,radius_mm,flow_ml_per_min,n_terminals"]
-    r = tree.radius_mm
-    f = tree.flow_ml_per_min
-    for i in range(tree.n_nodes):
-        x, y, z = tree.pos_mm[i]
-        rows.append(
-            f"{i},{int(tree.parent[i])},{x:.17g},{y:.17g},{z:.17g},{r[i]:.17g},"
-            f"{f[i]:.17g},{int(tree.n_terminals[i])}"
-        )
-    atomic_write_text(Path(path), "\n".join(rows) + "\n")
+def score_tree(tree: VascularTree, tissue: Tissue, params: Params) -> dict:
+    """Every cost term of a tree by the full (reference) cost code, as written to cost.json.
 
-
-def read_tree_csv(path) -> TreeSnapshot:
-    """Read a ``tree.csv`` back (node ids must be 0..N-1 in order)."""
-    path = Path(path)
-    try:
-        data = np.genfromtxt(path, delimiter=",", names=True, dtype=None, encoding="utf-8")
-    except (OSError, ValueError) as e:
-        raise RunDirError(f"{path}: cannot read tree ({e})") from e
-    names = list(data.dtype.names or ())
-    if names != TREE_CSV_HEADER:
-        raise RunDirError(
-            f"{path}: expected columns {','.join(TREE_CSV_HEADER)}, got {','.join(names)}"
-        )
-    data = np.atleast_1d(data)
-    if not np.array_equal(data["node"], np.arange(len(data))):
-        raise RunDirError(f"{path}: node ids must run 0..N-1 in order")
-    return TreeSnapshot(
-        parent=data["parent"].astype(np.int64),
-        pos_mm=np.column_stack([data["x_mm"], data["y_mm"], data["z_mm"]]).astype(np.float64),
-        radius_mm=data["radius_mm"].astype(np.float64),
-        flow_ml_per_min=data["flow_ml_per_min"].astype(np.float64),
-        n_terminals=data["n_terminals"].astype(np.int64),
-    )
-
-
-def score_tree(tree: TreeSnapshot, tissue: Tissue, params: Params) -> dict:
-    """Every cost term of a tree by the full (reference) cost code, as written to cost.json."""
-    rc = full_cost(tree.parent, tree.pos_mm * 1e-3, tissue, params)
+    The tree is scored in its node numbering (:meth:`VascularTree.node_table`: the engine's
+    for a tree from the annealer or a tree.csv), the order the reference sums run in."""
+    nodes = tree.node_table()
+    rc = full_cost(nodes.parent, nodes.xyz_mm * 1e-3, tissue, params)
     c = Costs(rc.c_w, rc.c_v, rc.c_o, rc.c_s, params.a_wv, params.a_o, params.a_s)
     out = c.as_dict()
     out.update(
@@ -356,27 +308,35 @@ class RunDirectory:
             rep.best.c_v,
             rep.best.c_o,
             rep.best.c_s,
-            acc["bif_small"],
-            acc["bif_large"],
-            acc["term_small"],
-            acc["term_large"],
-            acc["swap"],
+            *(acc.get(name) for name in MOVE_NAMES),
             rep.seconds,
         ]
         with open(pfile, "a", newline="") as fh:
-            w = csv.writer(fh)
+            w = csv.writer(fh, lineterminator="\n")
             if new:
                 w.writerow(PROGRESS_HEADER)
             w.writerow([_fmt(x) for x in row])
 
     def trim_progress(self, step: int):
-        """Drop progress rows beyond ``step`` (after resuming from an earlier checkpoint)."""
+        """Drop progress rows beyond ``step`` (after resuming from an earlier checkpoint).
+
+        A progress.csv written by an earlier version with other columns (fewer move kinds)
+        is rewritten under today's header, each value kept under its column's name and the
+        new columns empty, so that every row has the same columns."""
         pfile = self.path / "progress.csv"
         if not pfile.exists():
             return
-        lines = pfile.read_text().splitlines()
-        keep = [lines[0]] + [ln for ln in lines[1:] if ln and int(ln.split(",")[0]) <= step]
-        atomic_write_text(pfile, "\n".join(keep) + "\n")
+        with open(pfile, newline="") as fh:
+            rows = list(csv.reader(fh))
+        if not rows:
+            return
+        head, body = rows[0], [r for r in rows[1:] if r and int(r[0]) <= step]
+        if head != PROGRESS_HEADER:
+            where = {name: i for i, name in enumerate(head)}
+            body = [[r[where[c]] if c in where else "" for c in PROGRESS_HEADER] for r in body]
+        buf = io.StringIO()
+        csv.writer(buf, lineterminator="\n").writerows([PROGRESS_HEADER, *body])
+        atomic_write_text(pfile, buf.getvalue())
 
     def write_status(self, state: str, step: int, message: str):
         """Write status.json: ``state`` (one of :data:`STATES`), step, steps, message, and
@@ -414,7 +374,7 @@ class RunDirectory:
     def write_best(self, ann: Annealer) -> dict:
         """Write tree.csv and cost.json for the best tree so far."""
         tree = ann.best_tree()
-        write_tree_csv(self.path / "tree.csv", tree)
+        write_tree_csv(tree, self.path / "tree.csv")
         cost = score_tree(tree, self.tissue, self.params)
         cost["step"] = int(ann.xs[ann_best_step_index()])
         atomic_write_text(self.path / "cost.json", json.dumps(cost, indent=1) + "\n")
@@ -438,8 +398,9 @@ class RunDirectory:
     def read_cost(self) -> dict:
         return json.loads((self.path / "cost.json").read_text())
 
-    def read_tree(self) -> TreeSnapshot:
-        return read_tree_csv(self.path / "tree.csv")
+    def read_tree(self) -> VascularTree:
+        """The run's tree.csv (ids = node numbers); :class:`~.treecsv.TreeCSVError` if bad."""
+        return read_tree_csv(self.path / "tree.csv", name=self.path.name)
 
 
 def ann_best_step_index() -> int:
@@ -499,6 +460,128 @@ class StopSignals:
         return signal.Signals(self.signum).name if self.signum else ""
 
 
+def open_annealer(rd: RunDirectory, *, from_previous: bool = False, notes=None) -> Annealer:
+    """Start or resume the anneal of a run directory: the annealer from its checkpoint (or a
+    new one), progress.csv trimmed to it, ``notes`` told from which step (the first part of
+    the run service, shared by :func:`execute` and the desktop application)."""
+    notes = notes if notes is not None else []
+    ann = rd.resume(from_previous=from_previous, notes=notes)
+    if ann.done:
+        notes.append(f"{rd.path} is already finished at step {ann.step:,}: rewriting its results")
+    elif ann.step > 0:
+        notes.append(f"resuming {rd.path} from step {ann.step:,} of {ann.steps_total:,}")
+    rd.trim_progress(ann.step)
+    return ann
+
+
+@dataclass
+class Chunk:
+    """What the run service yields after every chunk."""
+
+    report: ChunkReport
+    annealer: Annealer
+    #: problems with writes the service was told to survive (``keep_going``)
+    notes: list[str]
+    #: whether the last checkpoint attempt succeeded
+    saved: bool
+
+
+def run_chunks(
+    ann: Annealer,
+    rd: RunDirectory | None,
+    *,
+    chunk_steps: int | None = None,
+    target_seconds: float | None = None,
+    checkpoint_seconds: float | None = None,
+    max_steps: int | None = None,
+    keep_going: bool = False,
+):
+    """The run service: anneal ``ann`` chunk by chunk, writing ``rd``'s files.
+
+    A generator: after every chunk (its progress row written) it yields a :class:`Chunk`;
+    send it ``"stop"`` (or a reason, any other string) to stop there. It checkpoints when a
+    chunk ends on a multiple of ``checkpoint_every_steps`` (chunks are cut to end there) and,
+    with ``checkpoint_seconds``, when that long has passed since the last checkpoint. When the
+    schedule ends, when stopped, or after ``max_steps`` steps of this call it writes the final
+    checkpoint, tree.csv, cost.json and status.json (:meth:`RunDirectory.finish`) and returns
+    ``{"state", "step", "cost", "notes", "saved", "reason"}``. Closing it (or an exception in
+    the caller) writes nothing more.
+
+    ``chunk_steps`` is the chunk length (default :func:`default_chunk_steps`); with
+    ``target_seconds`` the length adapts so that a chunk takes about that long (the desktop
+    application, to keep Stop prompt). A failed write raises :class:`RunDirError` (a full disk
+    named), unless ``keep_going``: then it is reported in :attr:`Chunk.notes`, the anneal goes
+    on in memory and the next checkpoint tries again. ``rd`` None runs in memory only.
+    """
+    chunk = int(chunk_steps or default_chunk_steps(ann.params))
+    every = max(1, int(ann.params.checkpoint_every_steps))
+    budget = math.inf if max_steps is None else int(max_steps)
+    done_here = 0
+    saved = True
+    last_ckpt = time.monotonic()
+    reason = ""
+    notes: list[str] = []
+
+    def attempt(what: str, fn, *args) -> bool:
+        try:
+            fn(*args)
+            return True
+        except (OSError, RunDirError) as e:
+            err = disk_error(e, rd.path / what) if isinstance(e, OSError) else e
+            if not keep_going:
+                raise err from e
+            notes.append(f"writing {what} failed: {err}; the anneal goes on in memory")
+            return False
+
+    if rd is not None:
+        rd.write_status("running", ann.step, "")
+    while not ann.done:
+        if done_here >= budget:
+            reason = f"stopped after {done_here:,} steps (a step budget)"
+            break
+        # chunks end on checkpoint boundaries so checkpoints land at fixed steps
+        take = min(chunk, every - ann.step % every, int(min(budget - done_here, 2**62)))
+        rep = ann.run(take)
+        done_here += take
+        if target_seconds and rep.seconds > 0:
+            ideal = chunk * target_seconds / rep.seconds
+            chunk = int(max(100, min(ideal, 4 * chunk)))
+        notes = []
+        if rd is not None:
+            attempt("progress.csv", rd.record, rep)
+        command = yield Chunk(rep, ann, notes, saved)
+        if command:
+            reason = command if command != "stop" else f"stopped at step {ann.step:,}"
+            break
+        now = time.monotonic()
+        due = ann.step % every == 0 or (
+            checkpoint_seconds is not None and now - last_ckpt >= checkpoint_seconds
+        )
+        if rd is not None and due and not ann.done:
+            saved = attempt("checkpoint.npz", rd.checkpoint, ann)
+            last_ckpt = now
+    state = "finished" if ann.done else "stopped"
+    notes = []
+    cost = None
+    if rd is not None:
+        result = {}
+
+        def finish():
+            message = reason if state == "stopped" else ""
+            result["cost"] = rd.finish(ann, state=state, message=message)
+
+        saved = attempt("tree.csv", finish)
+        cost = result.get("cost")
+    return {
+        "state": state,
+        "step": ann.step,
+        "cost": cost,
+        "notes": notes,
+        "saved": saved,
+        "reason": reason,
+    }
+
+
 def execute(
     rd: RunDirectory,
     *,
@@ -511,16 +594,16 @@ def execute(
     resume_from_previous: bool = False,
     what: str = "savo run",
 ) -> dict:
-    """Run (or resume) the anneal of a run directory to its end, or until told to stop.
+    """Run (or resume) the anneal of a run directory to its end, or until told to stop:
+    :func:`open_annealer` and :func:`run_chunks`, under the directory's lock, with SIGINT
+    and SIGTERM turned into a stop (``savo run`` and every ensemble member).
 
-    Checkpoints at every multiple of ``params.checkpoint_every_steps`` and when stopped;
-    writes tree.csv / cost.json at the end (and on stop). ``on_report(report, annealer)`` is
-    called after every chunk; ``should_stop()`` is polled between chunks, and so are SIGINT
-    and SIGTERM (:class:`StopSignals`) when called from the main thread. ``max_steps`` stops
-    after that many steps of this call (for tests and for interruption drills).
-    ``notify(text)`` hears what the user should know (resumed from which step, a stop
-    request). The directory is locked for the whole call (``savo.lock``, see
-    :mod:`savo_gui.io.lock`), unless the caller passes the ``lock`` it holds.
+    ``on_report(report, annealer)`` is called after every chunk; ``should_stop()`` is polled
+    between chunks, and so are SIGINT and SIGTERM (:class:`StopSignals`) when called from the
+    main thread. ``max_steps`` stops after that many steps of this call (for tests and for
+    interruption drills). ``notify(text)`` hears what the user should know (resumed from
+    which step, a stop request). The directory is locked for the whole call (``savo.lock``,
+    see :mod:`savo_gui.io.lock`), unless the caller passes the ``lock`` it holds.
 
     Every way the call ends is written to status.json: ``finished``, ``stopped`` (with the
     signal or reason) or ``failed`` with the message, before the error is re-raised.
@@ -545,77 +628,50 @@ def execute(
                 say(note)
         except LockHeld as e:
             raise RunDirError(str(e)) from e
-    try:
-        with StopSignals() as stop:
-            return _execute(
-                rd, own or lock, stop, chunk_steps, on_report, should_stop, max_steps, say,
-                resume_from_previous,
-            )  # fmt: skip
-    finally:
-        if own is not None:
-            own.release()
-
-
-def _execute(rd, lock, stop, chunk_steps, on_report, should_stop, max_steps, say, from_previous):
+    held = own or lock
     ann = None
     try:
-        notes: list[str] = []
-        ann = rd.resume(from_previous=from_previous, notes=notes)
-        for note in notes:
-            say(note)
-        if ann.done:
-            say(f"{rd.path} is already finished at step {ann.step:,}: rewriting its results")
-        elif ann.step > 0:
-            say(f"resuming {rd.path} from step {ann.step:,} of {ann.steps_total:,}")
-        rd.trim_progress(ann.step)
-        rd.write_status("running", ann.step, "")
-        chunk = int(chunk_steps or default_chunk_steps(rd.params))
-        every = rd.params.checkpoint_every_steps
-        budget = max_steps if max_steps is not None else math.inf
-        done_here = 0
-        reason = ""
-        while not ann.done:
-            if stop.signum is not None:
-                reason = f"stopped by {stop.name} at step {ann.step:,}"
-                say(f"{stop.name}: stopping at step {ann.step:,} and saving a checkpoint")
-                break
-            if should_stop is not None and should_stop():
-                reason = f"stopped at step {ann.step:,}"
-                break
-            if done_here >= budget:
-                reason = f"stopped after {done_here:,} steps (a step budget)"
-                break
-            # chunks end on checkpoint boundaries so checkpoints land at fixed steps
-            take = min(chunk, every - ann.step % every, int(min(budget - done_here, 2**62)))
-            rep = ann.run(take)
-            done_here += take
-            try:
-                rd.record(rep)
-            except OSError as e:
-                raise disk_error(e, rd.path / "progress.csv") from e
-            if on_report is not None:
-                on_report(rep, ann)
-            if ann.step % every == 0 or ann.done:
-                rd.checkpoint(ann)
-        state = "finished" if ann.done else "stopped"
-        cost = rd.finish(ann, state=state, message=reason if state == "stopped" else "")
+        with StopSignals() as stop:
+            notes: list[str] = []
+            ann = open_annealer(rd, from_previous=resume_from_previous, notes=notes)
+            for note in notes:
+                say(note)
+            service = run_chunks(ann, rd, chunk_steps=chunk_steps, max_steps=max_steps)
+            command = None
+            while True:
+                try:
+                    got = service.send(command) if command is not None else next(service)
+                except StopIteration as end:
+                    result = end.value
+                    break
+                command = None
+                if on_report is not None:
+                    on_report(got.report, ann)
+                if stop.signum is not None:
+                    say(f"{stop.name}: stopping at step {ann.step:,} and saving a checkpoint")
+                    command = f"stopped by {stop.name} at step {ann.step:,}"
+                elif should_stop is not None and should_stop():
+                    command = "stop"
     except KeyboardInterrupt:
         # a second signal: quit now, keep the last checkpoint (the state in memory may be
         # part-way through a chunk's bookkeeping, so it is not saved)
         step = ann.step if ann is not None else 0
         _status_best_effort(
-            rd, lock, "stopped", step, "stopped at once by a second signal; rerun to resume "
+            rd, held, "stopped", step, "stopped at once by a second signal; rerun to resume "
             "from the last checkpoint",
         )  # fmt: skip
         raise
     except BaseException as e:
         step = ann.step if ann is not None else 0
-        _status_best_effort(rd, lock, "failed", step, f"{type(e).__name__}: {e}")
+        _status_best_effort(rd, held, "failed", step, f"{type(e).__name__}: {e}")
         raise
+    finally:
+        if own is not None:
+            own.release()
     return {
-        "state": state,
-        "step": ann.step,
-        "cost": cost,
+        "state": result["state"],
+        "step": result["step"],
+        "cost": result["cost"],
         "annealer": ann,
         "signal": stop.signum,
     }

@@ -12,7 +12,7 @@ in ``tree.meta["defects"]`` (one human-readable line each); see ``docs/analysis.
 * Zero radii are kept as read (they are counted in the report; the segment radius leaves them
   out; the comparison discards trees that have any, as the paper does).
 * Trifurcations and higher are kept (the analysis handles any number of children).
-* Unbranched chains of points are kept as points; :class:`~savo_gui.analysis.tree.Segments`
+* Unbranched chains of points are kept as points; :class:`~savo_gui.model.tree.Segments`
   merges them into vessels.
 
 Duplicate ids, a parent id that is not in the file, several roots or a cycle raise
@@ -26,7 +26,7 @@ from pathlib import Path
 
 import numpy as np
 
-from savo_gui.analysis.tree import TreeError, VascularTree
+from savo_gui.model.tree import TreeError, VascularTree
 
 __all__ = ["read_swc", "write_swc", "SWCError"]
 

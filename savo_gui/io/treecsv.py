@@ -1,9 +1,15 @@
-"""Read and write a run directory's ``tree.csv`` (see docs/run-directory.md).
+"""Read and write a ``tree.csv`` (see docs/run-directory.md): the one reader and writer.
 
 Header ``node,parent,x_mm,y_mm,z_mm,radius_mm,flow_ml_per_min,n_terminals``; one row per node;
 node 0 is the inlet with parent -1; radius and flow of a row belong to the segment
 parent -> node (the inlet's row repeats the root segment's). Floats are written ``%.17g`` so
 the engine's float64 values come back exactly; ``n_terminals`` is checked on reading.
+
+Run directories (``io.rundir``), ``savo analyse``/``export``, the GUI and ensembles all use
+these functions and get a :class:`~savo_gui.model.tree.VascularTree`; every problem with a
+file's content (or with reading it) is a :class:`TreeCSVError`. The reader is tolerant of
+what people do to CSV files by hand: rows in any order, blank lines, ``#`` comments, spaces
+around fields and names, an empty flow (NaN), a header given as a ``#`` comment.
 """
 
 from __future__ import annotations
@@ -14,8 +20,8 @@ from pathlib import Path
 
 import numpy as np
 
-from savo_gui.analysis.tree import TreeError, VascularTree
 from savo_gui.core.atomic import atomic_write_text
+from savo_gui.model.tree import TreeError, VascularTree
 
 __all__ = [
     "TREE_CSV_COLUMNS",
@@ -40,6 +46,17 @@ TREE_CSV_COLUMNS = (
 
 class TreeCSVError(ValueError):
     """The file does not follow the tree.csv contract; the message says where and why."""
+
+
+def _int(s: str) -> int:
+    """An integer field; ``3.0`` (a spreadsheet's rewrite of ``3``) is read as 3."""
+    try:
+        return int(s)
+    except ValueError:
+        v = float(s)
+        if not v.is_integer():
+            raise ValueError(f"{s.strip()!r} is not a whole number") from None
+        return int(v)
 
 
 def _g(v: float) -> str:
@@ -100,33 +117,31 @@ def write_tree_csv_arrays(
 
 
 def write_tree_csv(tree: VascularTree, path: str | os.PathLike) -> Path:
-    """Write a :class:`VascularTree` as tree.csv.
+    """Write a :class:`VascularTree` as tree.csv (a run directory's, an export's).
 
-    If the tree's ``ids`` are 0..n-1 with the root as 0 (a tree read from tree.csv), they are
-    kept as node numbers and rows are written in node order, so reading and writing a file
-    reproduces it byte for byte. Otherwise nodes are numbered in the tree's topological order.
-    ``n_terminals`` is recomputed from the topology.
+    Rows are :meth:`VascularTree.node_table`: when the tree's ``ids`` are 0..n-1 with the root
+    as 0 (a tree from the engine, where node = engine index, or one read from tree.csv) they
+    are the node numbers and rows are written in that order, so the engine's files are
+    exactly as before and reading and writing a file reproduces it byte for byte. Otherwise
+    nodes are numbered in the tree's topological order. ``n_terminals`` comes from the
+    topology. A full disk or an unwritable folder raises :class:`OSError`.
     """
-    n = tree.n_nodes
-    ids = tree.ids
-    keep = ids[0] == 0 and np.array_equal(np.sort(ids), np.arange(n))
-    num = ids if keep else np.arange(n)
-    par_num = np.where(tree.parent < 0, -1, num[np.maximum(tree.parent, 0)])
-    order = np.argsort(num)
+    t = tree.node_table()
     return write_tree_csv_arrays(
         path,
-        xyz_mm=tree.xyz_mm[order],
-        parent=par_num[order],
-        radius_mm=tree.radius_mm[order],
-        flow_ml_per_min=tree.flow_ml_per_min[order],
-        n_terminals=tree.n_terminals[order],
+        xyz_mm=t.xyz_mm,
+        parent=t.parent,
+        radius_mm=t.radius_mm,
+        flow_ml_per_min=t.flow_ml_per_min,
+        n_terminals=t.n_terminals,
     )
 
 
 def read_tree_csv(
     path: str | os.PathLike, name: str | None = None, *, check_n_terminals: bool = True
 ) -> VascularTree:
-    """Read a run directory's tree.csv into a :class:`VascularTree`.
+    """Read a tree.csv into a :class:`VascularTree` (the one reader: run directories, analysis,
+    the GUI, ensembles).
 
     Parameters
     ----------
@@ -142,47 +157,69 @@ def read_tree_csv(
     VascularTree
         ``ids`` are the node numbers; ``meta["source"]`` the path; ``meta["defects"]`` notes
         departures from the contract that were tolerated (an inlet with more than one child).
+
+    Raises
+    ------
+    TreeCSVError
+        For every problem: no file, an unreadable one, a wrong header, a malformed row, node
+        numbers that are not 0..n-1, parents that do not make one tree rooted at node 0, an
+        ``n_terminals`` column at odds with the topology.
     """
     path = Path(path)
     if path.is_dir():
         path = path / "tree.csv"
     label = name or (path.parent.name if path.name == "tree.csv" else path.stem)
     try:
-        fh = open(path, newline="", encoding="utf-8")
+        # utf-8-sig: a byte-order mark (spreadsheet programs write one) is not part of "node"
+        text = path.read_text(encoding="utf-8-sig")
     except FileNotFoundError as e:
         raise TreeCSVError(f"{path}: no such file") from e
-    with fh:
-        reader = csv.reader(fh)
-        try:
-            header = next(reader)
-        except StopIteration as e:
-            raise TreeCSVError(f"{path}: empty file") from e
-        header = [h.strip() for h in header]
-        if tuple(header) != TREE_CSV_COLUMNS:
-            raise TreeCSVError(
-                f"{path}: header must be {','.join(TREE_CSV_COLUMNS)}, got {','.join(header)}"
-            )
-        rows = []
-        for lineno, row in enumerate(reader, start=2):
-            if not row or all(not c.strip() for c in row):
-                continue
-            if len(row) != len(TREE_CSV_COLUMNS):
-                raise TreeCSVError(f"{path}:{lineno}: expected 8 fields, got {len(row)}")
-            try:
-                rows.append(
-                    (
-                        int(row[0]),
-                        int(row[1]),
-                        float(row[2]),
-                        float(row[3]),
-                        float(row[4]),
-                        float(row[5]),
-                        float(row[6]) if row[6].strip() else float("nan"),
-                        int(row[7]),
-                    )
+    except IsADirectoryError as e:
+        raise TreeCSVError(f"{path}: a directory, not a tree.csv") from e
+    except OSError as e:
+        raise TreeCSVError(f"{path}: cannot read it ({e.strerror or e})") from e
+    except UnicodeDecodeError as e:
+        raise TreeCSVError(f"{path}: not a text file ({e.reason} at byte {e.start})") from e
+    header = None
+    rows = []
+    for lineno, line in enumerate(text.splitlines(), start=1):
+        body, hashed, _comment = line.partition("#")
+        if header is None and hashed and not body.strip():
+            # a header written as a comment ("# node,parent,...") still names the columns
+            if tuple(h.strip() for h in _comment.split(",")) == TREE_CSV_COLUMNS:
+                header = TREE_CSV_COLUMNS
+            continue
+        if not body.strip():
+            continue  # blank lines and comment lines
+        row = next(csv.reader([body]))
+        if all(not c.strip() for c in row):
+            continue
+        if header is None:
+            header = tuple(h.strip() for h in row)
+            if header != TREE_CSV_COLUMNS:
+                raise TreeCSVError(
+                    f"{path}: header must be {','.join(TREE_CSV_COLUMNS)}, got {','.join(header)}"
                 )
-            except ValueError as e:
-                raise TreeCSVError(f"{path}:{lineno}: {e}") from e
+            continue
+        if len(row) != len(TREE_CSV_COLUMNS):
+            raise TreeCSVError(f"{path}:{lineno}: expected 8 fields, got {len(row)}")
+        try:
+            rows.append(
+                (
+                    _int(row[0]),
+                    _int(row[1]),
+                    float(row[2]),
+                    float(row[3]),
+                    float(row[4]),
+                    float(row[5]),
+                    float(row[6]) if row[6].strip() else float("nan"),
+                    _int(row[7]),
+                )
+            )
+        except ValueError as e:
+            raise TreeCSVError(f"{path}:{lineno}: {e}") from e
+    if header is None:
+        raise TreeCSVError(f"{path}: empty file")
     if not rows:
         raise TreeCSVError(f"{path}: no nodes")
     a = np.array([r[:2] for r in rows], dtype=np.int64)

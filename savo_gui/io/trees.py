@@ -1,10 +1,11 @@
 """Open any tree input by path: a run directory, a ``tree.csv`` or an ``.swc`` file.
 
-:func:`read_tree` returns a :class:`~savo_gui.analysis.tree.VascularTree` whatever the
+:func:`read_tree` returns a :class:`~savo_gui.model.tree.VascularTree` whatever the
 source; :func:`read_run_directory` also returns the run's tissue (``tissue.nii.gz``) and
 parameters (``params.toml``) when present; :func:`expand_tree_inputs` turns command-line
 arguments (files, run directories, folders of ``.swc`` files) into a list of tree paths;
-:func:`write_label_nifti` saves a label volume (e.g. territories) with the tissue's affine.
+:func:`write_label_nifti` saves a label volume (e.g. territories) with the tissue's affine;
+:func:`read_reference_trees` reads the BraVa reference trees the comparison uses.
 """
 
 from __future__ import annotations
@@ -17,14 +18,16 @@ import nibabel as nib
 import numpy as np
 import tomllib
 
-from savo_gui.analysis.tree import VascularTree
+from savo_gui.analysis.compare import default_reference_dir
 from savo_gui.core.tissue import Tissue
 from savo_gui.io.swc import read_swc
 from savo_gui.io.treecsv import read_tree_csv
+from savo_gui.model.tree import VascularTree
 
 __all__ = [
     "RunDirectory",
     "read_tree",
+    "read_reference_trees",
     "read_run_directory",
     "read_tissue_nifti",
     "write_label_nifti",
@@ -55,6 +58,22 @@ def read_tree(path: str | os.PathLike, name: str | None = None) -> VascularTree:
     if not p.exists():
         raise TreeInputError(f"{p}: no such file or directory")
     raise TreeInputError(f"{p}: not a tree (expected a run directory, tree.csv or .swc file)")
+
+
+def read_reference_trees(directory: str | os.PathLike | None = None) -> list[VascularTree]:
+    """Every ``*.swc`` in ``directory`` (default
+    :func:`~savo_gui.analysis.compare.default_reference_dir`: all BraVa subjects), sorted by
+    name, for :func:`~savo_gui.analysis.compare.analyse_reference_set`."""
+    d = default_reference_dir() if directory is None else Path(directory)
+    if d is None or not d.is_dir():
+        raise FileNotFoundError(
+            "no reference trees: set SAVO_BRAVA_DIR to a folder of BraVa .swc files "
+            "(e.g. shared/data/brava/CNG) or pass the trees explicitly"
+        )
+    files = sorted(d.glob("*.swc"))
+    if not files:
+        raise FileNotFoundError(f"{d}: no .swc files")
+    return [read_swc(f) for f in files]
 
 
 def read_tissue_nifti(path: str | os.PathLike, name: str | None = None) -> Tissue:

@@ -24,7 +24,7 @@ from xml.sax.saxutils import quoteattr
 
 import numpy as np
 
-from savo_gui.analysis.tree import Segments
+from savo_gui.model.tree import Segments
 
 __all__ = ["write_vtp", "segment_polylines"]
 

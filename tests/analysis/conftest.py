@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from savo_gui.analysis.tree import VascularTree
+from savo_gui.model.tree import VascularTree
 
 REPO = Path(__file__).resolve().parents[2]
 SHARED_DATA = (REPO / ".." / "shared" / "data").resolve()

@@ -15,7 +15,7 @@ from savo_gui.analysis.morphometry import (
     pooled_order_table,
 )
 from savo_gui.analysis.strahler import strahler_order
-from savo_gui.analysis.tree import VascularTree
+from savo_gui.model.tree import VascularTree
 
 
 def test_bifurcations_of_the_y_tree_have_the_hand_ratios(y_tree):

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from savo_gui.analysis.mri_emulation import R_C_MM, discretise_radii, emulate_mri, prune_below
-from savo_gui.analysis.tree import VascularTree
+from savo_gui.model.tree import VascularTree
 
 
 def test_default_cutoff_is_the_papers():

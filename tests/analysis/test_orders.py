@@ -12,7 +12,7 @@ from savo_gui.analysis.strahler import (
     order_bounds,
     strahler_order,
 )
-from savo_gui.analysis.tree import VascularTree
+from savo_gui.model.tree import VascularTree
 
 # segment index of each named vessel of T2 (segment k ends at node k + 1 there)
 S0, P, Q, R, U, A, B, C, D, E, F = range(11)

@@ -10,7 +10,6 @@ import matplotlib.image as mpimg
 import numpy as np
 
 from savo_gui.analysis.territories import split_territories
-from savo_gui.analysis.tree import VascularTree
 from savo_gui.io.povray import (
     MIRROR_COLOURS,
     TERRITORY_COLOURS,
@@ -19,6 +18,7 @@ from savo_gui.io.povray import (
     write_povray_scene,
 )
 from savo_gui.io.treecsv import read_tree_csv
+from savo_gui.model.tree import VascularTree
 
 W, H = 320, 240
 

@@ -14,9 +14,9 @@ from savo_gui.analysis.territories import (
     split_territories,
     supply_radius_mm,
 )
-from savo_gui.analysis.tree import VascularTree
 from savo_gui.core.tissue import Tissue
 from savo_gui.io.trees import write_label_nifti
+from savo_gui.model.tree import VascularTree
 
 # T4's segments (one per node k >= 1, segment k - 1): 0 root (100), 1 A (60), 2 B (40),
 # 3 A1 (35), 4 A2 (25), 5 B1 (20), 6 B2 (20), 7 (20), 8 (15)

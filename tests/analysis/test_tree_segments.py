@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from savo_gui.analysis.tree import TreeError, VascularTree, mirror_tree
+from savo_gui.model.tree import TreeError, VascularTree, mirror_tree
 
 
 def naive_segments(tree: VascularTree):

@@ -5,7 +5,6 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from savo_gui.analysis.tree import VascularTree
 from savo_gui.io.swc import read_swc, write_swc
 from savo_gui.io.treecsv import (
     TREE_CSV_COLUMNS,
@@ -14,6 +13,7 @@ from savo_gui.io.treecsv import (
     write_tree_csv,
     write_tree_csv_arrays,
 )
+from savo_gui.model.tree import VascularTree
 
 
 def engine_like_arrays(rng, n_end=20):
@@ -111,13 +111,12 @@ def test_a_tree_csv_breaking_the_contract_is_refused(tmp_path, rows, match):
 
 
 def test_the_engines_tree_csv_writer_and_this_one_write_identical_files(tmp_path):
-    rundir = pytest.importorskip("savo_gui.io.rundir")
-    from savo_gui.core.annealer import TreeSnapshot
-
+    # the engine hands its tree out as the model tree, ids = engine node numbers
+    # (Annealer.best_tree), and the run directory writes it with write_tree_csv
     par, pos_m, nterm, flow = engine_like_arrays(np.random.default_rng(4))
     radius = 1.5 * (nterm / nterm[0]) ** (1 / 3.2)
-    snap = TreeSnapshot(par, pos_m * 1e3, radius, flow, nterm)
-    rundir.write_tree_csv(tmp_path / "engine.csv", snap)
+    snap = VascularTree(pos_m * 1e3, par, radius, flow, ids=np.arange(len(par)))
+    write_tree_csv(snap, tmp_path / "engine.csv")
     mine = write_tree_csv_arrays(
         tmp_path / "mine.csv",
         xyz_mm=pos_m * 1e3,

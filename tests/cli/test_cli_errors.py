@@ -13,12 +13,12 @@ import nibabel as nib
 import numpy as np
 import pytest
 
-from savo_gui.analysis.tree import VascularTree
 from savo_gui.cli import main
 from savo_gui.core.params import ParamError, Params
 from savo_gui.core.tissue import Tissue
 from savo_gui.io.treecsv import write_tree_csv
 from savo_gui.io.trees import write_label_nifti
+from savo_gui.model.tree import VascularTree
 
 
 def _one_error_line(err: str, prefix: str) -> str:

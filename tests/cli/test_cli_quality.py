@@ -13,7 +13,8 @@ from savo_gui.cli import main
 from savo_gui.commands import quality as Q
 from savo_gui.core.annealer import Annealer
 from savo_gui.core.params import Params
-from savo_gui.io.rundir import score_tree, write_tree_csv
+from savo_gui.io.rundir import score_tree
+from savo_gui.io.treecsv import write_tree_csv
 
 ROOT = (-10.0, -6.0, -4.0)
 
@@ -25,7 +26,7 @@ def test_quality_benchmark_records_each_methods_best_terms_and_scores_the_baseli
     base = Annealer(small_tissue, ROOT, Params(n_end=16, steps=2000), seed=9)
     base.run(2000)
     csv = tmp_path / "base.csv"
-    write_tree_csv(csv, base.best_tree())
+    write_tree_csv(base.best_tree(), csv)
     res = Q.quality_benchmark(
         small_tissue, np.asarray(ROOT), 16, 3000, ["paper", "savo-fast"], 30.0, "cpu", 1, csv,
         n_points=4, tree_dir=tmp_path,

@@ -11,7 +11,8 @@ import tomllib
 from savo_gui.cli import main
 from savo_gui.core.params import Params
 from savo_gui.core.reference import full_cost
-from savo_gui.io.rundir import RunDirectory, execute, read_tree_csv
+from savo_gui.io.rundir import RunDirectory, execute
+from savo_gui.io.treecsv import read_tree_csv
 from savo_gui.io.volumes import load_labels_nifti, save_labels_nifti
 
 ROOT = ["--root", "-10", "-6", "-4"]
@@ -68,7 +69,7 @@ def test_savo_run_writes_every_file_of_the_contract(labels_file, tmp_path, capsy
     # a reviewer recomputes every term from tree.csv + tissue.nii.gz + params.toml alone
     tissue = load_labels_nifti(out / "tissue.nii.gz")
     tree = read_tree_csv(out / "tree.csv")
-    ref = full_cost(tree.parent, tree.pos_mm * 1e-3, tissue, params)
+    ref = full_cost(tree.parent, tree.xyz_mm * 1e-3, tissue, params)
     cost = json.loads((out / "cost.json").read_text())
     assert cost["C_s"] == ref.c_s
     for k, v in (("C_w", ref.c_w), ("C_v", ref.c_v), ("C_o", ref.c_o)):

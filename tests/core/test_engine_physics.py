@@ -44,7 +44,7 @@ def test_flows_radii_and_murrays_law_hold_at_every_bifurcation(small_tissue):
     p = Params(n_end=32, steps=5000, t_init=10.0, t_final=1e-3, init_swaps_per_node=100)
     ann = Annealer(small_tissue, ROOT, p, seed=0)
     ann.run(5000)
-    tree = ann.best_tree()
+    tree = ann.best_tree().node_table()  # the engine numbering: 1..N_end-1 bifurcations
     phys = make_physics(small_tissue, p)
     f_root = p.q_grey_per_s * small_tissue.grey_ml + p.q_white_per_s * small_tissue.white_ml
     assert phys.f_root == pytest.approx(f_root * 1e-6, rel=1e-12)

@@ -48,7 +48,7 @@ def test_quick_preview_anneal_shows_the_tree_in_territory_colours(demo_window, q
     kids = np.flatnonzero(tree.parent >= 0)
     # five points along every segment
     f = np.linspace(0.0, 1.0, 5)[:, None, None]
-    along = tree.pos_mm[tree.parent[kids]][None] * (1 - f) + tree.pos_mm[kids][None] * f
+    along = tree.xyz_mm[tree.parent[kids]][None] * (1 - f) + tree.xyz_mm[kids][None] * f
     px = np.array([w.view3d.world_to_pixel(p) for p in along.reshape(-1, 3)]).reshape(
         5, len(kids), 2
     )

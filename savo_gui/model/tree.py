@@ -14,17 +14,30 @@ Two levels of description are used throughout the analysis:
   of the chain's compartment radii, leaving out zero radii (see ``docs/analysis.md``).
 
 Nodes are stored in topological order (every parent before its children, the root at index 0);
-``ids`` keeps the numbering of the source file.
+``ids`` keeps the numbering of the source (the engine's node numbers for a tree from
+``Annealer.best_tree()``: 0 the inlet, 1..N_end-1 bifurcations, N_end..2N_end-1 terminals; the
+``node`` column of a ``tree.csv``; SWC sample ids). :meth:`VascularTree.node_table` gives the
+nodes back in that numbering, as ``tree.csv`` rows and the engine's cost code want them.
+
+This is the bottom layer: it imports nothing of savo_gui, only numpy and the standard library.
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
 from functools import cached_property
+from typing import NamedTuple
 
 import numpy as np
 
-__all__ = ["VascularTree", "Segments", "TreeError", "RADIUS_METHODS", "mirror_tree"]
+__all__ = [
+    "VascularTree",
+    "Segments",
+    "NodeTable",
+    "TreeError",
+    "RADIUS_METHODS",
+    "mirror_tree",
+]
 
 RADIUS_METHODS = ("mean", "median")
 
@@ -40,6 +53,21 @@ def _as_float_array(a, n, name, *, fill=None, ndim=1):
     if arr.shape != (n,) and ndim == 1:
         raise TreeError(f"{name} must have shape ({n},), got {arr.shape}")
     return arr
+
+
+class NodeTable(NamedTuple):
+    """A tree's nodes as rows numbered 0..n-1 (the inlet 0), in that order.
+
+    ``parent`` holds row numbers (-1 for the root), so the arrays are a tree in the
+    numbering of the source (see :meth:`VascularTree.node_table`).
+    """
+
+    node: np.ndarray
+    parent: np.ndarray
+    xyz_mm: np.ndarray
+    radius_mm: np.ndarray
+    flow_ml_per_min: np.ndarray
+    n_terminals: np.ndarray
 
 
 @dataclass(eq=False)
@@ -194,6 +222,33 @@ class VascularTree:
             return float("nan")
         first = self.children(0)
         return float(np.sum(self.flow_ml_per_min[first]))
+
+    @property
+    def ids_are_node_numbers(self) -> bool:
+        """True when ``ids`` are 0..n-1, each once, with the root as 0 (an engine tree, a
+        tree.csv)."""
+        n = self.n_nodes
+        return bool(self.ids[0] == 0 and np.array_equal(np.sort(self.ids), np.arange(n)))
+
+    def node_table(self) -> NodeTable:
+        """The nodes in the source's numbering: rows ordered by ``ids`` when those are node
+        numbers (:attr:`ids_are_node_numbers`), else numbered in the tree's topological order.
+
+        For a tree from the engine these are the engine's arrays (node 0 the inlet, then the
+        bifurcations, then the terminals), which ``tree.csv`` and the cost code use.
+        """
+        n = self.n_nodes
+        num = self.ids if self.ids_are_node_numbers else np.arange(n, dtype=np.int64)
+        order = np.argsort(num, kind="stable")
+        par_num = np.where(self.parent < 0, -1, num[np.maximum(self.parent, 0)])
+        return NodeTable(
+            node=num[order],
+            parent=par_num[order],
+            xyz_mm=self.xyz_mm[order],
+            radius_mm=self.radius_mm[order],
+            flow_ml_per_min=self.flow_ml_per_min[order],
+            n_terminals=self.n_terminals[order],
+        )
 
     def segments(self, radius: str = "mean") -> Segments:
         """The tree's segments (vessels between branch points), cached per radius method."""
