@@ -17,28 +17,34 @@ from __future__ import annotations
 
 import argparse
 import sys
+from contextlib import contextmanager
 from pathlib import Path
 
-from savo_gui.analysis.territories import mirror_label_volume
 from savo_gui.commands.analyse import (
     OutputError,
-    analyse_tree,
     estimate_output_bytes,
     load_job,
-    naming,
     prepare_out,
     writing,
 )
-from savo_gui.io.morphometry_csv import write_orders_csv, write_segments_csv
-from savo_gui.io.povray import VIEWS, PovRayError, render_povray, write_povray_scene
-from savo_gui.io.swc import write_swc
-from savo_gui.io.treecsv import write_tree_csv
-from savo_gui.io.trees import write_label_nifti
-from savo_gui.io.vtp import write_vtp
+from savo_gui.io.export import EXPORT_FORMATS, export_tree
+from savo_gui.io.povray import VIEWS, PovRayError, render_povray
 
 __all__ = ["register", "run", "FORMATS"]
 
-FORMATS = ("swc", "treecsv", "vtp", "csv", "pov", "nifti")
+FORMATS = EXPORT_FORMATS
+
+
+class _InputError(Exception):
+    """The input tree cannot be analysed; ``str()`` is the one line to show."""
+
+
+@contextmanager
+def _input_errors(name):
+    try:
+        yield
+    except ValueError as e:
+        raise _InputError(f"{name}: {e}") from e
 
 
 def _safe(name: str) -> str:
@@ -52,6 +58,9 @@ def run(args: argparse.Namespace) -> int:
         return _run(args)
     except OutputError as e:
         print(f"savo export: error: {e}", file=sys.stderr)
+        return 2
+    except _InputError as e:
+        print(f"savo export: {e}", file=sys.stderr)
         return 2
 
 
@@ -68,9 +77,6 @@ def _run(args: argparse.Namespace) -> int:
     prepare_out(out)
     try:
         job = load_job(Path(args.input), args.q_grey_per_s, args.q_white_per_s)
-        m, terr, tmap = analyse_tree(
-            job, k=args.territories, radius=args.radius, percentiles=(25.0, 75.0)
-        )
     except (ValueError, OSError) as e:
         print(f"savo export: {args.input}: {e}", file=sys.stderr)
         return 2
@@ -78,85 +84,37 @@ def _run(args: argparse.Namespace) -> int:
     stem = out / _safe(args.name or tree.name)
     plane = args.mirror_plane_x_mm if args.mirror else None
     need = estimate_output_bytes(job, formats, copies=2 if plane is not None else 1)
-    with writing(out, need):
-        written = _write_files(formats, args, job, m, terr, tmap, stem, plane)
-    if "pov" in formats:
-        with writing(out, need), naming(stem.with_name(stem.name + ".pov")):
-            scene = write_povray_scene(
-                stem.with_name(stem.name + ".pov"),
-                tree,
-                node_label=terr.node_label,
-                k=terr.k,
-                colour_by=args.colour,
-                radius_scale=args.radius_scale,
-                mirror_plane_x_mm=plane,
-                view=args.view,
-                width=args.width,
-                height=args.height,
-            )
-        written += [scene.pov_path, scene.ini_path]
-        if args.render:
-            try:
-                png, dt = render_povray(scene)
-            except PovRayError as e:
-                print(f"savo export: {e}", file=sys.stderr)
-                return 1
-            written.append(png)
-            print(f"rendered {png} ({args.width}x{args.height}) in {dt:.1f} s")
+    with writing(out, need), _input_errors(args.input):
+        res = export_tree(
+            tree,
+            stem,
+            formats,
+            tissue=job.tissue,
+            q_grey_per_s=job.q_grey_per_s,
+            q_white_per_s=job.q_white_per_s,
+            territories=args.territories,
+            radius=args.radius,
+            mirror_plane_x_mm=plane,
+            radius_scale=args.radius_scale,
+            colour_by=args.colour,
+            view=args.view,
+            width=args.width,
+            height=args.height,
+        )
+    written = list(res.paths)
+    if "nifti" in res.skipped and args.formats != ",".join(FORMATS):
+        print(f"savo export: {res.skipped['nifti']}: no NIfTI", file=sys.stderr)
+    if "pov" in formats and args.render:
+        try:
+            png, dt = render_povray(res.scene)
+        except PovRayError as e:
+            print(f"savo export: {e}", file=sys.stderr)
+            return 1
+        written.append(png)
+        print(f"rendered {png} ({args.width}x{args.height}) in {dt:.1f} s")
     for p in written:
         print(p)
     return 0
-
-
-def _write_files(formats, args, job, m, terr, tmap, stem: Path, plane) -> list[Path]:
-    """Write every asked format but POV-Ray; each OSError names its file."""
-    tree, segs = job.tree, m.segments
-
-    def at(suffix: str) -> Path:
-        return stem.with_name(stem.name + suffix)
-
-    written = []
-    if "swc" in formats:
-        with naming(at(".swc")):
-            written.append(write_swc(tree, at(".swc")))
-    if "treecsv" in formats:
-        with naming(at(".tree.csv")):
-            written.append(write_tree_csv(tree, at(".tree.csv")))
-    if "vtp" in formats:
-        arrays = {
-            "strahler": m.strahler,
-            "ddso": m.ddso.order,
-            "mddso": m.mddso.order,
-            "territory": terr.segment_label,
-        }
-        with naming(at(".vtp")):
-            written.append(write_vtp(at(".vtp"), segs, arrays, mirror_plane_x_mm=plane))
-    if "csv" in formats:
-        with naming(at("_segments.csv")):
-            written.append(
-                write_segments_csv(
-                    at("_segments.csv"),
-                    segs,
-                    strahler=m.strahler,
-                    ddso=m.ddso.order,
-                    mddso=m.mddso.order,
-                    territory=terr.segment_label,
-                )
-            )
-        with naming(at("_orders.csv")):
-            written.append(write_orders_csv(at("_orders.csv"), m.table, source=tree.name))
-    if "nifti" in formats and tmap is not None:
-        lab, aff = tmap.labels, tmap.affine
-        if plane is not None:
-            lab, aff = mirror_label_volume(lab, aff, terr.k, plane)
-        with naming(at("_territories.nii.gz")):
-            written.append(write_label_nifti(at("_territories.nii.gz"), lab, aff))
-    elif "nifti" in formats and args.formats != ",".join(FORMATS):
-        print(
-            "savo export: no tissue (not a run directory with tissue.nii.gz): no NIfTI",
-            file=sys.stderr,
-        )
-    return written
 
 
 def register(subparsers) -> argparse.ArgumentParser:

@@ -14,7 +14,7 @@ from pathlib import Path
 
 from savo_gui.core.annealer import CheckpointError
 from savo_gui.io.lock import read_lock
-from savo_gui.io.rundir import RunDirectory, RunDirError
+from savo_gui.io.rundir import RunDirectory, RunDirError, open_annealer
 
 __all__ = ["new_run_path", "create_run", "resume_run", "open_run", "RunInfo", "is_run_dir"]
 
@@ -50,11 +50,10 @@ def resume_run(path):
             "then resume here"
         )
     try:
-        ann = rd.resume()
+        ann = open_annealer(rd)  # as savo run does: progress rows past the checkpoint dropped
     except CheckpointError as e:
         rd.write_status("failed", int(rd.status().get("step", 0)), str(e))
         raise
-    rd.trim_progress(ann.step)  # rows past the checkpoint are replayed (as savo run does)
     return ann, rd
 
 

@@ -9,13 +9,7 @@ from __future__ import annotations
 
 from pathlib import Path
 
-from savo_gui.analysis.morphometry import morphometry
-from savo_gui.analysis.territories import label_tissue, split_territories
-from savo_gui.io.morphometry_csv import write_orders_csv, write_segments_csv
-from savo_gui.io.povray import write_povray_scene
-from savo_gui.io.swc import write_swc
-from savo_gui.io.trees import write_label_nifti
-from savo_gui.io.vtp import write_vtp
+from savo_gui.io.export import export_tree
 from savo_gui.model.tree import VascularTree
 
 from .tree_colours import N_TERRITORIES
@@ -37,6 +31,10 @@ def _stem(path) -> Path:
     return p
 
 
+def _export(vt: VascularTree, path, fmt: str, **kw) -> list[Path]:
+    return export_tree(vt, _stem(path), [fmt], territories=N_TERRITORIES, **kw).paths
+
+
 def export_povray(
     vt: VascularTree,
     path,
@@ -47,58 +45,40 @@ def export_povray(
     view: str = "inferior",
 ) -> list[Path]:
     """``<stem>.pov`` and ``<stem>.ini`` (render with ``povray <stem>.ini``)."""
-    terr = split_territories(vt.segments(), k=N_TERRITORIES)
-    scene = write_povray_scene(
-        _stem(path).with_suffix(".pov"),
-        vt,
-        node_label=terr.node_label,
-        k=N_TERRITORIES,
-        colour_by=colour_by,
-        radius_scale=radius_scale,
-        mirror_plane_x_mm=mirror_plane_x_mm,
-        view=view,
-    )
-    return [scene.pov_path, scene.ini_path]
+    return _export(
+        vt, path, "pov", radius_scale=radius_scale, mirror_plane_x_mm=mirror_plane_x_mm,
+        colour_by=colour_by, view=view,
+    )  # fmt: skip
 
 
 def export_morphometry_csv(vt: VascularTree, path) -> list[Path]:
     """``<stem>_segments.csv`` (one row per segment) and ``<stem>_orders.csv`` (per MDDSO)."""
-    m = morphometry(vt)
-    terr = split_territories(m.segments, k=N_TERRITORIES)
-    stem = _stem(path)
-    seg_path = write_segments_csv(
-        stem.with_name(stem.name + "_segments.csv"),
-        m.segments,
-        strahler=m.strahler,
-        mddso=m.mddso.order,
-        ddso=m.ddso.order,
-        territory=terr.segment_label,
-    )
-    ord_path = write_orders_csv(stem.with_name(stem.name + "_orders.csv"), m.table, source=vt.name)
-    return [seg_path, ord_path]
+    return _export(vt, path, "csv")
 
 
 def export_vtp(vt: VascularTree, path, *, mirror_plane_x_mm=None) -> list[Path]:
-    m = morphometry(vt)
-    terr = split_territories(m.segments, k=N_TERRITORIES)
-    cells = {"strahler": m.strahler, "mddso": m.mddso.order, "territory": terr.segment_label}
-    out = write_vtp(
-        _stem(path).with_suffix(".vtp"), m.segments, cells, mirror_plane_x_mm=mirror_plane_x_mm
-    )
-    return [Path(out)]
+    return _export(vt, path, "vtp", mirror_plane_x_mm=mirror_plane_x_mm)
 
 
 def export_swc(vt: VascularTree, path) -> list[Path]:
-    return [Path(write_swc(vt, _stem(path).with_suffix(".swc"), comment="SAVO Studio tree"))]
+    return _export(vt, path, "swc")
 
 
-def export_territory_nifti(vt: VascularTree, tissue, params, path) -> list[Path]:
+def export_territory_nifti(vt: VascularTree, tissue, params, path, *, mirror_plane_x_mm=None):
     """Tissue voxels labelled 0 outside, 1..3 by the territory supplying them."""
-    terr = split_territories(vt.segments(), k=N_TERRITORIES)
-    tmap = label_tissue(
-        terr, tissue, q_grey_per_s=params.q_grey_per_s, q_white_per_s=params.q_white_per_s
-    )
     p = Path(path)
     if not p.name.endswith((".nii", ".nii.gz")):
         p = p.with_name(p.name + ".nii.gz")
-    return [Path(write_label_nifti(p, tmap.labels, tissue.affine))]
+    stem = p.with_name(p.name.removesuffix(".gz").removesuffix(".nii"))
+    res = export_tree(
+        vt,
+        stem.with_name(stem.name + ".tmp-export"),
+        ["nifti"],
+        tissue=tissue,
+        q_grey_per_s=params.q_grey_per_s,
+        q_white_per_s=params.q_white_per_s,
+        territories=N_TERRITORIES,
+        mirror_plane_x_mm=mirror_plane_x_mm,
+    )
+    res.paths[0].replace(p)  # the file name the user typed
+    return [p]

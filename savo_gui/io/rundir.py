@@ -376,7 +376,7 @@ class RunDirectory:
         tree = ann.best_tree()
         write_tree_csv(tree, self.path / "tree.csv")
         cost = score_tree(tree, self.tissue, self.params)
-        cost["step"] = int(ann.xs[ann_best_step_index()])
+        cost["step"] = ann.best_step
         atomic_write_text(self.path / "cost.json", json.dumps(cost, indent=1) + "\n")
         return cost
 
@@ -401,12 +401,6 @@ class RunDirectory:
     def read_tree(self) -> VascularTree:
         """The run's tree.csv (ids = node numbers); :class:`~.treecsv.TreeCSVError` if bad."""
         return read_tree_csv(self.path / "tree.csv", name=self.path.name)
-
-
-def ann_best_step_index() -> int:
-    from ..core import kernels as K
-
-    return K.X_BSTEP
 
 
 __all__ += ["CheckpointError"]

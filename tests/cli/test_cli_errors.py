@@ -151,7 +151,7 @@ def test_a_read_only_out_is_one_line_naming_it(cmd, run_dir, tmp_path, capsys):
 # the writer of each command that the tests make fail, and the file it writes
 WRITERS = {
     "analyse": ("savo_gui.commands.analyse.write_vtp", "tree.vtp"),
-    "export": ("savo_gui.commands.export.write_vtp", "run.vtp"),
+    "export": ("savo_gui.io.export.write_vtp", "run.vtp"),  # savo export writes via io.export
 }
 
 
