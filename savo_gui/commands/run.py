@@ -8,7 +8,7 @@ from pathlib import Path
 
 from ..core.annealer import CheckpointError, RootError
 from ..core.cco import check_terminals_fit
-from ..core.params import DEFAULT_PRESET, PRESETS, ParamError, Params, preset
+from ..core.params import DEFAULT_PRESET, PRESETS, ParamError, Params, parameter_list, preset
 from ..core.tissue import TissueError
 from ..io.lock import DirectoryLock, LockHeld, LockOwner
 from ..io.rundir import (
@@ -40,6 +40,17 @@ def _count(text: str) -> int:
     return int(v)
 
 
+class _ListParams(argparse.Action):
+    """``--list-params``: print :func:`~savo_gui.core.params.parameter_list` and exit."""
+
+    def __init__(self, option_strings, dest, help=None):
+        super().__init__(option_strings, dest, nargs=0, default=argparse.SUPPRESS, help=help)
+
+    def __call__(self, parser, namespace, values, option_string=None):
+        sys.stdout.write(parameter_list())
+        parser.exit(0)
+
+
 def add_param_arguments(p: argparse.ArgumentParser):
     p.add_argument("--config", metavar="P.toml", help="parameter file (a [params] table)")
     p.add_argument(
@@ -56,7 +67,15 @@ def add_param_arguments(p: argparse.ArgumentParser):
         action="append",
         default=[],
         metavar="NAME=VALUE",
-        help="any parameter of the model, SI units (repeatable), e.g. gamma=3.0",
+        help="any parameter of the model by its name, in SI units as the name says "
+        "(repeatable), e.g. gamma=3.0 or r_ex_m=150e-6 (the exclusion radius, 150 µm); "
+        "--list-params lists every name with its display name and unit",
+    )
+    p.add_argument(
+        "--list-params",
+        action=_ListParams,
+        help="list every parameter (name for --set, display name, SI unit, the unit the "
+        "desktop application shows it in, the paper's value) and exit",
     )
 
 

@@ -12,7 +12,10 @@ from __future__ import annotations
 
 import dataclasses
 import math
+import re
+import types
 from dataclasses import dataclass, field, fields
+from decimal import Decimal, InvalidOperation, localcontext
 from pathlib import Path
 
 import tomllib
@@ -22,6 +25,14 @@ from .registry import MOVES
 __all__ = [
     "Params",
     "ParamError",
+    "DISPLAY_KEYS",
+    "SECTIONS",
+    "display_order",
+    "display_value",
+    "parse_display",
+    "parameter_list",
+    "parameter_table",
+    "used_when",
     "PRESETS",
     "DEFAULT_PRESET",
     "PRESET_LABELS",
@@ -35,7 +46,37 @@ class ParamError(ValueError):
     """A parameter value is invalid; the message names the parameter and the fix."""
 
 
-def _f(default, doc, unit="", lo=None, hi=None, lo_open=False, choices=None):
+def _f(
+    default,
+    doc,
+    unit="",
+    lo=None,
+    hi=None,
+    lo_open=False,
+    choices=None,
+    *,
+    label=None,
+    shown=None,
+    level="advanced",
+    section=None,
+    used_if=(),
+):
+    """A parameter: its default, the paper's meaning (``doc``), its SI ``unit``, the allowed
+    range or ``choices``, and how people see it (:data:`DISPLAY_KEYS`):
+
+    label
+        its display name in words (the form, ``savo run --list-params``, the docs);
+    shown
+        ``(unit, scale)``: the unit it is shown in and the factor from SI to it (``("µm",
+        1e6)``: 150e-6 m shows as 150 µm); default the SI unit, scale 1;
+    level, section
+        "basic" or "advanced", and the group it is shown in;
+    used_if
+        ``((field, values), reason)`` pairs, all of which must hold for the parameter to be
+        used (``values``: a tuple of the choices, or ``">0"``); otherwise ``reason`` says why
+        it is not (:meth:`Params.unused`).
+    """
+    display_unit, scale = shown if shown is not None else (unit, 1)
     return field(
         default=default,
         metadata={
@@ -45,8 +86,39 @@ def _f(default, doc, unit="", lo=None, hi=None, lo_open=False, choices=None):
             "hi": hi,
             "lo_open": lo_open,
             "choices": choices,
+            "label": label,
+            "display_unit": display_unit,
+            "scale": scale,
+            "level": level,
+            "section": section,
+            "used_if": tuple(used_if),
         },
     )
+
+
+#: the metadata keys about how a parameter is shown (see :func:`_f`)
+DISPLAY_KEYS = ("label", "display_unit", "scale", "level", "section", "used_if")
+#: the sections of the form, in order (basic first); a section may hold both levels
+SECTIONS = (
+    "Tree and run length",
+    "Physiology",
+    "Temperature schedule",
+    "Initial tree",
+    "Cost weights",
+    "The paper's moves",
+    "Moves beyond the paper",
+    "Bookkeeping",
+)
+_PAPER_MOVES, _NEW_MOVES = "The paper's moves", "Moves beyond the paper"
+_PAPER_SCHEDULE = (
+    (("t_schedule", ("paper",)), "not used by the measured schedule, which sets T from the run"),
+)
+_MEASURED_SCHEDULE = ((("t_schedule", ("measured",)), "used by the measured schedule only"),)
+_RANDOM_TREE = ((("init_tree", ("random",)), "not used by the constructive initial tree"),)
+_CONSTRUCTIVE_TREE = (
+    (("init_tree", ("constructive",)), "used by the constructive initial tree only"),
+)
+_LOCAL_SWAPS = ((("w_swap_local", ">0"), "used only when local swaps have a weight"),)
 
 
 @dataclass
@@ -59,61 +131,166 @@ class Params:
 
     # --- physiology (Table of parameters) ---
     gamma: float = _f(
-        3.2, "Bifurcation (branching) exponent: f = eps r^gamma (paper: 3.2, MRI)", lo=1.0, hi=6.0
+        3.2,
+        "Bifurcation (branching) exponent: f = eps r^gamma (paper: 3.2, MRI)",
+        lo=1.0,
+        hi=6.0,
+        label="Bifurcation exponent",
+        level="basic",
+        section="Physiology",
     )
     r_root_m: float = _f(
-        1.5e-3, "Root radius r_root (paper: 1.5 mm)", "m", lo=0.0, lo_open=True, hi=0.05
+        1.5e-3,
+        "Root radius r_root (paper: 1.5 mm)",
+        "m",
+        lo=0.0,
+        lo_open=True,
+        hi=0.05,
+        label="Root radius",
+        shown=("mm", 1e3),
+        level="basic",
+        section="Physiology",
     )
     mu_pa_s: float = _f(
         3.6e-3,
-        "Blood viscosity mu in Poiseuille's law (paper: 3.6e-3 Pa s)",
-        "Pa s",
+        "Blood viscosity mu in Poiseuille's law (paper: 3.6e-3 Pa·s)",
+        "Pa·s",
         lo=0.0,
         lo_open=True,
         hi=1.0,
+        label="Blood viscosity",
+        shown=("mPa·s", 1e3),
+        level="basic",
+        section="Physiology",
     )
     m_b_w_per_m3: float = _f(
-        648.0, "Metabolic cost of blood volume m_b (paper: 648 J/s/m^3)", "W/m^3", lo=0.0, hi=1e7
+        648.0,
+        "Metabolic cost of blood volume m_b (paper: 648 J/s/m³)",
+        "W/m³",
+        lo=0.0,
+        hi=1e7,
+        label="Metabolic cost of blood",
+        level="basic",
+        section="Physiology",
     )
     q_grey_per_s: float = _f(
         10.9e-3,
-        "Flow requirement of grey matter q_req,grey (paper: 10.9e-3 (m^3/s)/m^3, SPECT)",
-        "1/s",
+        "Flow requirement of grey matter q_req,grey (paper: 10.9e-3 (m³/s)/m³, SPECT)",
+        "s⁻¹",
         lo=0.0,
         lo_open=True,
         hi=10.0,
+        label="Grey-matter perfusion",
+        shown=("ml/100 ml/min", 6000),
+        level="basic",
+        section="Physiology",
     )
     q_white_per_s: float = _f(
         3.57e-3,
-        "Flow requirement of white matter q_req,white (paper: 3.57e-3 (m^3/s)/m^3, SPECT)",
-        "1/s",
+        "Flow requirement of white matter q_req,white (paper: 3.57e-3 (m³/s)/m³, SPECT)",
+        "s⁻¹",
         lo=0.0,
         lo_open=True,
         hi=10.0,
+        label="White-matter perfusion",
+        shown=("ml/100 ml/min", 6000),
+        level="basic",
+        section="Physiology",
     )
     r_ex_m: float = _f(
         150e-6,
-        "Exclusion radius R_ex: vessels wider than this pay C_o inside tissue (paper: 150 um)",
+        "Exclusion radius R_ex: vessels wider than this pay C_o inside tissue (paper: 150 µm)",
         "m",
         lo=0.0,
         hi=0.05,
+        label="Exclusion radius",
+        shown=("µm", 1e6),
+        level="basic",
+        section="Physiology",
     )
-    n_end: int = _f(4096, "Number of terminal nodes N_end (paper: 4096)", lo=2, hi=1 << 22)
+    n_end: int = _f(
+        4096,
+        "Number of terminal nodes N_end (paper: 4096)",
+        lo=2,
+        hi=1 << 22,
+        label="Terminals",
+        level="basic",
+        section="Tree and run length",
+    )
 
     # --- annealing (Table of parameters) ---
-    steps: int = _f(10**10, "SA steps S (paper: 1e10)", lo=0)
-    t_init: float = _f(1e12, "Initial SA temperature T_init (paper: 1e12)", lo=0.0, lo_open=True)
-    t_final: float = _f(1e-10, "Final SA temperature T_final (paper: 1e-10)", lo=0.0, lo_open=True)
-    a_wv: float = _f(1e4, "Weight A_wv of pumping + volume cost (paper: 1e4)", lo=0.0)
-    a_o: float = _f(1e15, "Weight A_o of the exclusion penalty C_o (paper: 1e15)", lo=0.0)
-    a_s: float = _f(1e30, "Weight A_s of the supply penalty C_s (paper: 1e30)", lo=0.0)
+    steps: int = _f(
+        10**10,
+        "SA steps S (paper: 1e10)",
+        lo=0,
+        label="Annealing steps",
+        level="basic",
+        section="Tree and run length",
+    )
+    t_init: float = _f(
+        1e12,
+        "Initial SA temperature T_init (paper: 1e12)",
+        lo=0.0,
+        lo_open=True,
+        label="Initial temperature",
+        level="basic",
+        section="Temperature schedule",
+        used_if=_PAPER_SCHEDULE,
+    )
+    t_final: float = _f(
+        1e-10,
+        "Final SA temperature T_final (paper: 1e-10)",
+        lo=0.0,
+        lo_open=True,
+        label="Final temperature",
+        level="basic",
+        section="Temperature schedule",
+        used_if=_PAPER_SCHEDULE,
+    )
+    a_wv: float = _f(
+        1e4,
+        "Weight A_wv of pumping + volume cost (paper: 1e4)",
+        lo=0.0,
+        label="Weight of pumping and volume cost",
+        section="Cost weights",
+    )
+    a_o: float = _f(
+        1e15,
+        "Weight A_o of the exclusion penalty C_o (paper: 1e15)",
+        lo=0.0,
+        label="Weight of the exclusion penalty",
+        section="Cost weights",
+    )
+    a_s: float = _f(
+        1e30,
+        "Weight A_s of the supply penalty C_s (paper: 1e30)",
+        lo=0.0,
+        label="Weight of the supply penalty",
+        section="Cost weights",
+    )
 
-    # --- moves (Table of move weights) ---
+    # --- moves (Table of move weights; the weights' display names come from the registry) ---
     d_small_m: float = _f(
-        1e-3, "Small maximum displacement d_move (paper: 1 mm)", "m", lo=0.0, lo_open=True, hi=1.0
+        1e-3,
+        "Small maximum displacement d_move (paper: 1 mm)",
+        "m",
+        lo=0.0,
+        lo_open=True,
+        hi=1.0,
+        label="Small step",
+        shown=("mm", 1e3),
+        section=_PAPER_MOVES,
     )
     d_large_m: float = _f(
-        1e-2, "Large maximum displacement d_move (paper: 1 cm)", "m", lo=0.0, lo_open=True, hi=1.0
+        1e-2,
+        "Large maximum displacement d_move (paper: 1 cm)",
+        "m",
+        lo=0.0,
+        lo_open=True,
+        hi=1.0,
+        label="Large step",
+        shown=("mm", 1e3),
+        section=_PAPER_MOVES,
     )
     w_bif_small: float = _f(
         0.675, "Weight: move a bifurcation by up to d_small (paper: 0.675)", lo=0.0
@@ -153,18 +330,36 @@ class Params:
         "'fermat': every swap also moves the bifurcations it rewires to their Fermat points "
         "before Metropolis judges it (undone exactly if rejected); 'off': the paper's swap",
         choices=("off", "fermat"),
+        label="Relax swapped bifurcations",
+        section=_NEW_MOVES,
     )
-    knn_k: int = _f(12, "Nearest nodes a local swap chooses its second node from", lo=1, hi=256)
+    knn_k: int = _f(
+        12,
+        "Nearest nodes a local swap chooses its second node from",
+        lo=1,
+        hi=256,
+        label="Near nodes for a local swap",
+        section=_NEW_MOVES,
+        used_if=_LOCAL_SWAPS,
+    )
     knn_rebuild_steps_per_node: float = _f(
         250.0,
         "The nearest-node table of local swaps is rebuilt every this many steps per terminal",
         lo=1.0,
+        label="Near-node table rebuilt every",
+        shown=("steps per terminal", 1),
+        section=_NEW_MOVES,
+        used_if=_LOCAL_SWAPS,
     )
     aim_reach: float = _f(
         2.0,
         "Aimed terminal moves look for unsupplied voxels within this many sphere radii",
         lo=1.0,
         hi=10.0,
+        label="Reach of aimed terminal moves",
+        shown=("sphere radii", 1),
+        section=_NEW_MOVES,
+        used_if=((("w_term_aim", ">0"), "used only when aimed terminal moves have a weight"),),
     )
 
     # --- temperature schedule beyond the paper ---
@@ -174,6 +369,9 @@ class Params:
         "the run's own pumping-move cost changes (t_init_accept) and T falls geometrically to "
         "t_final_ratio x T_init (t_init, t_final unused)",
         choices=("paper", "measured"),
+        label="Temperature schedule",
+        level="basic",
+        section="Temperature schedule",
     )
     t_init_accept: float = _f(
         0.5,
@@ -182,15 +380,31 @@ class Params:
         lo=0.0,
         lo_open=True,
         hi=0.999,
+        label="Initial acceptance of uphill moves",
+        shown=("%", 100),
+        level="basic",
+        section="Temperature schedule",
+        used_if=_MEASURED_SCHEDULE,
     )
     t_final_ratio: float = _f(
-        1e-6, "Measured schedule: T_final / T_init", lo=0.0, lo_open=True, hi=1.0
+        1e-6,
+        "Measured schedule: T_final / T_init",
+        lo=0.0,
+        lo_open=True,
+        hi=1.0,
+        label="Final temperature over initial",
+        level="basic",
+        section="Temperature schedule",
+        used_if=_MEASURED_SCHEDULE,
     )
     t_probe_moves: int = _f(
         4000,
         "Measured schedule: pumping moves proposed (and not kept) to measure the cost changes",
         lo=10,
         hi=10_000_000,
+        label="Moves probed for the initial temperature",
+        section="Temperature schedule",
+        used_if=_MEASURED_SCHEDULE,
     )
 
     # --- initialisation (Outline of the algorithm) ---
@@ -200,11 +414,20 @@ class Params:
         "of the paper's swap randomisation (O(N), docs/choices.md); 'swaps' applies "
         "init_swaps_per_node x N random swaps literally",
         choices=("stationary", "swaps"),
+        label="Initial topology",
+        section="Initial tree",
+        used_if=_RANDOM_TREE,
     )
     init_swaps_per_node: float = _f(
         1000.0,
         "Random swaps per node when init_topology is 'swaps' (paper: 1000 x N)",
         lo=0.0,
+        label="Random swaps per node",
+        section="Initial tree",
+        used_if=(
+            *_RANDOM_TREE,
+            (("init_topology", ("swaps",)), "used only when the initial topology is 'swaps'"),
+        ),
     )
     init_tree: str = _f(
         "random",
@@ -212,15 +435,27 @@ class Params:
         "'constructive': terminals at supply-sphere centres of the tissue, joined one by one "
         "where each adds the least cost (CCO-like), then annealed (init_topology unused)",
         choices=("random", "constructive"),
+        label="Initial tree",
+        level="basic",
+        section="Initial tree",
     )
     cco_candidates: int = _f(
-        40, "Constructive tree: nearest segments tried for each new terminal", lo=1, hi=4096
+        40,
+        "Constructive tree: nearest segments tried for each new terminal",
+        lo=1,
+        hi=4096,
+        label="Segments tried for each new terminal",
+        section="Initial tree",
+        used_if=_CONSTRUCTIVE_TREE,
     )
     init_lloyd_iterations: int = _f(
         12,
         "Constructive tree: Lloyd iterations placing the terminals at supply-sphere centres",
         lo=0,
         hi=1000,
+        label="Lloyd iterations placing the terminals",
+        section="Initial tree",
+        used_if=_CONSTRUCTIVE_TREE,
     )
 
     # --- engine bookkeeping (not in the paper; do not change results) ---
@@ -230,6 +465,9 @@ class Params:
         "sums are resynchronised from a full recomputation at "
         "each",
         lo=1,
+        label="Checkpoint every",
+        shown=("steps", 1),
+        section="Bookkeeping",
     )
 
     # ------------------------------------------------------------------
@@ -246,6 +484,24 @@ class Params:
             if f.name == name:
                 return dict(f.metadata, default=f.default, type=f.type)
         raise KeyError(name)
+
+    def unused(self) -> dict[str, str]:
+        """The parameters these settings do not use, each with the reason (the metadata's
+        ``used_if``): the measured schedule ignores t_init and t_final, the constructive
+        initial tree the topology's, and so on. The form greys them; an invalid value typed
+        there never blocks a run."""
+        out: dict[str, str] = {}
+        for f in fields(self):
+            for (other, values), reason in f.metadata.get("used_if", ()):
+                v = getattr(self, other)
+                if values == ">0":
+                    ok = isinstance(v, int | float) and not isinstance(v, bool) and v > 0
+                else:
+                    ok = v in values
+                if not ok:
+                    out[f.name] = reason
+                    break
+        return out
 
     def problems(self) -> dict[str, str]:
         """Every invalid field with the reason (empty when valid)."""
@@ -365,6 +621,182 @@ class Params:
 
     def to_toml_table(self) -> dict:
         return self.to_dict()
+
+
+def _complete_display_metadata() -> None:
+    """Fill in what a field's ``_f(...)`` left out: a move weight's display name and section
+    come from its row of the move registry (so a new move's weight is shown in words with no
+    more than its row: docs/architecture.md, "Adding a move"); any other field without them
+    gets a name made from its own and the section "More settings"."""
+    by_weight = {m.weight: m for m in MOVES}
+    for f in fields(Params):
+        md = dict(f.metadata)
+        move = by_weight.get(f.name)
+        if move is not None:
+            md["label"] = md.get("label") or f"Weight: {move.label}"
+            md["section"] = md.get("section") or (_PAPER_MOVES if move.paper else _NEW_MOVES)
+        md["label"] = md.get("label") or f.name.replace("_", " ").capitalize()
+        md["section"] = md.get("section") or "More settings"
+        md.setdefault("display_unit", md.get("unit", ""))
+        md.setdefault("scale", 1)
+        md.setdefault("level", "advanced")
+        md.setdefault("used_if", ())
+        f.metadata = types.MappingProxyType(md)
+
+
+_complete_display_metadata()
+
+
+def display_order() -> list[tuple[str, str, list[str]]]:
+    """``(level, section, names)`` in the order the form, the command line's list and the
+    docs show them: the basic sections, then the advanced ones, each in :data:`SECTIONS`
+    order (sections not listed there last), the names in field order."""
+    groups: dict[tuple[str, str], list[str]] = {}
+    for f in fields(Params):
+        groups.setdefault((f.metadata["level"], f.metadata["section"]), []).append(f.name)
+    rank = {s: i for i, s in enumerate(SECTIONS)}
+    keys = sorted(groups, key=lambda k: (k[0] != "basic", rank.get(k[1], len(SECTIONS)), k[1]))
+    # a setting others depend on (the schedule, the initial tree) leads its section
+    deciders = {
+        other for f in fields(Params) for (other, _values), _reason in f.metadata["used_if"]
+    }
+    return [
+        (level, section, sorted(groups[(level, section)], key=lambda n: n not in deciders))
+        for level, section in keys
+    ]
+
+
+_SI_GROUP = "\u202f"  # narrow no-break space: the SI's digit group separator
+
+
+def _scale_of(name: str) -> Decimal:
+    return Decimal(repr(Params.describe(name)["scale"]))
+
+
+def _format_decimal(d: Decimal) -> str:
+    """Plain for 1e-4 <= |d| < 1e7, else ``1.5e-10``; every digit of ``d`` kept."""
+    if d == 0:
+        return "0"
+    d = d.normalize()
+    sign, digits, _exp = d.as_tuple()
+    adjusted = d.adjusted()
+    if -4 <= adjusted < 7:
+        return format(d, "f")
+    mantissa = Decimal((sign, digits, -(len(digits) - 1)))
+    return f"{format(mantissa, 'f')}e{adjusted}"
+
+
+def display_value(name: str, value) -> str:
+    """``value`` (SI, as the field holds it) as shown to people: in the field's display unit
+    (``display_value("r_ex_m", 150e-6) == "150"``, µm). Exact: every digit of the shortest
+    repr of the SI value is kept, so :func:`parse_display` gives the same float back."""
+    md = Params.describe(name)
+    if md.get("choices") or isinstance(value, bool | str):
+        return str(value)
+    if isinstance(value, int) and md["scale"] == 1:
+        return f"{value:,d}".replace(",", _SI_GROUP) if abs(value) >= 100_000 else str(value)
+    if isinstance(value, float) and not math.isfinite(value):
+        return repr(value)
+    with localcontext() as ctx:
+        ctx.prec = 60
+        return _format_decimal(Decimal(repr(value)) * _scale_of(name))
+
+
+def parse_display(name: str, text: str):
+    """Text typed in the field's display unit -> the SI value (int for whole-number fields:
+    "1e6" and "1 000 000" are accepted). Raises ValueError with a reason."""
+    md = Params.describe(name)
+    if md.get("choices"):
+        return str(text).strip()
+    s = re.sub(r"[\s_,]", "", str(text))
+    if not s:
+        raise ValueError("must not be empty")
+    try:
+        d = Decimal(s)
+    except InvalidOperation:
+        raise ValueError(f"must be a number, got {text!r}") from None
+    if not d.is_finite():
+        raise ValueError(f"must be finite, got {text!r}")
+    with localcontext() as ctx:
+        ctx.prec = 60
+        si = d / _scale_of(name)
+        if md["type"] in (int, "int"):
+            if si != si.to_integral_value():
+                raise ValueError(f"must be a whole number, got {text!r}")
+            return int(si)
+        return float(si)
+
+
+def _unit_note(md: dict) -> str:
+    si, shown = md["unit"], md["display_unit"]
+    if shown == si:
+        return si
+    return f"{si}, shown in {shown}" if si else f"shown in {shown}"
+
+
+def _si_text(value) -> str:
+    if isinstance(value, str) or isinstance(value, int) and not isinstance(value, bool):
+        return str(value)
+    return _format_decimal(Decimal(repr(value)))
+
+
+def used_when(name: str) -> str:
+    """When ``name`` is used, in the words of its ``used_if``: "t_schedule = paper",
+    "w_swap_local > 0"; "always" when it always is."""
+    parts = []
+    for (other, values), _reason in Params.describe(name)["used_if"]:
+        if values == ">0":
+            parts.append(f"{other} > 0")
+        else:
+            parts.append(f"{other} = {' or '.join(map(str, values))}")
+    return " and ".join(parts) or "always"
+
+
+def parameter_list() -> str:
+    """Every parameter for ``savo run --list-params``: its name (for ``--set`` and
+    params.toml, in SI units), its display name, unit and the paper's default."""
+    lines = [
+        "Parameters: --set NAME=VALUE takes a NAME below and the value in SI units (the unit "
+        "in brackets); the desktop application shows the value in the unit after 'shown in'.",
+    ]
+    paper = Params()
+    for level, section, names in display_order():
+        lines.append("")
+        lines.append(f"{level.capitalize()}: {section}")
+        for name in names:
+            md = Params.describe(name)
+            unit = f" [{_unit_note(md)}]" if md["unit"] or md["display_unit"] else ""
+            default = getattr(paper, name)
+            text = _si_text(default)
+            if md["display_unit"] != md["unit"]:
+                text += f" ({display_value(name, default)} {md['display_unit']})"
+            used = used_when(name)
+            used = "" if used == "always" else f"; used when {used}"
+            lines.append(f"  {name:<28} {md['label']}{unit}; paper: {text}{used}")
+    return "\n".join(lines) + "\n"
+
+
+def parameter_table() -> str:
+    """Every parameter as a Markdown table (docs/gui.md), in the form's order, with the
+    values as the form shows them."""
+    paper, fast = Params(), preset(DEFAULT_PRESET)
+    head = (
+        "| Setting | Name (`--set`, params.toml) | Unit shown (SI unit) | Paper | SAVO fast "
+        "| Used when |\n|---|---|---|---|---|---|\n"
+    )
+    rows = []
+    for level, section, names in display_order():
+        rows.append(f"| **{level.capitalize()}: {section}** | | | | | |")
+        for name in names:
+            md = Params.describe(name)
+            shown, si = md["display_unit"], md["unit"]
+            unit = shown if shown == si else f"{shown} ({si})" if si else shown
+            values = [display_value(name, getattr(p, name)) for p in (paper, fast)]
+            rows.append(
+                f"| {md['label']} | `{name}` | {unit} | {values[0]} | {values[1]} "
+                f"| {used_when(name)} |"
+            )
+    return head + "\n".join(rows) + "\n"
 
 
 # Presets offered by the GUI and CLI. "paper" is the paper's method exactly (the defaults of

@@ -104,12 +104,24 @@ class AnnealController(QObject):
                 self.worker.resume()
 
     def wait(self, timeout_s: float = 30.0) -> bool:
-        """Process events until the worker has finished; False on timeout."""
+        """Process events until the worker has finished and its thread has left it; False on
+        timeout.
+
+        ``finished`` reaches this thread before the worker has sent its last signal
+        (superqt's ``_finished``), so the pool is waited for too: a window that closes (and
+        an application that ends, when PySide deletes every QObject Python owns, the
+        worker's signal source among them) must find no worker still emitting.
+        """
         t0 = time.perf_counter()
         while self.worker is not None and time.perf_counter() - t0 < timeout_s:
             QCoreApplication.processEvents()
             time.sleep(0.005)
-        return self.worker is None
+        if self.worker is not None:
+            return False
+        left_ms = max(0, int(1000 * (timeout_s - (time.perf_counter() - t0))))
+        done = self.pool.waitForDone(left_ms)
+        QCoreApplication.processEvents()  # the last queued signals (the worker set's discard)
+        return done
 
     # --- worker signals (GUI thread) ---
     def _on_yielded(self, upd: AnnealUpdate) -> None:

@@ -3,6 +3,8 @@ volumes and flows, for the current tree. The analysis runs in a worker thread.""
 
 from __future__ import annotations
 
+import warnings
+
 import numpy as np
 from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
 from PySide6.QtCore import QSize, Signal
@@ -50,6 +52,21 @@ class _FigureCanvas(FigureCanvasQTAgg):
     def sizeHint(self):
         return QSize(320, 260)
 
+    def draw(self):
+        # a figure on a page not shown yet, or in a dock made very small, has no room for
+        # its axes: matplotlib warns that it cannot lay them out, which is no news here
+        with warnings.catch_warnings():
+            warnings.filterwarnings("ignore", "constrained_layout not applied")
+            super().draw()
+
+
+def _combo() -> QComboBox:
+    """A combo box as wide as its dock lets it be, not as its longest item."""
+    box = QComboBox()
+    box.setSizeAdjustPolicy(QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon)
+    box.setMinimumContentsLength(12)
+    return box
+
 
 def _fill(table: QTableWidget, headers, rows) -> None:
     table.clear()
@@ -78,6 +95,7 @@ class InspectPanel(QWidget):
         self.result: Inspection | None = None
         self.worker = None
         self._pending = None
+        self._closed = False
         lay = QVBoxLayout(self)
         lay.setContentsMargins(2, 2, 2, 2)
         top = QHBoxLayout()
@@ -86,6 +104,7 @@ class InspectPanel(QWidget):
         self.refresh_button.clicked.connect(self.refreshRequested)
         top.addWidget(self.refresh_button)
         self.state_label = QLabel("no tree yet")
+        self.state_label.setWordWrap(True)  # notes can be long: they wrap, never widen
         top.addWidget(self.state_label, 1)
         lay.addLayout(top)
         self.tabs = QTabWidget()
@@ -102,7 +121,7 @@ class InspectPanel(QWidget):
         # morphometry tables
         m = QWidget()
         ml = QVBoxLayout(m)
-        self.series_box = QComboBox()
+        self.series_box = _combo()
         self.series_box.currentTextChanged.connect(self._show_series)
         ml.addWidget(self.series_box)
         self.order_table = QTableWidget()
@@ -111,7 +130,7 @@ class InspectPanel(QWidget):
         # figures
         f = QWidget()
         fl = QVBoxLayout(f)
-        self.figure_box = QComboBox()
+        self.figure_box = _combo()
         fl.addWidget(self.figure_box)
         self.figure_stack = QStackedWidget()
         fl.addWidget(self.figure_stack, 1)
@@ -139,8 +158,18 @@ class InspectPanel(QWidget):
     def busy(self) -> bool:
         return self.worker is not None
 
+    def shutdown(self) -> None:
+        """No more analyses (the window is closing): the queued one is dropped, the running
+        one asked to quit (it ends with its computation; the window waits for it)."""
+        self._closed = True
+        self._pending = None
+        if self.worker is not None:
+            self.worker.quit()
+
     def show_tree(self, tree, tissue, params, seed: int = 0) -> None:
         """Analyse ``tree`` in a worker; a request while one runs is queued (latest wins)."""
+        if self._closed:
+            return
         if self.worker is not None:
             self._pending = (tree, tissue, params, seed)
             return
@@ -163,7 +192,7 @@ class InspectPanel(QWidget):
 
     def _on_finished(self) -> None:
         self.worker = None
-        if self._pending is not None:
+        if self._pending is not None and not self._closed:
             args, self._pending = self._pending, None
             self.show_tree(*args)
 

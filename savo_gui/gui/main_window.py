@@ -14,13 +14,16 @@ import time
 from pathlib import Path
 
 import numpy as np
-from PySide6.QtCore import QPoint, QRect, QSettings, Qt, QTimer
+from PySide6.QtCore import QCoreApplication, QPoint, QRect, QSettings, Qt, QThreadPool, QTimer
 from PySide6.QtGui import QImage, QPainter
 from PySide6.QtWidgets import (
     QDockWidget,
     QFileDialog,
+    QFrame,
     QMainWindow,
+    QScrollArea,
     QSplitter,
+    QStyle,
     QTabWidget,
     QVBoxLayout,
     QWidget,
@@ -94,6 +97,7 @@ class MainWindow(QMainWindow):
         self._progress_timer.timeout.connect(self._show_progress)
         self._progress_timer.start()
         self._stall_start = None
+        self._closing = False  # set once a close is accepted: no new workers from then on
 
         self.slices = OrthoViewer(self.doc)
         # the live plots' thread draws between the 3-D view's renders (both on the same cores)
@@ -111,6 +115,8 @@ class MainWindow(QMainWindow):
         self._connect()
         self.setAcceptDrops(True)
         self._update_start()
+        # the size, place and dock layout of the last window closed (saved by closeEvent)
+        self.settings.restore_window(self)
 
     # --- layout ---
     def _build_layout(self) -> None:
@@ -124,18 +130,35 @@ class MainWindow(QMainWindow):
         col.setContentsMargins(0, 0, 0, 0)
         col.addWidget(self.run_panel)
         col.addWidget(self.form, 1)
+        # the progress line grows as a run goes (steps, rate, ETA, temperature): it wraps
+        # instead of widening the dock (and with it the window)
+        self.run_panel.rate_label.setWordWrap(True)
         self.run_dock = self._dock("Run and parameters", left, Qt.DockWidgetArea.LeftDockWidgetArea)
         self.tabs = QTabWidget()
         self.tabs.addTab(self.plots, "Live plots")
         self.tabs.addTab(self.inspect, "Inspect")
         self.plots_dock = self._dock("Anneal", self.tabs, Qt.DockWidgetArea.RightDockWidgetArea)
+        # the docks open as wide as their contents need (the scroll areas would let them
+        # open narrower); the user may narrow them later, and the contents then scroll
+        bar = self.style().pixelMetric(QStyle.PixelMetric.PM_ScrollBarExtent)
+        docks = (self.run_dock, self.plots_dock)
+        widths = [d.widget().widget().minimumSizeHint().width() + bar + 4 for d in docks]
+        self.resizeDocks(list(docks), widths, Qt.Orientation.Horizontal)
         self.statusBar().addPermanentWidget(self.view3d.detail_label)
         self.statusBar().showMessage("Open a tissue or the demo (File menu) to begin")
 
     def _dock(self, title: str, widget: QWidget, area) -> QDockWidget:
+        """A dock holding ``widget`` in a scroll area: what the dock shows (a progress line,
+        a table, a tab opened for the first time) can never make the dock, and so the window,
+        wider or taller than the user made it; content wider than the dock scrolls."""
+        scroll = QScrollArea()
+        scroll.setObjectName(f"{title.replace(' ', '_')}_scroll")
+        scroll.setWidgetResizable(True)
+        scroll.setFrameShape(QFrame.Shape.NoFrame)
+        scroll.setWidget(widget)
         d = QDockWidget(title, self)
         d.setObjectName(title.replace(" ", "_"))
-        d.setWidget(widget)
+        d.setWidget(scroll)
         self.addDockWidget(area, d)
         return d
 
@@ -351,7 +374,7 @@ class MainWindow(QMainWindow):
     def _full_detail(self) -> None:
         """While paused, replace the live (level-of-detail) mesh by full tubes, built off the
         GUI thread."""
-        if self.tree is None:
+        if self.tree is None or self._closing:
             return
         w = create_worker(
             self.recipe, self.tree, live=False, _start_thread=False, _ignore_errors=True
@@ -403,7 +426,7 @@ class MainWindow(QMainWindow):
         """A tree that will stay a while (stopped, finished, opened): inspect it, now if the
         Inspect tab is showing, else when it is next shown (the analysis takes seconds)."""
         self._inspect_stale = True
-        if self.tabs.currentWidget() is self.inspect:
+        if self.tabs.currentWidget() is self.inspect and not self._closing:
             self.analyse_current_tree()
 
     def _on_tab(self, index: int) -> None:
@@ -445,6 +468,9 @@ class MainWindow(QMainWindow):
         return pix
 
     def closeEvent(self, event):
+        if self._closing:
+            super().closeEvent(event)
+            return
         if self.controller.active:
             if not self.notifier.ask(
                 "Quit while annealing?",
@@ -453,16 +479,37 @@ class MainWindow(QMainWindow):
             ):
                 event.ignore()
                 return
+        # from here on nothing new starts: the stopped run's last update must not start an
+        # analysis of its tree (Inspect tab) or a full-detail mesh in a worker
+        self._closing = True
+        self.inspect.shutdown()
+        if self.controller.active:
             self.controller.stop()
             t0 = time.perf_counter()
             if not self.controller.wait(60.0):
                 self.controller.abort()
                 self.controller.wait(10.0)
             self.notifier.status(f"Stopped in {time.perf_counter() - t0:.1f} s")
+        self._await_workers()
+        self._progress_timer.stop()
+        self.settings.save_window(self)
         self.settings.sync()
         self.plots.shutdown()
         self.view3d.close_plotter()
         super().closeEvent(event)
+
+    def _await_workers(self, timeout_s: float = 30.0) -> None:
+        """Wait until no worker this window started still runs (the anneal's pool, and the
+        analysis and mesh workers in Qt's global pool).
+
+        A worker still running when the application ends emits from a deleted object: as the
+        QApplication goes, PySide deletes every QObject Python owns (a superqt worker's
+        signals among them) before it waits for the pools, and superqt then prints
+        ``RuntimeError: Signal source has been deleted`` twice (``returned``, ``errored``).
+        """
+        self.controller.pool.waitForDone(int(1000 * timeout_s))
+        QThreadPool.globalInstance().waitForDone(int(1000 * timeout_s))
+        QCoreApplication.processEvents()  # their last queued signals, here and now
 
     # --- drag and drop ---
     def dragEnterEvent(self, e):

@@ -126,7 +126,7 @@ def build_menus(w) -> None:
 
     h = mb.addMenu("&Help")
     _act(w, h, "notices", "Demo data notices", partial(_show_notices, w))
-    _act(w, h, "about", "About SAVO Studio", partial(_about, w))
+    _act(w, h, "about", "&About SAVO Studio", partial(_about, w), "F1")
 
 
 def _fill_recent(w) -> None:
@@ -154,10 +154,17 @@ def _show_notices(w) -> None:
 
 
 def _about(w) -> None:
-    """Help > About: name, version and the licences of the bundled data (non-blocking)."""
-    from .about import AboutDialog
+    """Help > About (F1): the About dialog, one window, non-blocking (the version is also
+    noted in the status bar, never in a second message box); asked for again while it is
+    open, the same dialog comes to the front."""
+    from .about import APP_NAME, AboutDialog
 
-    dialog = AboutDialog(w)
-    w.about_dialog = dialog
-    dialog.open()
-    w.notifier.info("About SAVO Studio", f"SAVO Studio {__version__}")
+    dialog = getattr(w, "about_dialog", None)
+    if dialog is None:
+        dialog = w.about_dialog = AboutDialog(w)
+    if dialog.isVisible():
+        dialog.raise_()
+        dialog.activateWindow()
+    else:
+        dialog.open()
+    w.notifier.status(f"{APP_NAME} {__version__}")  # the status bar, not a second window

@@ -1,17 +1,28 @@
 """The parameter form, built from :class:`~savo_gui.core.params.Params` field metadata.
 
-Every engine parameter gets a row: a text box (so an invalid value can be typed, seen and
-fixed), its SI unit, and a tooltip with the paper's meaning and the allowed range. Invalid
-values are marked with the reason from :meth:`Params.problems`; :attr:`ParamForm.valid` is
-False (and ``validityChanged`` tells the window to disable Start) until every one is fixed.
+Every engine parameter gets a row: its display name, a text box (so an invalid value can be
+typed, seen and fixed) holding the value in its display unit (150 µm, not 0.00015 m), the
+unit, and a tooltip with the paper's meaning, the allowed range and the name and SI value
+for ``savo run --set`` and params.toml. Names, units, scales, groups and when a parameter is
+used all come from the metadata (``savo_gui.core.params``: one place, which the command
+line's ``--list-params`` and the docs' table read too).
+
+The rows are grouped as :func:`~savo_gui.core.params.display_order` says: the basic
+sections, then the advanced ones, folded away under *Advanced settings*. A parameter the
+current settings do not use (:meth:`Params.unused`: t_init and t_final under the measured
+schedule, say) is greyed with the reason, and an invalid value there is ignored (the last
+valid one is kept) rather than blocking Start. Invalid values elsewhere are marked with the
+reason from :meth:`Params.problems`, in display units; :attr:`ParamForm.valid` is False (and
+``validityChanged`` tells the window to disable Start) until every one is fixed.
 """
 
 from __future__ import annotations
 
 import copy
-from dataclasses import fields
+import html
+import re
 
-from PySide6.QtCore import Signal
+from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import (
     QComboBox,
     QFormLayout,
@@ -20,30 +31,27 @@ from PySide6.QtWidgets import (
     QLabel,
     QLineEdit,
     QScrollArea,
+    QToolButton,
     QVBoxLayout,
     QWidget,
 )
 
-from savo_gui.core.params import DEFAULT_PRESET, PRESET_LABELS, PRESETS, Params, preset
+from savo_gui.core.params import (
+    DEFAULT_PRESET,
+    PRESET_LABELS,
+    PRESETS,
+    Params,
+    display_order,
+    display_value,
+    parse_display,
+    preset,
+)
 
 __all__ = ["ParamForm", "preset_label", "parse_value", "format_value"]
 
-# Sections shown in the form, in the order of the paper's tables; parameters not named here
-# (added to Params later) appear under "Other", so the form always covers every field.
-_GROUPS = {
-    "Physiology (Table of parameters)": (
-        "gamma", "r_root_m", "mu_pa_s", "m_b_w_per_m3", "q_grey_per_s", "q_white_per_s",
-        "r_ex_m", "n_end",
-    ),
-    "Annealing (Table of parameters)": ("steps", "t_init", "t_final", "a_wv", "a_o", "a_s"),
-    "Moves (Table of move weights)": (
-        "d_small_m", "d_large_m", "w_bif_small", "w_bif_large", "w_term_small", "w_term_large",
-        "w_swap",
-    ),
-    "Initialisation": ("init_topology", "init_swaps_per_node"),
-    "Engine bookkeeping": ("checkpoint_every_steps",),
-}  # fmt: skip
 _INVALID_STYLE = "QLineEdit { background: #ffd6d6; border: 1px solid #c00000; }"
+_PROBLEM_STYLE = "color: #b00000"
+_UNUSED_STYLE = "color: #707070"
 CUSTOM = "(custom)"
 
 
@@ -55,6 +63,7 @@ def preset_label(name: str) -> str:
 
 
 def format_value(v) -> str:
+    """An SI value as plain text (no display unit): kept for callers outside the form."""
     if isinstance(v, bool | str):
         return str(v)
     if isinstance(v, int):
@@ -82,18 +91,60 @@ def parse_value(text: str, want_int: bool):
     return v
 
 
+def _shown(name: str, si_value) -> str:
+    """An SI value of ``name`` with its display unit: "150 µm"."""
+    unit = Params.describe(name)["display_unit"]
+    text = display_value(name, si_value)
+    return f"{text} {unit}" if unit else text
+
+
+_BOUND = re.compile(r"^must be (greater than|at least|at most) \S+.*, got \S+$")
+
+
+def explain(name: str, problem: str, value) -> str:
+    """A problem of :meth:`Params.problems` in the form's words: bounds in display units
+    ("must be greater than 0 µm, got -3 µm"), other parameters by their display names."""
+    md = Params.describe(name)
+    m = _BOUND.match(problem)
+    if m and not md.get("choices"):
+        bound = md["hi"] if m.group(1) == "at most" else md["lo"]
+        return f"must be {m.group(1)} {_shown(name, bound)}, got {_shown(name, value)}"
+    for other in Params.names():  # "must not exceed t_init (1e+12)": the name in words
+        if "_" in other and re.search(rf"\b{other}\b", problem):
+            label = Params.describe(other)["label"]
+            problem = re.sub(rf"\b{other}\b", label[0].lower() + label[1:], problem)
+    return problem
+
+
 class ParamForm(QWidget):
-    """Edits one :class:`Params`; emits ``paramsChanged`` with each valid set."""
+    """Edits one :class:`Params`; emits ``paramsChanged`` with each valid set.
+
+    Attributes
+    ----------
+    edits, labels, units, reasons : dict
+        Per parameter: its editor (QLineEdit, or QComboBox for a choice), its name label,
+        its unit label and the line under it that gives a problem or why it is unused.
+    groups : dict
+        ``"Basic: Physiology"`` -> the parameters of that group box (:attr:`group_boxes`).
+    advanced_button, advanced_box
+        *Advanced settings* (folded by default) and the container it shows.
+    unused : dict
+        The parameters the current settings do not use, with the reason.
+    """
 
     paramsChanged = Signal(object)  # Params (only when valid)
     validityChanged = Signal(bool)
 
     def __init__(self, params: Params | None = None, parent=None):
         super().__init__(parent)
-        self._fields = {f.name: f for f in fields(Params)}
         self.edits: dict[str, QLineEdit | QComboBox] = {}
+        self.labels: dict[str, QLabel] = {}
+        self.units: dict[str, QLabel] = {}
         self.reasons: dict[str, QLabel] = {}
+        self.groups: dict[str, list[str]] = {}
+        self.group_boxes: dict[str, QGroupBox] = {}
         self.problems: dict[str, str] = {}
+        self.unused: dict[str, str] = {}
         self._params = params or preset(DEFAULT_PRESET)
         self._valid = True
         self._loading = False
@@ -107,6 +158,10 @@ class ParamForm(QWidget):
         row = QHBoxLayout()
         row.addWidget(QLabel("Preset"))
         self.preset_box = QComboBox()
+        self.preset_box.setSizeAdjustPolicy(
+            QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon
+        )
+        self.preset_box.setMinimumContentsLength(12)
         for name in PRESETS:
             self.preset_box.addItem(preset_label(name), name)
         self.preset_box.addItem(CUSTOM, None)
@@ -122,81 +177,125 @@ class ParamForm(QWidget):
         self.summary = QLabel("")
         self.summary.setObjectName("param_summary")
         self.summary.setWordWrap(True)
-        self.summary.setStyleSheet("color: #b00000")
+        self.summary.setStyleSheet(_PROBLEM_STYLE)
         outer.addWidget(self.summary)
+
         body = QWidget()
         col = QVBoxLayout(body)
         col.setContentsMargins(0, 0, 0, 0)
-        placed = set()
-        groups = dict(_GROUPS)
-        other = tuple(n for n in Params.names() if all(n not in g for g in groups.values()))
-        if other:
-            groups["Other"] = other
-        for title, names in groups.items():
-            names = [n for n in names if n in self._fields]
-            if not names:
-                continue
+        self.advanced_button = QToolButton()
+        self.advanced_button.setObjectName("param_advanced")
+        self.advanced_button.setText("Advanced settings")
+        self.advanced_button.setCheckable(True)
+        self.advanced_button.setToolButtonStyle(Qt.ToolButtonStyle.ToolButtonTextBesideIcon)
+        self.advanced_button.setAutoRaise(True)
+        self.advanced_button.toggled.connect(self.show_advanced)
+        self.advanced_box = QWidget()
+        adv = QVBoxLayout(self.advanced_box)
+        adv.setContentsMargins(0, 0, 0, 0)
+        order = display_order()
+        basic_sections = {section for level, section, _n in order if level == "basic"}
+        for level, section, names in order:
+            key = f"{level.capitalize()}: {section}"
+            title = section
+            if level != "basic" and section in basic_sections:
+                title = f"{section}: details"
             box = QGroupBox(title)
             form = QFormLayout(box)
+            form.setRowWrapPolicy(QFormLayout.RowWrapPolicy.WrapLongRows)
+            form.setFieldGrowthPolicy(QFormLayout.FieldGrowthPolicy.AllNonFixedFieldsGrow)
             for name in names:
                 form.addRow(self._label_for(name), self._row_for(name))
-                placed.add(name)
-            col.addWidget(box)
+            self.groups[key] = list(names)
+            self.group_boxes[key] = box
+            if level == "basic":
+                col.addWidget(box)
+            else:
+                adv.addWidget(box)
+        n_adv = sum(len(v) for k, v in self.groups.items() if k.startswith("Advanced"))
+        self.advanced_button.setToolTip(
+            f"{n_adv} expert settings: cost weights, the moves and their weights, the initial "
+            "tree's and the schedule's details, checkpoints"
+        )
+        col.addWidget(self.advanced_button)
+        col.addWidget(self.advanced_box)
         col.addStretch(1)
+        self.show_advanced(False)
         scroll = QScrollArea()
         scroll.setWidgetResizable(True)
         scroll.setWidget(body)
         outer.addWidget(scroll, 1)
 
+    def show_advanced(self, shown: bool = True) -> None:
+        """Unfold (or fold) the advanced settings."""
+        if self.advanced_button.isChecked() != shown:
+            self.advanced_button.setChecked(shown)  # comes back here through toggled
+            return
+        self.advanced_box.setVisible(shown)
+        self.advanced_button.setArrowType(
+            Qt.ArrowType.DownArrow if shown else Qt.ArrowType.RightArrow
+        )
+
     def _tooltip(self, name: str) -> str:
         md = Params.describe(name)
-        lines = [f"<b>{name}</b>: {md['doc']}"]
+        lines = [f"<b>{html.escape(md['label'])}</b>: {html.escape(md['doc'], quote=False)}"]
         lo, hi = md.get("lo"), md.get("hi")
-        unit = f" {md['unit']}" if md.get("unit") else ""
         if lo is not None or hi is not None:
-            lo_s = "-inf" if lo is None else f"{lo:g}"
-            hi_s = "inf" if hi is None else f"{hi:g}"
+            lo_s = "-∞" if lo is None else display_value(name, lo)
+            hi_s = "∞" if hi is None else display_value(name, hi)
             br = "(" if md.get("lo_open") else "["
+            unit = f" {md['display_unit']}" if md["display_unit"] else ""
             lines.append(f"allowed: {br}{lo_s}, {hi_s}]{unit}")
         if md.get("choices"):
             lines.append("one of: " + ", ".join(str(c) for c in md["choices"]))
-        lines.append(f"default: {format_value(md['default'])}{unit}")
+        lines.append(f"the paper's: {html.escape(_shown(name, md['default']))}")
+        si = md["default"]
+        si_text = si if isinstance(si, str) else repr(si)
+        unit = f" {md['unit']}" if md["unit"] else ""
+        lines.append(
+            f"<i>savo run --set {name}=…</i> and params.toml take it in SI units "
+            f"(the paper's: {si_text}{unit})"
+        )
         return "<br>".join(lines)
 
     def _label_for(self, name: str) -> QLabel:
-        lab = QLabel(name)
+        lab = QLabel(Params.describe(name)["label"])
+        lab.setObjectName(f"param_label_{name}")
+        lab.setWordWrap(True)
         lab.setToolTip(self._tooltip(name))
+        self.labels[name] = lab
         return lab
 
     def _row_for(self, name: str) -> QWidget:
+        md = Params.describe(name)
         w = QWidget()
         v = QVBoxLayout(w)
         v.setContentsMargins(0, 0, 0, 0)
         v.setSpacing(0)
         h = QHBoxLayout()
         h.setContentsMargins(0, 0, 0, 0)
-        choices = Params.describe(name).get("choices")
-        if choices:
+        if md.get("choices"):
             edit = QComboBox()
-            edit.addItems([str(c) for c in choices])
+            edit.addItems([str(c) for c in md["choices"]])
             edit.currentTextChanged.connect(self._on_edited)
         else:
             edit = QLineEdit()
+            edit.setMinimumWidth(60)
             edit.textEdited.connect(self._on_edited)
         edit.setObjectName(f"param_{name}")
         edit.setToolTip(self._tooltip(name))
         h.addWidget(edit, 1)
-        unit = Params.describe(name).get("unit") or ""
-        ulab = QLabel(unit)
+        ulab = QLabel(md["display_unit"])
+        ulab.setObjectName(f"param_unit_{name}")
         ulab.setMinimumWidth(40)
         h.addWidget(ulab)
         v.addLayout(h)
         reason = QLabel("")
-        reason.setStyleSheet("color: #b00000")
         reason.setWordWrap(True)
         reason.hide()
         v.addWidget(reason)
         self.edits[name] = edit
+        self.units[name] = ulab
         self.reasons[name] = reason
         return w
 
@@ -213,13 +312,14 @@ class ParamForm(QWidget):
         self._loading = True
         try:
             for name, edit in self.edits.items():
-                text = format_value(getattr(params, name))
+                text = display_value(name, getattr(params, name))
                 if isinstance(edit, QComboBox):
                     edit.setCurrentText(text)
                 else:
                     edit.setText(text)
         finally:
             self._loading = False
+        self._params = params
         self._revalidate()
         self._sync_preset_box()
 
@@ -248,34 +348,30 @@ class ParamForm(QWidget):
 
     def _revalidate(self) -> None:
         probs: dict[str, str] = {}
+        typed: dict[str, object] = {}
         candidate = copy.copy(self._params)
         for name, edit in self.edits.items():
-            if isinstance(edit, QComboBox):
-                setattr(candidate, name, edit.currentText())
-                continue
-            want_int = self._fields[name].type in (int, "int")
+            text = edit.currentText() if isinstance(edit, QComboBox) else edit.text()
             try:
-                setattr(candidate, name, parse_value(edit.text(), want_int))
+                typed[name] = parse_display(name, text)
+                setattr(candidate, name, typed[name])
             except ValueError as e:
                 probs[name] = str(e)
+        # what these settings do not use never blocks a run: a bad value there is ignored
+        # and the last valid one kept (it changes nothing: the engine does not read it)
+        unused = candidate.unused()
+        for name in unused:
+            probs.pop(name, None)
         if not probs:
-            probs = candidate.problems()
+            found = candidate.problems()
+            if any(name in unused for name in found):
+                for name in unused:
+                    setattr(candidate, name, getattr(self._params, name))
+                found = candidate.problems()
+            probs = {n: explain(n, p, getattr(candidate, n)) for n, p in found.items()}
         self.problems = probs
-        for name, edit in self.edits.items():
-            reason = self.reasons[name]
-            if name in probs:
-                edit.setStyleSheet(_INVALID_STYLE)
-                reason.setText(probs[name])
-                reason.show()
-            else:
-                edit.setStyleSheet("")
-                reason.hide()
-        if probs:
-            self.summary.setText(
-                "Fix before starting: " + "; ".join(f"{k} {v}" for k, v in probs.items())
-            )
-        else:
-            self.summary.setText("")
+        self.unused = unused
+        self._show_state(probs, unused, typed, candidate)
         was = self._valid
         self._valid = not probs
         if self._valid:
@@ -283,3 +379,35 @@ class ParamForm(QWidget):
             self.paramsChanged.emit(self._params)
         if was != self._valid:
             self.validityChanged.emit(self._valid)
+
+    def _show_state(self, probs: dict, unused: dict, typed: dict, candidate: Params) -> None:
+        for name, edit in self.edits.items():
+            reason = self.reasons[name]
+            used = name not in unused
+            for w in (edit, self.labels[name], self.units[name]):
+                w.setEnabled(used)
+            if name in probs:
+                edit.setStyleSheet(_INVALID_STYLE)
+                reason.setStyleSheet(_PROBLEM_STYLE)
+                reason.setText(probs[name])
+                reason.show()
+            elif not used:
+                edit.setStyleSheet("")
+                note = unused[name][0].upper() + unused[name][1:]
+                if name not in typed or typed[name] != getattr(candidate, name):
+                    note += " (the value typed is ignored)"
+                reason.setStyleSheet(_UNUSED_STYLE)
+                reason.setText(note)
+                reason.show()
+            else:
+                edit.setStyleSheet("")
+                reason.hide()
+        if probs:
+            self.summary.setText(
+                "Fix before starting: "
+                + "; ".join(f"{Params.describe(k)['label']} {v}" for k, v in probs.items())
+            )
+            if any(Params.describe(k)["level"] == "advanced" for k in probs):
+                self.show_advanced(True)
+        else:
+            self.summary.setText("")

@@ -1,15 +1,19 @@
-"""What the application remembers between sessions (QSettings): recent files, last folder."""
+"""What the application remembers between sessions (QSettings): recent files, last folder,
+the window's geometry and the layout of its docks."""
 
 from __future__ import annotations
 
 import json
 from pathlib import Path
 
-from PySide6.QtCore import QSettings
+from PySide6.QtCore import QByteArray, QSettings
 
-__all__ = ["AppSettings", "MAX_RECENT"]
+__all__ = ["AppSettings", "MAX_RECENT", "WINDOW_STATE_VERSION"]
 
 MAX_RECENT = 10
+#: the version of the dock layout saved (``QMainWindow.saveState``): bump it when the docks
+#: change, and a layout saved by an older version is ignored instead of misapplied
+WINDOW_STATE_VERSION = 1
 
 
 class AppSettings:
@@ -68,6 +72,25 @@ class AppSettings:
 
     def set_runs_folder(self, folder) -> None:
         self.q.setValue("runs_folder", str(folder))
+
+    # --- the window ---
+    def save_window(self, window) -> None:
+        """Remember ``window``'s geometry (size, position, maximised) and its docks' layout
+        (``QMainWindow.saveGeometry`` / ``saveState``)."""
+        self.q.setValue("window/geometry", window.saveGeometry())
+        self.q.setValue("window/state", window.saveState(WINDOW_STATE_VERSION))
+
+    def restore_window(self, window) -> bool:
+        """Give ``window`` the geometry and dock layout it had when it last closed; False when
+        none was saved (the window keeps its default size). Qt moves a geometry saved on a
+        larger or a missing screen back onto the screen."""
+        geometry, state = self.q.value("window/geometry"), self.q.value("window/state")
+        restored = False
+        if isinstance(geometry, QByteArray) and not geometry.isEmpty():
+            restored = bool(window.restoreGeometry(geometry))
+        if isinstance(state, QByteArray) and not state.isEmpty():
+            window.restoreState(state, WINDOW_STATE_VERSION)
+        return restored
 
     def sync(self) -> None:
         self.q.sync()

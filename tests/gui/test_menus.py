@@ -29,8 +29,8 @@ def test_file_menu_opens_tissue_angiogram_and_run(window, finished_run, monkeypa
     assert w.doc.tissue_source == {"kind": "demo"}
     w.menu_actions["notices"].trigger()
     assert "MNI" in w.notifier.messages("info")[-1].text
-    w.menu_actions["about"].trigger()
-    assert "SAVO Studio" in w.notifier.messages("info")[-1].text
+    w.menu_actions["about"].trigger()  # the dialog only (the version in the status bar)
+    assert "SAVO Studio" in w.notifier.messages("status")[-1].text
     assert w.about_dialog.isVisible()
     w.about_dialog.close()
 

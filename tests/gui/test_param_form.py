@@ -21,10 +21,11 @@ def test_every_parameter_has_a_row_with_unit_and_the_papers_meaning(window):
         assert md["doc"] in edit.toolTip()
         if md["unit"]:
             assert f"{md['unit']}" in edit.toolTip()
+        if md["display_unit"]:  # the row shows the unit the value is in (mm, not m)
             units = [c.text() for c in edit.parentWidget().findChildren(type(form.summary))]
-            assert md["unit"] in units, name
+            assert md["display_unit"] in units, name
     assert "paper: 3.2" in form.edits["gamma"].toolTip()
-    assert form.edits["r_root_m"].text() == "0.0015"
+    assert form.edits["r_root_m"].text() == "1.5"  # mm (tests/gui/test_param_names.py)
 
 
 def test_an_invalid_value_is_marked_with_its_reason_and_start_waits(demo_window, qtbot):
@@ -50,8 +51,9 @@ def test_an_invalid_value_is_marked_with_its_reason_and_start_waits(demo_window,
 
 def test_cross_field_problems_are_reported_on_the_field(window, qtbot):
     form = window.form
+    form.select_preset("paper")  # the schedule that uses t_init and t_final
     _type(qtbot, form.edits["t_final"], "1e13")
-    assert "must not exceed t_init" in form.reasons["t_final"].text()
+    assert "must not exceed initial temperature" in form.reasons["t_final"].text()
     _type(qtbot, form.edits["t_final"], "1e-10")
     assert form.valid
 

@@ -34,7 +34,7 @@ def test_a_session_round_trips_the_whole_state(demo_window, make_window, finishe
     assert w2.inputs.open_session(path), w2.notifier.texts()
     np.testing.assert_allclose(w2.doc.root_mm, (-20.0, 4.0, -18.0))
     assert w2.doc.params.to_dict() == quick(steps=123_456, n_end=300).to_dict()
-    assert w2.form.edits["steps"].text() == "123_456"
+    assert w2.form.edits["steps"].text() == "123\u202f456"  # SI digit groups, not "_"
     assert w2.doc.seed == 7 and w2.run_panel.seed_spin.value() == 7
     assert w2.doc.run_dir == finished_run
     assert w2.slices.background_box.currentText() == "angiogram MIP"
