@@ -32,7 +32,7 @@ def test_the_documented_example_move_works_with_no_other_change(tmp_path):
         ["git", "apply", "--verbose", str(DIFF)], cwd=copy, capture_output=True, text=True
     )
     assert r.returncode == 0, r.stderr
-    touched = {ln.split()[-1] for ln in r.stderr.splitlines() if ln.startswith("Applied patch")}
+    touched = {ln.split()[2] for ln in r.stderr.splitlines() if ln.startswith("Applied patch")}
     assert touched <= {
         "savo_gui/core/registry.py",
         "savo_gui/core/proposals.py",
