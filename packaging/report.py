@@ -39,6 +39,7 @@ def main(argv=None) -> int:
     ap.add_argument("bundle", type=Path)
     ap.add_argument("--tarball", type=Path)
     ap.add_argument("--pyinstaller-seconds", type=float)
+    ap.add_argument("--kernels-seconds", type=float, help="compiling the shipped kernels")
     ap.add_argument("--total-seconds", type=float)
     ap.add_argument("--json", type=Path, help="also write the report here")
     args = ap.parse_args(argv)
@@ -53,7 +54,7 @@ def main(argv=None) -> int:
     if args.tarball:
         report["tarball"] = str(args.tarball)
         report["tarball_bytes"] = args.tarball.stat().st_size
-    for key in ("pyinstaller_seconds", "total_seconds"):
+    for key in ("pyinstaller_seconds", "kernels_seconds", "total_seconds"):
         if getattr(args, key) is not None:
             report[key] = getattr(args, key)
 
@@ -67,6 +68,8 @@ def main(argv=None) -> int:
         t = args.total_seconds
         pyi = args.pyinstaller_seconds
         pyi_note = f" (PyInstaller {pyi / 60:.1f} min)" if pyi is not None else ""
+        if args.kernels_seconds is not None:
+            pyi_note += f", kernels compiled in {args.kernels_seconds:.0f} s"
         print(f"build time {t / 60:.1f} min{pyi_note}")
     if args.json:
         args.json.write_text(json.dumps(report, indent=2) + "\n", encoding="utf-8")

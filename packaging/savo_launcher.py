@@ -11,13 +11,18 @@ PyInstaller executable carries its own copy of the compressed Python modules (te
 and needs its own analysis pass at build time; a link costs neither, and both names run the
 same code, so they can never drift apart.
 
-First start. numba compiles the engine's kernels to machine code for the machine it runs on
-and keeps the result in ``NUMBA_CACHE_DIR`` (set by the runtime hook ``rthooks/pyi_rth_savo.py``
-to ``~/.cache/savo-studio/numba``). The cache cannot be built at packaging time: it is keyed
-on the executable's content and on the folder the bundle was unpacked to, and the code is
-compiled for the host CPU. So the first start of a bundle compiles them once, visibly: a
-splash screen in the GUI, a line on stderr in the CLI, before anything else runs; a stamp file
-in the cache folder records that it was done for this executable in this folder.
+First start. numba compiles the engine's kernels to machine code and keeps the result in
+its cache (``savo_gui/core/_config.py``: ``$NUMBA_CACHE_DIR/savo-<digest of the kernels'
+sources>``; the runtime hook ``rthooks/pyi_rth_savo.py`` sets ``NUMBA_CACHE_DIR`` to
+``~/.cache/savo-studio/numba``). ``packaging/build`` compiles every kernel once, for any x86-64
+CPU (``NUMBA_CPU_NAME=generic``, which the runtime hook sets for the bundle too), into the
+bundle's ``_internal/kernel-cache``. numba files a kernel's cache under a digest of the absolute
+folder of its source, which depends on where the user unpacked the bundle, so the first start
+copies those files into the user's cache folder under the name numba looks for
+(:func:`install_shipped_kernels`), then loads every kernel once (:func:`warm_up`, which would
+compile whatever was missing), visibly: a splash screen in the GUI, a line on stderr in the CLI,
+before anything else runs; a stamp file in the cache folder records that it was done for this
+executable in this folder.
 """
 
 from __future__ import annotations
@@ -25,6 +30,7 @@ from __future__ import annotations
 import hashlib
 import json
 import os
+import shutil
 import sys
 import threading
 import time
@@ -38,6 +44,8 @@ __all__ = [
     "warm_up",
     "warm_stamp",
     "cache_dir",
+    "shipped_kernels",
+    "install_shipped_kernels",
 ]
 
 #: names of the executable that open the GUI (``savo-gui``; ``savo-studio`` for a desktop
@@ -47,9 +55,15 @@ GUI_NAMES = ("savo-gui", "savo-studio")
 #: arguments after which the CLI only prints and exits, so compiling first would only delay
 INFO_FLAGS = ("-h", "--help", "--version")
 
-#: what the warm-up takes, said in the message so nobody thinks it hangs (165 s on an idle
-#: 2-core machine, a few minutes on a busy one)
-EXPECTED = "about three minutes"
+#: what the first start takes, said in the message so nobody thinks it hangs: with the kernels
+#: the bundle ships, copied then loaded (1 s; 3 s to the tree of `savo run --demo`) ...
+EXPECTED_SHIPPED = "a few seconds"
+#: ... and when they are compiled here (none shipped, or NUMBA_CPU_NAME changed: 26-29 s on
+#: the 2-core machine; docs/packaging.md)
+EXPECTED_COMPILE = "about half a minute"
+
+#: the folder of ``_internal/`` where packaging/build puts the kernels compiled for any CPU
+SHIPPED_DIR = "kernel-cache"
 
 
 def program(argv0: str) -> str:
@@ -117,6 +131,57 @@ def warm_up() -> float:
     return time.perf_counter() - t0
 
 
+def shipped_kernels() -> Path | None:
+    """The kernels this bundle carries, compiled at build time for a generic CPU (the folder
+    ``_internal/kernel-cache``), if they fit this run: frozen, the folder is there, and numba
+    compiles for the generic CPU they were compiled for (the runtime hook's default)."""
+    meipass = getattr(sys, "_MEIPASS", None)
+    if not meipass or os.environ.get("NUMBA_CPU_NAME") != "generic":
+        return None
+    path = Path(meipass) / SHIPPED_DIR
+    return path if path.is_dir() else None
+
+
+def install_shipped_kernels(shipped: Path, base: Path | None = None) -> int:
+    """Copy the kernels compiled into ``shipped`` (a ``NUMBA_CACHE_DIR`` holding
+    ``savo-<digest>/<numba's folder name>/``) to where numba looks for them in this run: the
+    folder for this digest and this location of the sources, under ``base`` (default
+    ``NUMBA_CACHE_DIR``). Returns how many files were copied: 0 when ``shipped`` holds nothing
+    for these sources or the folder holds kernels already.
+
+    Each file is written under a temporary name and renamed, the data files before the
+    indexes, so that a process starting meanwhile never reads half a file."""
+    from savo_gui.core import _config
+
+    src = shipped / _config.CACHE_DIR.name
+    subs = [p for p in src.iterdir() if p.is_dir()] if src.is_dir() else []
+    if len(subs) != 1:
+        return 0
+    dest = _config.kernel_folder(base)
+    if any(dest.glob("*.nbi")):
+        return 0
+    dest.mkdir(parents=True, exist_ok=True)
+    files = sorted((p for p in subs[0].iterdir() if p.is_file()), key=lambda p: p.suffix == ".nbi")
+    for f in files:
+        tmp = dest / f".{f.name}.{os.getpid()}.tmp"
+        shutil.copyfile(f, tmp)
+        os.replace(tmp, dest / f.name)
+    return len(files)
+
+
+def _prepare() -> tuple[bool, str]:
+    """Before the warm-up: copy the shipped kernels if there are any; returns whether they
+    were used and the first-start message."""
+    shipped = shipped_kernels()
+    used = False
+    if shipped is not None:
+        try:
+            used = install_shipped_kernels(shipped) > 0
+        except OSError as err:  # a read-only home: the warm-up compiles (numba finds a place)
+            print(f"savo: cannot copy the compiled kernels ({err})", file=sys.stderr)
+    return used, _message(used)
+
+
 def _write_stamp(stamp: Path, seconds: float) -> None:
     try:
         stamp.parent.mkdir(parents=True, exist_ok=True)
@@ -126,20 +191,34 @@ def _write_stamp(stamp: Path, seconds: float) -> None:
         print(f"savo: cannot write {stamp} ({err})", file=sys.stderr)
 
 
-def _message() -> str:
+def _message(shipped: bool = False) -> str:
+    if shipped:
+        return (
+            "First start: loading the optimisation kernels compiled with SAVO Studio "
+            f"(once, {EXPECTED_SHIPPED}) into {cache_dir()}"
+        )
     return (
         "First start: compiling the optimisation kernels for this computer "
-        f"(once, {EXPECTED}) into {cache_dir()}"
+        f"(once, {EXPECTED_COMPILE}) into {cache_dir()}"
     )
+
+
+def _build_kernel_cache() -> int:
+    """``SAVO_BUILD_KERNEL_CACHE=1 NUMBA_CACHE_DIR=... savo``: packaging/build compiles every
+    kernel into the bundle this way (with NUMBA_CPU_NAME=generic), then exits."""
+    seconds = warm_up()
+    print(f"savo: kernels compiled in {seconds:.0f} s into {cache_dir()}", file=sys.stderr)
+    return 0
 
 
 def _run_cli(argv: list[str]) -> int:
     stamp = warm_stamp()
     if needs_warm_up(argv, stamp):
-        print(f"savo: {_message()} ...", file=sys.stderr, flush=True)
+        _, message = _prepare()
+        print(f"savo: {message} ...", file=sys.stderr, flush=True)
         seconds = warm_up()
         _write_stamp(stamp, seconds)
-        print(f"savo: kernels compiled in {seconds:.0f} s", file=sys.stderr, flush=True)
+        print(f"savo: kernels ready in {seconds:.0f} s", file=sys.stderr, flush=True)
     from savo_gui.cli import main as cli_main
 
     return cli_main(argv)
@@ -190,9 +269,10 @@ def _run_gui(argv: list[str]) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     splash = _splash(app)
     splash.show()
+    _, message = _prepare()
     align = Qt.AlignmentFlag.AlignBottom | Qt.AlignmentFlag.AlignHCenter
-    splash.showMessage(_message().replace(" into ", "\ninto "), align, QColor("white"))
-    print(f"savo-gui: {_message()} ...", file=sys.stderr, flush=True)
+    splash.showMessage(message.replace(" into ", "\ninto "), align, QColor("white"))
+    print(f"savo-gui: {message} ...", file=sys.stderr, flush=True)
     app.processEvents()
     result: dict = {}
 
@@ -211,7 +291,7 @@ def _run_gui(argv: list[str]) -> int:
         print(f"savo-gui: warm-up failed: {result['error']!r}", file=sys.stderr)
     else:
         _write_stamp(stamp, result["seconds"])
-        print(f"savo-gui: kernels compiled in {result['seconds']:.0f} s", file=sys.stderr)
+        print(f"savo-gui: kernels ready in {result['seconds']:.0f} s", file=sys.stderr)
     splash.showMessage("Opening the main window ...", align, QColor("white"))
     app.processEvents()
     from savo_gui.gui.app import main as gui_main  # the GUI's modules load behind the splash
@@ -224,6 +304,8 @@ def main() -> int:
     import multiprocessing
 
     multiprocessing.freeze_support()  # dask/multiprocessing workers re-enter here
+    if os.environ.get("SAVO_BUILD_KERNEL_CACHE") == "1":
+        return _build_kernel_cache()
     argv = sys.argv[1:]
     if program(sys.argv[0]) == "gui":
         return _run_gui(argv)

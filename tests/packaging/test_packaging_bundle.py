@@ -6,9 +6,10 @@ clones the committed HEAD of this repository into a temporary folder, runs
 ``bash packaging/build`` there (a fresh virtual environment, PyInstaller, the bundle and its
 .tar.gz: docs/packaging.md gives the measured time), unpacks the .tar.gz into another folder
 (whose name has a space) and runs the bundle from it with an environment that has no Python
-on PATH and a fresh home: ``savo --version``, the GUI's first start (splash, kernels
-compiled, main window on the demo) under its own Xvfb, a second start, and a demo anneal from
-the command line. ``SAVO_TEST_BUNDLE=path/to/SAVO-Studio-*.tar.gz`` tests a built .tar.gz
+on PATH and a fresh home: ``savo --version``, the GUI's first start (splash, the shipped
+kernels loaded, main window on the demo) under its own Xvfb, a second start, a demo anneal
+from the command line, and a first start of the command line in another fresh home (time to
+the tree). ``SAVO_TEST_BUNDLE=path/to/SAVO-Studio-*.tar.gz`` tests a built .tar.gz
 instead of building one.
 
 Screenshots and a summary (sizes, times) go to ``SAVO_TEST_BUNDLE_OUT`` (default
@@ -19,6 +20,7 @@ from __future__ import annotations
 
 import json
 import os
+import re
 import shutil
 import subprocess
 import sys
@@ -222,6 +224,8 @@ def test_bundle_holds_both_programs_the_demo_its_notices_and_the_desktop_entry(b
     for size in (16, 32, 48, 128, 256):
         assert (bundle / f"share/icons/hicolor/{size}x{size}/apps/savo-studio.png").is_file()
     assert os.access(bundle / "install-desktop-entry", os.X_OK)
+    # the kernels, compiled at build time for a generic CPU (packaging/build)
+    assert list((bundle / "_internal" / "kernel-cache").glob("savo-*/core_*/loop.anneal-*.nbi"))
 
 
 def test_bundle_is_lean_no_test_suites_no_unused_qt(bundle):
@@ -284,10 +288,19 @@ def first_start(bundle, user, display, tmp_path_factory):
     return {"log": log.read_text(), "splash": splash, "main": main}
 
 
-def test_first_start_compiles_the_kernels_with_a_splash_then_opens_the_demo(first_start, user):
+def _shipped(bundle: Path) -> list[str]:
+    return sorted(p.name for p in (bundle / "_internal" / "kernel-cache").rglob("*.nbc"))
+
+
+def test_first_start_loads_the_shipped_kernels_with_a_splash_then_opens_the_demo(
+    first_start, bundle, user
+):
     log = first_start["log"]
-    assert "First start: compiling the optimisation kernels" in log
-    assert "kernels compiled in" in log
+    assert "First start: loading the optimisation kernels compiled with SAVO Studio" in log
+    ready = re.search(r"kernels ready in (\d+) s", log)
+    assert ready, log[-3000:]
+    SUMMARY["first_start_kernels_seconds"] = int(ready.group(1))
+    _save_summary()
     splash = first_start["splash"]
     h, w, _ = splash.shape
     centre = splash[h // 2 - 40 : h // 2 + 40, w // 2 - 100 : w // 2 + 100]
@@ -297,8 +310,9 @@ def test_first_start_compiles_the_kernels_with_a_splash_then_opens_the_demo(firs
     for problem in ("Traceback", "Could not load the Qt platform plugin", "Cannot load library"):
         assert problem not in log, log[-3000:]
     cache = Path(user["HOME"]) / ".cache" / "savo-studio" / "numba"
-    assert list(cache.rglob("*.nbi")), "numba wrote no cache"
     assert list(cache.glob("warm-*.json"))
+    # the shipped kernels, copied; nothing compiled besides
+    assert sorted(p.name for p in cache.rglob("*.nbc")) == _shipped(bundle)
 
 
 def test_second_start_opens_without_compiling(first_start, bundle, user, display, tmp_path):
@@ -338,6 +352,31 @@ def test_demo_anneal_from_the_bundle_uses_the_warm_cache(first_start, bundle, us
     assert "First start" not in r.stderr
     assert (tmp_path / "run" / "tree.csv").is_file()
     assert sorted(p.name for p in cache.rglob("*.nbc")) == before, "the run compiled kernels"
+
+
+def test_a_first_start_of_the_command_line_shows_a_tree_in_seconds(bundle, tmp_path):
+    """Another machine, as it were: a fresh home, ``savo run --demo`` straight away."""
+    home = tmp_path / "home"
+    home.mkdir()
+    env = {"HOME": str(home), "PATH": str(tmp_path), "LANG": "C.UTF-8"}
+    t0 = time.monotonic()
+    r = subprocess.run(
+        [str(bundle / "savo"), "run", "--demo", "--n-end", "64", "--steps", "1e5"]
+        + ["--out", str(tmp_path / "run"), "--quiet"],
+        env=env,
+        cwd=tmp_path,
+        capture_output=True,
+        text=True,
+        timeout=600,
+    )
+    seconds = time.monotonic() - t0
+    SUMMARY["cli_first_start_to_tree_seconds"] = round(seconds, 1)
+    _save_summary()
+    assert r.returncode == 0, r.stderr[-3000:]
+    assert "First start: loading the optimisation kernels compiled with SAVO Studio" in r.stderr
+    assert (tmp_path / "run" / "tree.csv").is_file()
+    cache = home / ".cache" / "savo-studio" / "numba"
+    assert sorted(p.name for p in cache.rglob("*.nbc")) == _shipped(bundle), "it compiled"
 
 
 def test_summary_is_written(bundle):
