@@ -34,6 +34,7 @@ from .kernels import (
     P_AWV,
     P_CUMW,
     P_RELAX,
+    P_STEP,
     X_ATBEST,
     X_BCS,
     X_BSTEP,
@@ -50,9 +51,10 @@ from .kernels import (
     sphere_add,
     sphere_move_delta,
     terminal_radius,
+    valid_pair,
 )
 from .moves import N_SAVE, swap_relax_apply, swap_relax_undo
-from .proposals import propose_pair, propose_position
+from .proposals import CUBE, RANDOM_PAIR, propose_pair, propose_position
 from .registry import N_KINDS, PAIR, TERMINAL
 from .rng import randbelow, uniform
 
@@ -148,8 +150,15 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n
         dcv = 0.0
         dco = 0.0
         if is_swap:
-            a, b = propose_pair(KIND_PROPOSAL[kind], tree, knn, rng, n)
-            feasible = a > 0
+            if KIND_PROPOSAL[kind] == RANDOM_PAIR:  # the paper's swap, drawn here
+                while True:
+                    a = 1 + randbelow(rng, n - 1)
+                    b = 1 + randbelow(rng, n - 1)
+                    if valid_pair(tree.parent, tree.nterm, a, b):
+                        break
+            else:
+                a, b = propose_pair(KIND_PROPOSAL[kind], tree, knn, rng, n)
+                feasible = a > 0
             if feasible:
                 if relax and tree.parent[a] != tree.parent[b]:
                     # compound move, applied now and undone below if rejected; the best state
@@ -171,9 +180,16 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n
             else:
                 v = 1 + randbelow(rng, n_bif)
             a = v
-            feasible, nx, ny, nz = propose_position(
-                KIND_PROPOSAL[kind], kind, tree, grid, cache, phys, ps, rng, v
-            )
+            proposal = KIND_PROPOSAL[kind]
+            if proposal == CUBE:  # the paper's move, drawn here: no call on the hot path
+                d = ps[P_STEP + kind]
+                nx = tree.pos[v, 0] + d * (2.0 * uniform(rng) - 1.0)
+                ny = tree.pos[v, 1] + d * (2.0 * uniform(rng) - 1.0)
+                nz = tree.pos[v, 2] + d * (2.0 * uniform(rng) - 1.0)
+            else:
+                feasible, nx, ny, nz = propose_position(
+                    proposal, kind, tree, grid, cache, phys, ps, rng, v
+                )
             if feasible:
                 if is_term:
                     lab = label_at(grid, nx, ny, nz)

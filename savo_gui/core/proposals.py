@@ -3,7 +3,10 @@
 The loop (:func:`savo_gui.core.loop.anneal`) draws a kind, draws the node it moves (by the
 kind's target, :data:`savo_gui.core.registry.MOVES`), then calls :func:`propose_position` or
 :func:`propose_pair`, which dispatch on the kind's *proposal*; everything after (feasibility,
-incremental cost, Metropolis, commit, counters) is the same for every kind of a target. A new
+incremental cost, Metropolis, commit, counters) is the same for every kind of a target. The
+paper's two proposals (``cube``, ``random_pair``) are drawn by the loop itself, the same
+draws in the same order as :func:`_cube` and :func:`_random_pair`: through the dispatcher
+the paper preset ran 10-17% slower (``savo bench``, docs/engine.md). A new
 proposal is a kernel here, a branch in its dispatcher and a name in
 ``registry.PROPOSALS`` (docs/architecture.md, "Adding a move").
 
