@@ -20,6 +20,8 @@ from matplotlib.figure import Figure
 
 from savo_gui.analysis.morphometry import LogNormalFit, OrderTable
 
+from ..core.atomic import atomic_path
+
 __all__ = ["order_figure", "gamma_figure", "comparison_figures", "save_figure", "QUANTITIES"]
 
 # quantity -> (column prefix, unit suffix, axis label)
@@ -133,5 +135,6 @@ def comparison_figures(comparison) -> dict[str, Figure]:
 
 def save_figure(fig: Figure, path: str | os.PathLike, dpi: int = 150) -> Path:
     path = Path(path)
-    fig.savefig(path, dpi=dpi)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=dpi)
     return path

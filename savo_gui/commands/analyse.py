@@ -68,6 +68,8 @@ from savo_gui.io.trees import (
 from savo_gui.io.vtp import write_vtp
 from savo_gui.model.tree import VascularTree
 
+from ..core.atomic import atomic_open, atomic_write_text
+
 __all__ = [
     "register",
     "run",
@@ -287,7 +289,7 @@ def analyse_tree(
 
 def write_bifurcations_csv(path: Path, m: Morphometry) -> None:
     b = m.bifurcations
-    with open(path, "w", newline="", encoding="utf-8") as fh:
+    with atomic_open(path, newline="") as fh:
         fh.write(
             f"# branch points of {m.tree.name}: radii in mm; gamma solves r_p^g = sum r_d^g "
             "(empty: no positive root); orders of the parent segment\n"
@@ -388,7 +390,7 @@ def write_tree_outputs(
             write_label_nifti(d / "territories.nii.gz", tmap.labels, tmap.affine)
         with (
             naming(d / "territories.csv"),
-            open(d / "territories.csv", "w", newline="", encoding="utf-8") as fh,
+            atomic_open(d / "territories.csv", newline="") as fh,
         ):
             fh.write(
                 "# territories: flow = tree flow into the territory (ml/min), volume in ml, "
@@ -402,12 +404,12 @@ def write_tree_outputs(
             np.count_nonzero((tmap.labels > 0) & ~tmap.covered)
         )
     with naming(d / "summary.json"):
-        (d / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+        atomic_write_text(d / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
     return summary
 
 
 def _write_stacked_tables(path: Path, tables: dict) -> None:
-    with open(path, "w", newline="", encoding="utf-8") as fh:
+    with atomic_open(path, newline="") as fh:
         fh.write("# per-MDDSO-order tables of each series; units as orders.csv\n")
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(["series", *ORDER_TABLE_COLUMNS])
@@ -452,7 +454,7 @@ def _cohort(out: Path, analyses: list[Morphometry], groups, percentiles, figures
     d = out / "cohort"
     d.mkdir(parents=True, exist_ok=True)
     refset = ReferenceSet.from_analyses(analyses, percentiles)
-    with open(d / "trees.csv", "w", newline="", encoding="utf-8") as fh:
+    with atomic_open(d / "trees.csv", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(
             [
@@ -494,7 +496,7 @@ def _cohort(out: Path, analyses: list[Morphometry], groups, percentiles, figures
             lines.append(tab.format(f"per-MDDSO-order table, {n}-order trees ({tab.n_trees})"))
     gsum = {}
     g = refset.gamma("kept")
-    with open(d / "gamma.csv", "w", newline="", encoding="utf-8") as fh:
+    with atomic_open(d / "gamma.csv", newline="") as fh:
         w = csv.writer(fh, lineterminator="\n")
         w.writerow(["tree", "parent_segment", "gamma"])
         for m in refset.kept:
@@ -523,7 +525,7 @@ def _cohort(out: Path, analyses: list[Morphometry], groups, percentiles, figures
         "discarded": refset.discarded,
         "gamma": gsum,
     }
-    (d / "summary.json").write_text(json.dumps(_jsonable(summary), indent=2) + "\n")
+    atomic_write_text(d / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
     return "\n\n".join(lines)
 
 

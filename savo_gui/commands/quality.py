@@ -30,6 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from ..core.annealer import Annealer
+from ..core.atomic import atomic_path, atomic_write_text
 from ..core.params import FAST_STEPS_PER_TERMINAL, PRESETS, Params
 
 __all__ = [
@@ -473,7 +474,8 @@ def plot(res: dict, path) -> Path:
     )
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
-    fig.savefig(path, dpi=100)
+    with atomic_path(path) as tmp:
+        fig.savefig(tmp, dpi=100)
     plt.close(fig)
     return path
 
@@ -520,7 +522,7 @@ def cmd_quality(args: argparse.Namespace) -> int:
                             args.seed, csv, args.points, not args.no_rescore, log,
                             out if args.save_trees else None)  # fmt: skip
     res["tissue"] = name
-    (out / "quality.json").write_text(json.dumps(res, indent=1))
+    atomic_write_text(out / "quality.json", json.dumps(res, indent=1))
     png = plot(res, out / "quality.png")
     if args.json:
         print(json.dumps(res))

@@ -15,10 +15,12 @@ process's umask), not the 0600 of :func:`tempfile.mkstemp`.
 from __future__ import annotations
 
 import os
+import secrets
 import tempfile
+from contextlib import contextmanager
 from pathlib import Path
 
-__all__ = ["atomic_write", "atomic_write_text", "current_umask"]
+__all__ = ["atomic_write", "atomic_write_text", "atomic_path", "atomic_open", "current_umask"]
 
 
 def current_umask() -> int:
@@ -81,3 +83,46 @@ def atomic_write(path, data: bytes, *, keep_previous=None) -> Path:
 def atomic_write_text(path, text: str) -> Path:
     """:func:`atomic_write` of UTF-8 text."""
     return atomic_write(path, text.encode("utf-8"))
+
+
+@contextmanager
+def atomic_path(path):
+    """A temporary path beside ``path`` to write to (by a library that wants a file name:
+    nibabel, matplotlib); on leaving the block it is fsynced, given the umask's mode and
+    renamed to ``path``. On an error nothing is renamed and the temporary file is removed.
+
+    The temporary name keeps ``path``'s suffixes (``.nii.gz``, ``.png``), so a writer that
+    picks the format from the name picks the right one.
+
+    >>> with atomic_path(out / "territories.nii.gz") as tmp:
+    ...     nib.save(img, tmp)
+    """
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    suffix = "".join(path.suffixes)
+    base = path.name[: len(path.name) - len(suffix)] if suffix else path.name
+    tmp = path.with_name(f".{base}.{secrets.token_hex(4)}.tmp{suffix}")
+    try:
+        yield tmp
+        fd = os.open(tmp, os.O_RDONLY)
+        try:
+            os.fchmod(fd, 0o666 & ~current_umask())
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+        os.replace(tmp, path)
+    except BaseException:
+        if os.path.exists(tmp):
+            os.unlink(tmp)
+        raise
+
+
+@contextmanager
+def atomic_open(path, *, newline: str | None = None):
+    """A text file to write (UTF-8) that replaces ``path`` atomically when the block ends.
+
+    >>> with atomic_open(out / "orders.csv", newline="") as fh:
+    ...     csv.writer(fh).writerows(rows)
+    """
+    with atomic_path(path) as tmp, open(tmp, "w", encoding="utf-8", newline=newline) as fh:
+        yield fh

@@ -16,6 +16,8 @@ import numpy as np
 from savo_gui.analysis.morphometry import ORDER_TABLE_COLUMNS, OrderTable
 from savo_gui.model.tree import Segments
 
+from ..core.atomic import atomic_open
+
 __all__ = ["SEGMENT_COLUMNS", "write_segments_csv", "write_orders_csv", "read_csv_table"]
 
 SEGMENT_COLUMNS = (
@@ -63,7 +65,7 @@ def write_segments_csv(
     terr = np.full(m, -1) if territory is None else np.asarray(territory)
     dd = np.full(m, -1) if ddso is None else np.asarray(ddso)
     a, b = segs.start_mm, segs.end_mm
-    with open(path, "w", newline="", encoding="utf-8") as fh:
+    with atomic_open(path, newline="") as fh:
         fh.write(
             f"# segments of {segs.tree.name}: coordinates, length and radius in mm, flow in "
             f"ml/min (empty if unknown), orders dimensionless (1 = terminal), territory 0 = "
@@ -102,7 +104,7 @@ def write_orders_csv(path: str | os.PathLike, table: OrderTable, *, source: str 
     parent has that order)."""
     path = Path(path)
     lo, hi = table.percentiles
-    with open(path, "w", newline="", encoding="utf-8") as fh:
+    with atomic_open(path, newline="") as fh:
         fh.write(
             f"# per-{table.scheme.upper()}-order morphometry{' of ' + source if source else ''}"
             f" ({table.n_trees} tree(s), segments pooled): radius and length in mm; "

@@ -27,6 +27,8 @@ import numpy as np
 
 from savo_gui.model.tree import VascularTree
 
+from ..core.atomic import atomic_write_text
+
 __all__ = [
     "Camera",
     "VIEWS",
@@ -379,7 +381,7 @@ def write_povray_scene(
         else:
             out.append(f"  cone {{ {_vec(a)}, {ra:.6f}, {_vec(b)}, {rb:.6f} texture {{ T{ci} }} }}")
     out.append("}")
-    pov_path.write_text("\n".join(out) + "\n", encoding="ascii")
+    atomic_write_text(pov_path, "\n".join(out) + "\n")
     ini = [
         f"Input_File_Name={pov_path.name}",
         f"Output_File_Name={png_path.name}",
@@ -391,7 +393,7 @@ def write_povray_scene(
         "Display=Off",
         "Verbose=Off",
     ]
-    ini_path.write_text("\n".join(ini) + "\n", encoding="ascii")
+    atomic_write_text(ini_path, "\n".join(ini) + "\n")
     return PovScene(pov_path, ini_path, png_path, cam, len(all_prims))
 
 

@@ -28,6 +28,8 @@ import numpy as np
 
 from savo_gui.model.tree import TreeError, VascularTree
 
+from ..core.atomic import atomic_write_text
+
 __all__ = ["read_swc", "write_swc", "SWCError"]
 
 
@@ -170,5 +172,5 @@ def write_swc(tree: VascularTree, path: str | os.PathLike, *, comment: str | Non
         f"{float(tree.radius_mm[i])!r} {swc_par[i]}"
         for i, (x, y, z) in enumerate(tree.xyz_mm)
     ]
-    path.write_text("\n".join(head + rows) + "\n", encoding="utf-8")
+    atomic_write_text(path, "\n".join(head + rows) + "\n")
     return path

@@ -24,6 +24,8 @@ from savo_gui.io.swc import read_swc
 from savo_gui.io.treecsv import read_tree_csv
 from savo_gui.model.tree import VascularTree
 
+from ..core.atomic import atomic_path
+
 __all__ = [
     "RunDirectory",
     "read_tree",
@@ -96,7 +98,8 @@ def write_label_nifti(path: str | os.PathLike, labels: np.ndarray, affine: np.nd
     img.set_qform(img.affine, code=1)
     img.set_sform(img.affine, code=1)
     img.header.set_xyzt_units("mm")
-    nib.save(img, str(p))
+    with atomic_path(p) as tmp:
+        nib.save(img, str(tmp))
     return p
 
 

@@ -20,6 +20,7 @@ import numpy as np
 
 from savo_gui.core.tissue import GREY, OUTSIDE, WHITE, Tissue
 
+from ..core.atomic import atomic_path
 from .errors import InputError, SegmentationError
 from .hemisphere import Plane, estimate_midsagittal_plane, split_hemisphere
 from .image import Volume, read_volume
@@ -185,7 +186,8 @@ def save_labels_nifti(tissue: Tissue, path) -> Path:
     img.header["descrip"] = b"SAVO tissue: 0 outside, 1 grey, 2 white"
     img.set_data_dtype(np.uint8)
     p.parent.mkdir(parents=True, exist_ok=True)
-    nib.save(img, p)
+    with atomic_path(p) as tmp:
+        nib.save(img, tmp)
     return p
 
 

@@ -26,6 +26,8 @@ import numpy as np
 
 from savo_gui.model.tree import Segments
 
+from ..core.atomic import atomic_write_text
+
 __all__ = ["write_vtp", "segment_polylines"]
 
 _VTK_TYPES = {
@@ -165,5 +167,5 @@ def write_vtp(
         "</PolyData>",
         "</VTKFile>",
     ]
-    path.write_text("\n".join(parts) + "\n", encoding="ascii")
+    atomic_write_text(path, "\n".join(parts) + "\n")
     return path
