@@ -56,6 +56,7 @@ from savo_gui.analysis.territories import (
     label_tissue,
     split_territories,
 )
+from savo_gui.io.export import naming
 from savo_gui.io.morphometry_csv import write_orders_csv, write_segments_csv
 from savo_gui.io.swc import read_swc
 from savo_gui.io.trees import (
@@ -191,18 +192,6 @@ def _existing_dir(path: Path) -> Path:
         if p.is_dir():
             return p
     return Path(".")
-
-
-@contextmanager
-def naming(path):
-    """Give an OSError raised inside the block ``path`` as its file name when it has none (a
-    ``write()`` on a full disk names no file)."""
-    try:
-        yield
-    except OSError as e:
-        if not e.filename:
-            e.filename = str(path)
-        raise
 
 
 @contextmanager

@@ -33,7 +33,7 @@ from .treecsv import write_tree_csv
 from .trees import write_label_nifti
 from .vtp import write_vtp
 
-__all__ = ["EXPORT_FORMATS", "ExportResult", "export_tree", "suffixes"]
+__all__ = ["EXPORT_FORMATS", "ExportResult", "export_tree", "naming", "suffixes"]
 
 #: every format, in the order they are written
 EXPORT_FORMATS = ("swc", "treecsv", "vtp", "csv", "pov", "nifti")
@@ -68,8 +68,9 @@ class ExportResult:
 
 
 @contextmanager
-def _naming(path: Path):
-    """An OSError raised inside names ``path`` when it names no file (a full disk)."""
+def naming(path):
+    """Give an OSError raised inside the block ``path`` as its file name when it has none (a
+    ``write()`` on a full disk names no file)."""
     try:
         yield
     except OSError as e:
@@ -159,25 +160,25 @@ def export_tree(
     }
     for fmt in formats:
         if fmt == "swc":
-            with _naming(at(".swc")):
+            with naming(at(".swc")):
                 res.paths.append(Path(write_swc(tree, at(".swc"), comment="SAVO Studio tree")))
         elif fmt == "treecsv":
-            with _naming(at(".tree.csv")):
+            with naming(at(".tree.csv")):
                 res.paths.append(Path(write_tree_csv(tree, at(".tree.csv"))))
         elif fmt == "vtp":
-            with _naming(at(".vtp")):
+            with naming(at(".vtp")):
                 out = write_vtp(at(".vtp"), m.segments, cells, mirror_plane_x_mm=mirror_plane_x_mm)
                 res.paths.append(Path(out))
         elif fmt == "csv":
-            with _naming(at("_segments.csv")):
+            with naming(at("_segments.csv")):
                 res.paths.append(Path(write_segments_csv(at("_segments.csv"), m.segments, **cells)))
-            with _naming(at("_orders.csv")):
+            with naming(at("_orders.csv")):
                 res.paths.append(
                     Path(write_orders_csv(at("_orders.csv"), m.table, source=tree.name))
                 )
         elif fmt == "pov":
             size = {k: v for k, v in (("width", width), ("height", height)) if v is not None}
-            with _naming(at(".pov")):
+            with naming(at(".pov")):
                 res.scene = write_povray_scene(
                     at(".pov"),
                     tree,
@@ -197,6 +198,6 @@ def export_tree(
             lab, aff = res.territory_map.labels, res.territory_map.affine
             if mirror_plane_x_mm is not None:
                 lab, aff = mirror_label_volume(lab, aff, terr.k, mirror_plane_x_mm)
-            with _naming(at("_territories.nii.gz")):
+            with naming(at("_territories.nii.gz")):
                 res.paths.append(Path(write_label_nifti(at("_territories.nii.gz"), lab, aff)))
     return res
