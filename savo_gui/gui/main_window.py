@@ -115,8 +115,10 @@ class MainWindow(QMainWindow):
         self._connect()
         self.setAcceptDrops(True)
         self._update_start()
-        # the size, place and dock layout of the last window closed (saved by closeEvent)
-        self.settings.restore_window(self)
+        # the size, place and dock layout of the last window closed (saved by closeEvent);
+        # the first time, wide enough for the docks' contents and the views, within the screen
+        if not self.settings.restore_window(self):
+            self._fit_to_contents()
 
     # --- layout ---
     def _build_layout(self) -> None:
@@ -143,9 +145,23 @@ class MainWindow(QMainWindow):
         bar = self.style().pixelMetric(QStyle.PixelMetric.PM_ScrollBarExtent)
         docks = (self.run_dock, self.plots_dock)
         widths = [d.widget().widget().minimumSizeHint().width() + bar + 4 for d in docks]
+        self._dock_widths = widths
         self.resizeDocks(list(docks), widths, Qt.Orientation.Horizontal)
         self.statusBar().addPermanentWidget(self.view3d.detail_label)
         self.statusBar().showMessage("Open a tissue or the demo (File menu) to begin")
+
+    def _fit_to_contents(self) -> None:
+        """The first window: as wide as the docks' contents plus the views need (so no
+        control is cut off and nothing scrolls), but never wider or taller than the screen."""
+        want = sum(self._dock_widths) + self.centralWidget().minimumSizeHint().width() + 24
+        w, h = max(self.width(), want), self.height()
+        screen = self.screen()
+        if screen is not None:
+            avail = screen.availableGeometry()
+            w, h = min(w, avail.width()), min(h, avail.height())
+        self.resize(w, h)
+        docks = [self.run_dock, self.plots_dock]
+        self.resizeDocks(docks, self._dock_widths, Qt.Orientation.Horizontal)
 
     def _dock(self, title: str, widget: QWidget, area) -> QDockWidget:
         """A dock holding ``widget`` in a scroll area: what the dock shows (a progress line,

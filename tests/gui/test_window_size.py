@@ -117,7 +117,10 @@ def test_geometry_and_dock_layout_are_restored_on_the_next_launch(tmp_path):
         env.pop("WAYLAND_DISPLAY", None)
         first = _launch("save", env)
         assert first["screen"][0] >= 1900, first
-        assert first["size"] == [1234, 777] and first["before_show"] == [1500, 950], first
+        assert first["size"] == [1234, 777], first
+        # the first launch: wide enough for the docks and views, within the screen
+        assert 1500 <= first["before_show"][0] <= first["screen"][0], first
+        assert first["before_show"][1] == 950, first
         assert (config / "SAVO" / "SAVO Studio.conf").is_file()
         second = _launch("show", env)
     assert second["before_show"] == [1234, 777], second
