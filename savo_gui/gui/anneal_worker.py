@@ -16,15 +16,15 @@ and return at the next yield.
 
 from __future__ import annotations
 
+import contextlib
 import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
 from savo_gui.io.lock import DirectoryLock, LockHeld, LockOwner
-from savo_gui.io.rundir import run_chunks
+from savo_gui.io.rundir import RunService, run_chunks
 
-from .notifier import describe_error
 from .threads import background_priority
 
 __all__ = ["AnnealJob", "AnnealUpdate", "AnnealFailed", "anneal_updates"]
@@ -85,15 +85,6 @@ class AnnealUpdate:
     drawn: threading.Event | None = None
 
 
-def _try(notes: list[str], what: str, fn, *args) -> bool:
-    try:
-        fn(*args)
-        return True
-    except (OSError, RuntimeError) as e:  # full disk, read-only folder, RunDirError
-        notes.append(f"{what} failed: {describe_error(e)}; the anneal goes on in memory")
-        return False
-
-
 def anneal_updates(job: AnnealJob):
     """Generator of :class:`AnnealUpdate`; see the module notes for the protocol."""
     with background_priority(WORKER_NICE if job.nice is None else job.nice, WORKER_POLICY):
@@ -118,7 +109,8 @@ def _updates(job: AnnealJob):
         return (yield from _run(job, annealer, rundir))
     except AnnealFailed as e:
         if rundir is not None:
-            _try([], "writing status.json", rundir.write_status, "failed", annealer.step, str(e))
+            with contextlib.suppress(OSError):  # the disk that failed may refuse this too
+                rundir.write_status("failed", annealer.step, str(e))
         raise
     finally:
         if lock is not None:
@@ -131,23 +123,18 @@ def _run(job: AnnealJob, annealer, rundir):
     run_path = getattr(rundir, "path", None)
     last_mesh = -1.0
     last_best_step = None
-    service = run_chunks(
-        annealer,
-        rundir,
-        chunk_steps=max(1, int(job.first_chunk_steps)),
-        target_seconds=job.chunk_seconds,
-        checkpoint_seconds=job.checkpoint_seconds,
-        keep_going=True,  # a full disk: the anneal goes on in memory, the user is told
+    service = RunService(
+        run_chunks(
+            annealer,
+            rundir,
+            chunk_steps=max(1, int(job.first_chunk_steps)),
+            target_seconds=job.chunk_seconds,
+            checkpoint_seconds=job.checkpoint_seconds,
+            keep_going=True,  # a full disk: the anneal goes on in memory, the user is told
+        )
     )
     try:
-        command = None
-        while True:
-            try:
-                got = service.send(command) if command is not None else next(service)
-            except StopIteration as end:
-                result = end.value
-                break
-            command = None
+        for got in service:
             report = got.report
             upd = AnnealUpdate(
                 "running", report=report, notes=got.notes, run_dir=run_path, saved=got.saved
@@ -169,7 +156,8 @@ def _run(job: AnnealJob, annealer, rundir):
                     job.n_draw_timeouts += 1
             if reply == "stop":
                 yield AnnealUpdate("saving", report=report, run_dir=run_path)
-                command = "stop"
+                service.stop()
+        result = service.result
         phase = "finished" if result["state"] == "finished" else "stopped"
         tree = annealer.best_tree()
         mesh, extras = job.build_mesh(tree) if job.build_mesh else (None, {})
@@ -179,9 +167,7 @@ def _run(job: AnnealJob, annealer, rundir):
             tree=tree,
             mesh=mesh,
             extras=extras,
-            notes=[
-                n.replace("writing tree.csv", "writing the final files") for n in result["notes"]
-            ],
+            notes=result["notes"],
             run_dir=run_path,
             saved=result["saved"],
         )

@@ -516,12 +516,12 @@ def run_chunks(
     reason = ""
     notes: list[str] = []
 
-    def attempt(what: str, fn, *args) -> bool:
+    def attempt(what: str, fn, *args, file: str | None = None) -> bool:
         try:
             fn(*args)
             return True
         except (OSError, RunDirError) as e:
-            err = disk_error(e, rd.path / what) if isinstance(e, OSError) else e
+            err = disk_error(e, rd.path / (file or what)) if isinstance(e, OSError) else e
             if not keep_going:
                 raise err from e
             notes.append(f"writing {what} failed: {err}; the anneal goes on in memory")
@@ -564,7 +564,7 @@ def run_chunks(
             message = reason if state == "stopped" else ""
             result["cost"] = rd.finish(ann, state=state, message=message)
 
-        saved = attempt("tree.csv", finish)
+        saved = attempt("the final files", finish, file="tree.csv")
         cost = result.get("cost")
     return {
         "state": state,
@@ -574,6 +574,34 @@ def run_chunks(
         "saved": saved,
         "reason": reason,
     }
+
+
+class RunService:
+    """:func:`run_chunks` as a plain loop: ``for chunk in service: ...``, ``service.stop()``
+    to end after the chunk just seen, ``service.result`` (the generator's return value) after
+    the loop."""
+
+    def __init__(self, chunks):
+        self._chunks = chunks
+        self._command: str | None = None
+        self.result: dict | None = None
+
+    def __iter__(self):
+        while True:
+            try:
+                if self._command is None:
+                    got = next(self._chunks)
+                else:
+                    got = self._chunks.send(self._command)
+            except StopIteration as end:
+                self.result = end.value
+                return
+            self._command = None
+            yield got
+
+    def stop(self, reason: str = "stop") -> None:
+        """End the run after the chunk just yielded (``reason`` goes to status.json)."""
+        self._command = reason
 
 
 def execute(
@@ -630,22 +658,16 @@ def execute(
             ann = open_annealer(rd, from_previous=resume_from_previous, notes=notes)
             for note in notes:
                 say(note)
-            service = run_chunks(ann, rd, chunk_steps=chunk_steps, max_steps=max_steps)
-            command = None
-            while True:
-                try:
-                    got = service.send(command) if command is not None else next(service)
-                except StopIteration as end:
-                    result = end.value
-                    break
-                command = None
+            service = RunService(run_chunks(ann, rd, chunk_steps=chunk_steps, max_steps=max_steps))
+            for got in service:
                 if on_report is not None:
                     on_report(got.report, ann)
                 if stop.signum is not None:
                     say(f"{stop.name}: stopping at step {ann.step:,} and saving a checkpoint")
-                    command = f"stopped by {stop.name} at step {ann.step:,}"
+                    service.stop(f"stopped by {stop.name} at step {ann.step:,}")
                 elif should_stop is not None and should_stop():
-                    command = "stop"
+                    service.stop()
+            result = service.result
     except KeyboardInterrupt:
         # a second signal: quit now, keep the last checkpoint (the state in memory may be
         # part-way through a chunk's bookkeeping, so it is not saved)
