@@ -7,7 +7,6 @@ through the undo stack as :class:`SetRootCommand`), as napari's Qt widgets obser
 
 from __future__ import annotations
 
-import warnings
 from pathlib import Path
 
 import numpy as np
@@ -16,27 +15,12 @@ from PySide6.QtGui import QUndoCommand, QUndoStack
 
 from savo_gui.core.params import DEFAULT_PRESET, Params, preset
 from savo_gui.core.tissue import Tissue
-from savo_gui.io.errors import InputError, InputWarning
 from savo_gui.io.image import Volume
-from savo_gui.io.root import check_root
 
+from .root_status import RootStatus, root_status
 from .slicing import grid_factor
 
-__all__ = ["Document", "SetRootCommand", "root_warning"]
-
-
-def root_warning(tissue: Tissue, root_mm) -> str | None:
-    """Why a root position looks wrong (io's :func:`~savo_gui.io.root.check_root`), or None.
-
-    Never a refusal: a root deep inside tissue or far from it is the user's call (the engine
-    itself refuses only a root outside the tissue grid, when the run starts).
-    """
-    try:
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", InputWarning)
-            return check_root(tissue, root_mm).warning
-    except InputError as e:
-        return str(e)
+__all__ = ["Document", "SetRootCommand"]
 
 
 class SetRootCommand(QUndoCommand):
@@ -78,6 +62,14 @@ class Document(QObject):
         self.run_dir: Path | None = None
         self.undo_stack = QUndoStack(self)
         self._drag_start: np.ndarray | None = None
+        self._root_status: RootStatus | None = None  # made when first asked for
+
+    def root_status(self) -> RootStatus:
+        """The root's state (:func:`~.root_status.root_status`), made again after every
+        change of the root (undo and redo included), the tissue or the angiogram."""
+        if self._root_status is None:
+            self._root_status = root_status(self.tissue, self.root_mm, self.angiogram)
+        return self._root_status
 
     # --- tissue and angiogram ---
     def set_tissue(self, tissue: Tissue, source: dict, root_mm=None) -> None:
@@ -88,6 +80,7 @@ class Document(QObject):
         self.undo_stack.clear()
         self.root_mm = None if root_mm is None else np.array(root_mm, dtype=float)
         self.run_dir = None
+        self._root_status = None
         self.tissueChanged.emit()
         self.angiogramChanged.emit()
         self.rootChanged.emit()
@@ -101,12 +94,14 @@ class Document(QObject):
             grid_factor(self.tissue, volume)  # raises a readable ValueError
         self.angiogram = volume
         self.angiogram_path = path
+        self._root_status = None
         self.angiogramChanged.emit()
 
     # --- root ---
     def set_root(self, root_mm) -> None:
         """Set the root directly (undo commands and drags use this; users go via push_root)."""
         self.root_mm = None if root_mm is None else np.array(root_mm, dtype=float)
+        self._root_status = None
         self.rootChanged.emit()
 
     def push_root(self, root_mm, text: str = "Set root") -> None:

@@ -39,6 +39,8 @@ TISSUE_KINDS = {
 #: an angiogram is resampled onto the tissue grid refined this many times when the tissue's
 #: voxels are coarser than 1.5 mm (the demo's 2 mm tissue gets a 1 mm angiogram view)
 ANGIO_REFINE = 2
+#: an angiogram covering less than this fraction of the tissue draws a warning dialog
+ANGIO_MIN_COVERAGE = 0.5
 
 
 class InputActions(QObject):
@@ -111,9 +113,13 @@ class InputActions(QObject):
             self.doc.set_angiogram(vol, str(path))
             self.w.settings.add_recent("angiogram", [str(path)])
             cov = vol.meta.get("tissue_coverage")
-            if cov is not None and cov < 0.5:
-                self.w.notifier.status(
-                    f"Warning: the angiogram covers only {100 * cov:.0f}% of the tissue"
+            if cov is not None and cov < ANGIO_MIN_COVERAGE:
+                self.w.notifier.warning(
+                    "The angiogram covers little of the tissue",
+                    f"{Path(path).name} covers only {100 * cov:.1f} % of the tissue. It is "
+                    "shown where it overlaps; if it should cover the whole brain, it is "
+                    "probably of another subject or in another space (check that both "
+                    "images share the scanner's world coordinates).",
                 )
             ok = True
         return ok

@@ -1,5 +1,10 @@
 """The Inspect tab: morphometry beside BraVa (tables and the paper's figures), territory
-volumes and flows, for the current tree. The analysis runs in a worker thread."""
+volumes and flows, for the current tree. The analysis runs in a worker thread.
+
+The territory table names each territory and shows its colour in the 3-D view
+(:mod:`.tree_colours`). :meth:`InspectPanel.clear` (a new tissue, a new run) empties every
+table and drops the analysis under way, whose result would be the previous tree's.
+"""
 
 from __future__ import annotations
 
@@ -7,7 +12,8 @@ import warnings
 
 import numpy as np
 from matplotlib.backends.backend_qtagg import FigureCanvasQTAgg
-from PySide6.QtCore import QSize, Signal
+from PySide6.QtCore import QSize, Qt, Signal
+from PySide6.QtGui import QColor
 from PySide6.QtWidgets import (
     QComboBox,
     QHBoxLayout,
@@ -25,6 +31,7 @@ from superqt.utils import create_worker
 from savo_gui.analysis.morphometry import ORDER_TABLE_COLUMNS
 
 from .inspection import Inspection, ReferenceCache, inspect_tree
+from .tree_colours import TERRITORY_RGB, territory_name
 
 __all__ = ["InspectPanel"]
 
@@ -96,6 +103,8 @@ class InspectPanel(QWidget):
         self.worker = None
         self._pending = None
         self._closed = False
+        self._generation = 0  # raised by clear(): results of older analyses are dropped
+        self._worker_generation = 0
         lay = QVBoxLayout(self)
         lay.setContentsMargins(2, 2, 2, 2)
         top = QHBoxLayout()
@@ -139,7 +148,10 @@ class InspectPanel(QWidget):
         self.canvases: dict[str, _FigureCanvas] = {}
 
     # --- running the analysis ---
-    def clear(self) -> None:
+    def clear(self, note: str = "no tree yet") -> None:
+        """Show nothing (``note`` says why); an analysis under way or queued is dropped."""
+        self._generation += 1
+        self._pending = None
         self.result = None
         self.territory_table.clear()
         self.territory_table.setRowCount(0)
@@ -152,7 +164,8 @@ class InspectPanel(QWidget):
             c.deleteLater()
         self.canvases = {}
         self.summary_label.setText("")
-        self.state_label.setText("no tree yet")
+        self.state_label.setText(note)
+        self.state_label.setToolTip("")
 
     @property
     def busy(self) -> bool:
@@ -188,6 +201,7 @@ class InspectPanel(QWidget):
         w.errored.connect(self._on_error)
         w.finished.connect(self._on_finished)
         self.worker = w
+        self._worker_generation = self._generation
         w.start()
 
     def _on_finished(self) -> None:
@@ -197,10 +211,14 @@ class InspectPanel(QWidget):
             self.show_tree(*args)
 
     def _on_error(self, exc: Exception) -> None:
+        if self._worker_generation != self._generation:
+            return  # the tree analysed is no longer the one shown
         self.state_label.setText("analysis failed")
         self.notifier.user_error("Analysing the tree", exc)
 
     def _on_result(self, res: Inspection) -> None:
+        if self._worker_generation != self._generation:
+            return  # cleared since (a new run): this is the previous tree's
         self.result = res
         self._show_territories(res)
         self.series_box.blockSignals(True)
@@ -221,14 +239,28 @@ class InspectPanel(QWidget):
         if res.territories is None:
             _fill(self.territory_table, ["territory"], [])
             return
+        table = res.territories.table
         rows = [
             [
                 fmt.format(int(r[key]) if fmt == "{:d}" else float(r[key]))
                 for key, _h, fmt in _TERRITORY_COLUMNS
             ]
-            for r in res.territories.table
+            for r in table
         ]
         _fill(self.territory_table, [h for _k, h, _f in _TERRITORY_COLUMNS], rows)
+        # the first column: the territory's colour in the 3-D view and its name
+        for i, r in enumerate(table):
+            label = int(r["territory"])
+            item = self.territory_table.item(i, 0)
+            item.setText(f"{label}  {territory_name(label)}")
+            if 1 <= label <= len(TERRITORY_RGB):
+                item.setData(Qt.ItemDataRole.DecorationRole, QColor(*TERRITORY_RGB[label - 1]))
+            item.setToolTip(
+                f"Territory {label}: the tissue fed by the {territory_name(label)} from the "
+                "inlet (ranked by flow), drawn in this colour in the 3-D view (colour by "
+                "territory)"
+            )
+        self.territory_table.resizeColumnsToContents()
 
     def _show_series(self, label: str) -> None:
         if self.result is None or self.result.comparison is None or not label:

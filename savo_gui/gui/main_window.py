@@ -34,7 +34,7 @@ from savo_gui.core.annealer import Annealer
 
 from .anneal_worker import AnnealJob
 from .controller import AnnealController
-from .document import Document, root_warning
+from .document import Document
 from .exports import ExportActions
 from .inputs import InputActions
 from .inspect_panel import InspectPanel
@@ -217,12 +217,8 @@ class MainWindow(QMainWindow):
         self._update_start()
 
     def _on_root(self) -> None:
+        # what the root's place means is the line under the slice views (OrthoViewer)
         self.view3d.set_root(self.doc.root_mm)
-        if self.doc.tissue is not None and self.doc.root_mm is not None:
-            why = root_warning(self.doc.tissue, self.doc.root_mm)
-            self.slices.root_label.setStyleSheet("color: #b06000" if why else "")
-            if why:
-                self.notifier.status(f"Warning: {why}")
         self._update_start()
 
     def _on_params(self, params) -> None:
@@ -256,6 +252,9 @@ class MainWindow(QMainWindow):
             return "open a tissue or the demo (File menu)"
         if self.doc.root_mm is None:
             return "click in a slice view to set the root"
+        root = self.doc.root_status()
+        if root.blocks_start:
+            return root.reason
         if not self.form.valid:
             return "fix the marked parameters"
         return ""
@@ -265,7 +264,15 @@ class MainWindow(QMainWindow):
         self.run_panel.set_state(
             self.controller.state, can_start=not why, why=why, resumable=self.resumable()
         )
-        self.menu_actions["start"].setEnabled(not why and not self.controller.active)
+        # the Run menu is enabled as the buttons are, in every state
+        panel = self.run_panel
+        for key, button in (
+            ("start", panel.start_button),
+            ("pause", panel.pause_button),
+            ("resume", panel.resume_button),
+            ("stop", panel.stop_button),
+        ):
+            self.menu_actions[key].setEnabled(button.isEnabled())
 
     def start_run(self) -> None:
         why = self._why_not()
@@ -304,6 +311,12 @@ class MainWindow(QMainWindow):
             self.plots.clear()
             self.notifier.status(f"Starting a run in {out}")
         self._warned.clear()
+        # the Inspect tab held the previous tree's results: gone, and the tree with them
+        self.tree, self.tree_values = None, {}
+        self._inspect_stale = False
+        self.inspect.clear(
+            "A run is under way: its tree is analysed when it stops (or press Analyse current tree)"
+        )
         # the live view starts at its coarsest detail and refines while renders stay within
         # budget: a first render of every vessel of a random tree would hold the window
         if self.recipe is not None:

@@ -1,8 +1,10 @@
 """Three linked orthogonal slice views of the document's tissue and angiogram.
 
 A shared crosshair (the cursor, a continuous voxel index) picks the slice of every view;
-clicking sets the root through the document's undo stack; the readout shows the voxel index,
-world mm and value under the pointer; the go-to box moves the cursor to a typed world point.
+clicking sets the root through the document's undo stack; the line under the views says where
+the root is and whether Start can use it (coloured by :attr:`RootStatus.level`); the readout
+shows the voxel index, world mm and value under the pointer (and clears when the pointer leaves
+the image); the go-to box moves the cursor to a typed world point.
 """
 
 from __future__ import annotations
@@ -35,6 +37,14 @@ __all__ = ["OrthoViewer", "BACKGROUNDS"]
 #: background choices: label map as grey values, the angiogram slice, the angiogram's MIP
 BACKGROUNDS = ("labels", "angiogram", "angiogram MIP")
 _LABEL_NAMES = {0: "outside", 1: "grey", 2: "white"}
+#: the root line's text and background for each level of :class:`~.root_status.RootStatus`
+ROOT_LINE_COLOURS = {
+    "none": ("#505050", "#ececec"),
+    "ok": ("#14532d", "#d7f0dc"),
+    "warning": ("#6b3e00", "#ffe7b0"),
+    "error": ("#8b0000", "#ffd4d1"),
+}
+READOUT_HINT = "point at a slice for its values"
 
 
 class OrthoViewer(QWidget):
@@ -62,6 +72,9 @@ class OrthoViewer(QWidget):
         doc.tissueChanged.connect(self._on_tissue)
         doc.angiogramChanged.connect(self._on_angiogram)
         doc.rootChanged.connect(self._refresh_marks)
+        for sig in (doc.rootChanged, doc.tissueChanged, doc.angiogramChanged):
+            sig.connect(self._show_root_status)
+        self._show_root_status()
 
     # --- layout ---
     def _build(self) -> None:
@@ -101,16 +114,19 @@ class OrthoViewer(QWidget):
         self.goto_edit.returnPressed.connect(self._on_goto)
         form.addRow("Go to", self.goto_edit)
         col.addLayout(form)
-        self.readout = QLabel("")
+        self.readout = QLabel(READOUT_HINT)
         self.readout.setObjectName("readout")
         self.readout.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
         self.readout.setWordWrap(True)
         col.addWidget(self.readout)
-        self.root_label = QLabel("root: not set")
-        self.root_label.setWordWrap(True)
-        col.addWidget(self.root_label)
         col.addStretch(1)
         grid.addWidget(panel, 1, 1)
+        # the root's state, under the views it is picked in (and wrapping, never widening)
+        self.root_line = QLabel("")
+        self.root_line.setObjectName("root_state")
+        self.root_line.setWordWrap(True)
+        self.root_line.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
+        grid.addWidget(self.root_line, 2, 0, 1, 2)
         for i in (0, 1):
             grid.setColumnStretch(i, 1)
             grid.setRowStretch(i, 1)
@@ -210,11 +226,16 @@ class OrthoViewer(QWidget):
         root_ijk = None if self.doc.root_mm is None else g.world_mm_to_voxel(self.doc.root_mm)
         for v in self.views.values():
             v.set_marks(self.cursor_ijk, root_ijk)
-        if self.doc.root_mm is None:
-            self.root_label.setText("root: not set (click in a view)")
-        else:
-            x, y, z = self.doc.root_mm
-            self.root_label.setText(f"root: ({x:.1f}, {y:.1f}, {z:.1f}) mm")
+
+    def _show_root_status(self) -> None:
+        st = self.doc.root_status()
+        fg, bg = ROOT_LINE_COLOURS[st.level]
+        self.root_line.setText(st.text)
+        self.root_line.setProperty("level", st.level)
+        self.root_line.setStyleSheet(
+            f"QLabel#root_state {{ color: {fg}; background: {bg}; padding: 4px 6px; "
+            "border-radius: 3px; }"
+        )
 
     # --- cursor ---
     def set_cursor_voxel(self, ijk) -> None:
@@ -278,7 +299,11 @@ class OrthoViewer(QWidget):
         self.doc.drop_root(self.grid.voxel_to_world_mm(ijk))
 
     def _on_hovered(self, ijk) -> None:
-        self._show_readout(ijk)
+        """The pointer is over ``ijk``, or (None) has left the image."""
+        if ijk is None:
+            self.readout.setText(READOUT_HINT)
+        else:
+            self._show_readout(ijk)
 
     def _show_readout(self, ijk) -> None:
         g, t = self.grid, self.doc.tissue

@@ -1,10 +1,16 @@
-"""Run controls: Start / Pause / Resume / Stop, seed, run folder, progress with rate and ETA."""
+"""Run controls: Start / Pause / Resume / Stop, seed, run folder, progress with rate and ETA.
+
+The progress line (step, rate, time left, temperature) stays up when the run is paused or
+stopped, marked so; what the run is doing is a line of its own under it. The percentage is a
+label beside the bar, in the window's text colour: text drawn on the bar itself is white over
+the filled part and dark over the rest, so at some fills a digit vanished ("?7%").
+"""
 
 from __future__ import annotations
 
 import math
 
-from PySide6.QtCore import Signal
+from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import (
     QGridLayout,
     QHBoxLayout,
@@ -16,7 +22,20 @@ from PySide6.QtWidgets import (
     QWidget,
 )
 
-__all__ = ["RunPanel", "format_duration"]
+__all__ = ["RunPanel", "format_duration", "STATE_TEXT"]
+
+#: the line under the progress for each controller state
+STATE_TEXT = {
+    "idle": "",
+    "starting": "Building the initial tree...",
+    "running": "",
+    "pausing": "Pausing...",
+    "paused": "Paused: Resume continues, Stop saves the run",
+    "stopping": "Stopping: saving the run directory...",
+    "stopped": "Stopped: the run directory holds a checkpoint; Start resumes it",
+    "finished": "Finished",
+    "failed": "The run failed (see the message)",
+}
 
 
 def format_duration(seconds: float) -> str:
@@ -70,18 +89,33 @@ class RunPanel(QWidget):
         self.browse_button = QPushButton("...")
         self.browse_button.clicked.connect(self.browseRequested)
         g.addWidget(self.browse_button, 2, 2)
+        bar = QHBoxLayout()
         self.progress = QProgressBar()
         self.progress.setRange(0, 1000)
-        self.progress.setFormat("%p%")
-        g.addWidget(self.progress, 3, 0, 1, 3)
+        self.progress.setTextVisible(False)  # the percentage is the label beside it
+        bar.addWidget(self.progress, 1)
+        self.percent_label = QLabel("0 %")
+        self.percent_label.setObjectName("percent_label")
+        self.percent_label.setAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
+        self.percent_label.setMinimumWidth(
+            self.percent_label.fontMetrics().horizontalAdvance("100.0 %") + 4
+        )
+        bar.addWidget(self.percent_label)
+        g.addLayout(bar, 3, 0, 1, 3)
         self.rate_label = QLabel("")
         self.rate_label.setObjectName("rate_label")
         g.addWidget(self.rate_label, 4, 0, 1, 3)
+        self.state_label = QLabel("")
+        self.state_label.setObjectName("run_state")
+        self.state_label.setWordWrap(True)
+        g.addWidget(self.state_label, 5, 0, 1, 3)
         self.why_label = QLabel("")
         self.why_label.setWordWrap(True)
         self.why_label.setStyleSheet("color: #8a5a00")
-        g.addWidget(self.why_label, 5, 0, 1, 3)
+        g.addWidget(self.why_label, 6, 0, 1, 3)
         self._rate = None
+        self._report = None
+        self._state = "idle"
         self.set_state("idle", can_start=False, why="open a tissue and set the root")
 
     def set_state(self, state: str, can_start: bool, why: str = "", resumable: bool = False):
@@ -96,20 +130,48 @@ class RunPanel(QWidget):
         self.folder_edit.setEnabled(not active)
         self.browse_button.setEnabled(not active)
         self.why_label.setText("" if (can_start or active) else why)
-        if state == "starting":
-            self.rate_label.setText("building the initial tree...")
+        if state == "starting" and self._state != "starting":  # a new run: nothing shown yet
             self._rate = None
+            self._report = None
+            self.progress.setValue(0)
+            self.percent_label.setText("0 %")
+            self.rate_label.setText("")
+        if state != self._state:
+            self._state = state
+            self.state_label.setText(STATE_TEXT.get(state, ""))
+            self._show_progress_line()
 
     def show_report(self, report) -> None:
+        """A chunk's progress (``ChunkReport``): the bar, the percentage and the line."""
         total = max(1, int(report.steps_total))
-        self.progress.setValue(round(1000 * min(1.0, report.step / total)))
+        frac = min(1.0, report.step / total)
+        self.progress.setValue(round(1000 * frac))
+        self.percent_label.setText(f"{100 * frac:.1f} %" if frac < 1 else "100 %")
         r = float(report.steps_per_second)
-        self._rate = r if self._rate is None else 0.8 * self._rate + 0.2 * r
-        eta = (total - report.step) / self._rate if self._rate > 0 else float("nan")
+        if r > 0:  # a report without a rate (no time measured) keeps the last one
+            self._rate = r if self._rate is None else 0.8 * self._rate + 0.2 * r
+        self._report = report
+        self._show_progress_line()
+
+    def _show_progress_line(self) -> None:
+        rep = self._report
+        if rep is None:
+            return
+        total = max(1, int(rep.steps_total))
+        rate = self._rate or 0.0
+        left = (total - rep.step) / rate if rate > 0 else float("nan")
+        if rep.step >= total:
+            eta = "done"
+        elif self._state in ("paused", "pausing"):
+            eta = f"ETA {format_duration(left)} once resumed"
+        elif self._state in ("stopping", "stopped", "failed"):
+            eta = f"{format_duration(left)} left if resumed"
+        else:
+            eta = f"ETA {format_duration(left)}"
         self.rate_label.setText(
-            f"step {report.step:,} / {total:,}   {self._rate:,.0f} steps/s   "
-            f"ETA {format_duration(eta)}   T {report.temperature:.3g}"
+            f"step {rep.step:,} / {total:,}   {rate:,.0f} steps/s   {eta}   T {rep.temperature:.3g}"
         )
 
     def show_done(self, text: str) -> None:
-        self.rate_label.setText(text)
+        """What the run is doing now (saving, stopped), under the progress line."""
+        self.state_label.setText(text)

@@ -32,7 +32,7 @@ class SliceView(QWidget):
     """Draws one plane; emits voxel indices (continuous, float64[3]) for what the user does."""
 
     clicked = Signal(object, bool)  # ijk, navigate_only
-    hovered = Signal(object)  # ijk under the pointer
+    hovered = Signal(object)  # ijk under the pointer, None when it leaves the image
     rootDragged = Signal(object)  # ijk while dragging the root marker
     rootDropped = Signal(object)  # ijk where the root marker was released
     stepRequested = Signal(int)  # slices to move by
@@ -207,8 +207,7 @@ class SliceView(QWidget):
             return
         pos = e.position()
         ijk = self.widget_to_voxel(pos)
-        if self._inside(ijk):
-            self.hovered.emit(ijk)
+        self.hovered.emit(ijk if self._inside(ijk) else None)
         d = pos - self._last
         if self._drag == "root":
             self.rootDragged.emit(ijk)
@@ -230,6 +229,10 @@ class SliceView(QWidget):
             shift = bool(e.modifiers() & Qt.KeyboardModifier.ShiftModifier)
             self.clicked.emit(ijk, shift)
         self._drag = None
+
+    def leaveEvent(self, e):
+        self.hovered.emit(None)
+        super().leaveEvent(e)
 
     def wheelEvent(self, e):
         steps = e.angleDelta().y() // 120 or (1 if e.angleDelta().y() > 0 else -1)

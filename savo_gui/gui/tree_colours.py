@@ -1,4 +1,5 @@
-"""Per-node values the 3-D view colours by, computed by the analysis layer.
+"""Per-node values the 3-D view colours by, computed by the analysis layer, and the territory
+colours and names (the 3-D view, its legend and the Inspect tab's territory table use these).
 
 The GUI adds no numerics: territories are :func:`savo_gui.analysis.territories.split_territories`
 (k = 3, label 0 for the trunk above the split, 1..3 by decreasing flow) and orders are
@@ -12,13 +13,42 @@ import numpy as np
 
 from savo_gui.analysis.strahler import strahler_order
 from savo_gui.analysis.territories import split_territories
+from savo_gui.io.povray import MIRROR_COLOURS, TERRITORY_COLOURS, TRUNK_COLOUR
 from savo_gui.model.tree import VascularTree
 
 from .tree_geometry import live_detail, tree_mesh
 
-__all__ = ["node_colour_values", "MeshRecipe", "N_TERRITORIES"]
+__all__ = [
+    "node_colour_values",
+    "MeshRecipe",
+    "N_TERRITORIES",
+    "TERRITORY_RGB",
+    "MIRROR_TERRITORY_RGB",
+    "UNASSIGNED_RGB",
+    "territory_name",
+]
 
 N_TERRITORIES = 3
+
+#: Territory colours as in the paper's figure and the POV-Ray export (io.povray): territories
+#: 1, 2, 3 (by decreasing flow) yellow, green, purple on the grown hemisphere and blue, cyan,
+#: red on its mirror image; label 0 (the trunk above the split) grey.
+TERRITORY_RGB = np.round(TERRITORY_COLOURS[:N_TERRITORIES] * 255).astype(np.uint8)
+MIRROR_TERRITORY_RGB = np.round(MIRROR_COLOURS[:N_TERRITORIES] * 255).astype(np.uint8)
+UNASSIGNED_RGB = np.round(TRUNK_COLOUR * 255).astype(np.uint8)
+#: territories 1..3 in words, the colour named for those who cannot tell the swatches apart
+_TERRITORY_NAMES = (
+    "largest vessel (yellow)",
+    "second largest vessel (green)",
+    "third largest vessel (purple)",
+)
+
+
+def territory_name(label: int) -> str:
+    """A territory's name for tables and legends: ``1`` -> "largest vessel (yellow)"."""
+    if 1 <= label <= len(_TERRITORY_NAMES):
+        return _TERRITORY_NAMES[label - 1]
+    return "trunk above the split (grey)" if label == 0 else f"territory {label}"
 
 
 def node_colour_values(tree: VascularTree, k: int = N_TERRITORIES) -> dict[str, np.ndarray]:

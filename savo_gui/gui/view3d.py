@@ -30,9 +30,8 @@ from PySide6.QtWidgets import (
 from vtkmodules.vtkCommonCore import vtkLookupTable
 from vtkmodules.vtkCommonMath import vtkMatrix4x4
 
-from savo_gui.io.povray import MIRROR_COLOURS, TERRITORY_COLOURS, TRUNK_COLOUR
-
 from .threads import RenderGate
+from .tree_colours import MIRROR_TERRITORY_RGB, TERRITORY_RGB, UNASSIGNED_RGB
 from .tree_geometry import (
     live_detail,
     mirror_plane_x,
@@ -83,12 +82,6 @@ def next_live_level(
     return level
 
 
-#: Territory colours as in the paper's figure and the POV-Ray export (io.povray): territories
-#: 1, 2, 3 (by decreasing flow) yellow, green, purple on the grown hemisphere and blue, cyan,
-#: red on its mirror image; label 0 (the trunk above the split) grey.
-TERRITORY_RGB = np.round(TERRITORY_COLOURS[:3] * 255).astype(np.uint8)
-MIRROR_TERRITORY_RGB = np.round(MIRROR_COLOURS[:3] * 255).astype(np.uint8)
-UNASSIGNED_RGB = np.round(TRUNK_COLOUR * 255).astype(np.uint8)
 COLOUR_MODES = ("territory", "radius", "order")
 #: name -> (direction from the focal point to the camera, view-up), RAS world axes
 CAMERA_VIEWS = {

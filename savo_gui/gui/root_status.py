@@ -1,0 +1,120 @@
+"""What the line under the slice views says about the root, and whether Start may use it.
+
+The judgement is io's :func:`~savo_gui.io.root.check_root`, the command line's too: a root it
+refuses (outside the tissue volume, or no tissue within :data:`~savo_gui.io.root.MAX_GAP_MM`)
+is an error and blocks Start; a root it warns about (deeper than
+:data:`~savo_gui.io.root.DEEP_MM` inside tissue) is a warning and does not. This module only
+words it, and adds what the angiogram shows around the root. No Qt here.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from savo_gui.core.tissue import WHITE, Tissue
+from savo_gui.io.errors import InputError
+from savo_gui.io.image import Volume
+from savo_gui.io.root import check_root
+
+__all__ = ["RootStatus", "root_status", "VESSEL_SEARCH_MM", "LEVELS"]
+
+#: the levels of a status, in rising order of harm ("none": no tissue or no root yet)
+LEVELS = ("none", "ok", "warning", "error")
+#: the angiogram is searched this far around the root for its brightest voxel
+VESSEL_SEARCH_MM = 5.0
+
+
+@dataclass(frozen=True)
+class RootStatus:
+    """The root's state for display.
+
+    Attributes
+    ----------
+    level : str
+        One of :data:`LEVELS`.
+    text : str
+        One line (it may wrap) for beside the views: where the root is and what is near it.
+    reason : str
+        Why Start cannot use the root ("" unless ``level == "error"``).
+    """
+
+    level: str
+    text: str
+    reason: str = ""
+
+    @property
+    def blocks_start(self) -> bool:
+        return self.level == "error"
+
+
+def _xyz(p) -> str:
+    return "(" + ", ".join(f"{v:.1f}" for v in p) + ") mm"
+
+
+def root_status(tissue: Tissue | None, root_mm, angiogram: Volume | None = None) -> RootStatus:
+    """Where ``root_mm`` (world mm) sits in ``tissue``, worded for the line under the views.
+
+    ``angiogram`` is the document's angiogram on the tissue grid (or a refinement of it);
+    when given, the line adds its value at the root and the brightest value within
+    :data:`VESSEL_SEARCH_MM`, and how far away that is.
+    """
+    if tissue is None:
+        return RootStatus("none", "Root: open a tissue or the demo first (File menu).")
+    if root_mm is None:
+        return RootStatus("none", "Root: not set. Click in a slice view to set it.")
+    where = _xyz(root_mm)
+    try:
+        check = check_root(tissue, root_mm, warn=False)
+    except InputError as e:
+        return RootStatus(
+            "error",
+            f"Root cannot be used: {e.reason}. Start is disabled until it is moved.",
+            "move the root nearer the tissue (see the line under the slice views)",
+        )
+    if check.label == "outside":
+        near = tissue.label_at_world_mm(check.nearest_tissue_mm)
+        matter = "white" if near == WHITE else "grey"
+        text = (
+            f"Root {where}: outside grey and white matter, {check.distance_mm:.1f} mm from "
+            f"the nearest {matter} matter"
+        )
+    else:
+        text = f"Root {where}: in {check.label} matter, {check.depth_mm:.1f} mm from its surface"
+    if angiogram is not None:
+        text += "; " + _vessel_note(angiogram, np.asarray(root_mm, dtype=float))
+    if check.warning:
+        return RootStatus(
+            "warning",
+            f"{text}. Inlet arteries run on the surface (e.g. the ICA terminus, in CSF): "
+            "is this the root you meant? (Start is allowed.)",
+        )
+    return RootStatus("ok", text + ".")
+
+
+def _vessel_note(angiogram: Volume, root_mm: np.ndarray) -> str:
+    """The angiogram's value at the root and its brightest voxel within VESSEL_SEARCH_MM."""
+    data = angiogram.data
+    aff = np.asarray(angiogram.affine, dtype=float)
+    ijk = np.linalg.solve(aff[:3, :3], root_mm - aff[:3, 3])
+    shape = np.asarray(data.shape)
+    at = np.floor(ijk + 0.5).astype(int)
+    if np.any(at < 0) or np.any(at >= shape):
+        return "the angiogram does not reach the root"
+    here = float(data[tuple(at)])
+    step = np.abs(aff[:3, :3]).max(axis=0)  # voxel size along each index axis, mm
+    reach = np.ceil(VESSEL_SEARCH_MM / np.maximum(step, 1e-9)).astype(int)
+    lo, hi = np.maximum(at - reach, 0), np.minimum(at + reach + 1, shape)
+    box = data[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]
+    idx = np.stack(np.meshgrid(*(np.arange(a, b) for a, b in zip(lo, hi)), indexing="ij"), -1)
+    world = idx @ aff[:3, :3].T + aff[:3, 3]
+    dist = np.linalg.norm(world - root_mm, axis=-1)
+    inside = dist <= VESSEL_SEARCH_MM
+    vals = np.where(inside, box, -np.inf)
+    k = np.unravel_index(int(np.argmax(vals)), vals.shape)
+    best, d = float(vals[k]), float(dist[k])
+    note = f"angiogram {here:.2f} here"
+    if np.isfinite(best) and best > here:
+        note += f", brightest within {VESSEL_SEARCH_MM:g} mm {best:.2f} at {d:.1f} mm"
+    return note
