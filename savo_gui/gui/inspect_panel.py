@@ -120,6 +120,7 @@ class InspectPanel(QWidget):
         lay.addWidget(self.tabs, 1)
         # territories
         self.territory_table = QTableWidget()
+        self.territory_table.verticalHeader().hide()  # the first column numbers the rows
         self.summary_label = QLabel("")
         self.summary_label.setWordWrap(True)
         t = QWidget()
@@ -256,9 +257,9 @@ class InspectPanel(QWidget):
             if 1 <= label <= len(TERRITORY_RGB):
                 item.setData(Qt.ItemDataRole.DecorationRole, QColor(*TERRITORY_RGB[label - 1]))
             item.setToolTip(
-                f"Territory {label}: the tissue fed by the {territory_name(label)} from the "
-                "inlet (ranked by flow), drawn in this colour in the 3-D view (colour by "
-                "territory)"
+                f"Territory {label}: the tissue fed by one of the three largest vessels from "
+                "the inlet, ranked by flow; drawn in this colour in the 3-D view when it is "
+                "coloured by territory"
             )
         self.territory_table.resizeColumnsToContents()
 

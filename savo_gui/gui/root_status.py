@@ -81,7 +81,7 @@ def root_status(tissue: Tissue | None, root_mm, angiogram: Volume | None = None)
             f"the nearest {matter} matter"
         )
     else:
-        text = f"Root {where}: in {check.label} matter, {check.depth_mm:.1f} mm from its surface"
+        text = f"Root {where}: {check.depth_mm:.1f} mm deep inside {check.label} matter"
     if angiogram is not None:
         text += "; " + _vessel_note(angiogram, np.asarray(root_mm, dtype=float))
     if check.warning:

@@ -168,9 +168,14 @@ class RunPanel(QWidget):
             eta = f"{format_duration(left)} left if resumed"
         else:
             eta = f"ETA {format_duration(left)}"
-        self.rate_label.setText(
-            f"step {rep.step:,} / {total:,}   {rate:,.0f} steps/s   {eta}   T {rep.temperature:.3g}"
+        parts = (
+            f"step {rep.step:,} / {total:,}",
+            f"{rate:,.0f} steps/s",
+            eta,
+            f"temperature {rep.temperature:.3g}",
         )
+        # the line wraps between its parts, never inside one (no "T" left above its value)
+        self.rate_label.setText("   ".join(p.replace(" ", "\u00a0") for p in parts))
 
     def show_done(self, text: str) -> None:
         """What the run is doing now (saving, stopped), under the progress line."""

@@ -25,6 +25,7 @@ __all__ = [
     "TERRITORY_RGB",
     "MIRROR_TERRITORY_RGB",
     "UNASSIGNED_RGB",
+    "TERRITORY_COLOUR_NAMES",
     "territory_name",
 ]
 
@@ -36,18 +37,15 @@ N_TERRITORIES = 3
 TERRITORY_RGB = np.round(TERRITORY_COLOURS[:N_TERRITORIES] * 255).astype(np.uint8)
 MIRROR_TERRITORY_RGB = np.round(MIRROR_COLOURS[:N_TERRITORIES] * 255).astype(np.uint8)
 UNASSIGNED_RGB = np.round(TRUNK_COLOUR * 255).astype(np.uint8)
-#: territories 1..3 in words, the colour named for those who cannot tell the swatches apart
-_TERRITORY_NAMES = (
-    "largest vessel (yellow)",
-    "second largest vessel (green)",
-    "third largest vessel (purple)",
-)
+#: the colours of territories 1..3 in words, for those who cannot tell the swatches apart
+TERRITORY_COLOUR_NAMES = ("yellow", "green", "purple")
+_RANKS = ("largest", "second", "third")  # territories are ranked by flow
 
 
 def territory_name(label: int) -> str:
-    """A territory's name for tables and legends: ``1`` -> "largest vessel (yellow)"."""
-    if 1 <= label <= len(_TERRITORY_NAMES):
-        return _TERRITORY_NAMES[label - 1]
+    """A territory's short name for tables and legends: ``1`` -> "largest (yellow)"."""
+    if 1 <= label <= min(len(_RANKS), len(TERRITORY_COLOUR_NAMES)):
+        return f"{_RANKS[label - 1]} ({TERRITORY_COLOUR_NAMES[label - 1]})"
     return "trunk above the split (grey)" if label == 0 else f"territory {label}"
 
 

@@ -84,7 +84,8 @@ def test_the_root_line_follows_every_change_undo_redo_and_tissue(demo_window, qt
 
     w.doc.push_root(_deep_root(t))
     level, text = _state(w)
-    assert level == "warning" and "white matter" in text and "is this the root you meant" in text
+    assert level == "warning" and "deep inside white matter" in text
+    assert "is this the root you meant" in text
     assert _hue_is(_line_hue(line), AMBER)
     assert w.run_panel.start_button.isEnabled()  # a deep root only warns
 
@@ -230,7 +231,7 @@ def test_run_menu_follows_the_buttons_and_the_eta_stays_when_paused_and_stopped(
     acts["pause"].trigger()
     qtbot.waitUntil(lambda: w.controller.state == "paused", timeout=LONG)
     assert menu() == {"start": False, "pause": False, "resume": True, "stop": True}
-    text = panel.rate_label.text()
+    text = panel.rate_label.text().replace("\u00a0", " ")
     assert "steps/s" in text and "ETA" in text and "once resumed" in text, text
     assert "Paused" in panel.state_label.text()
 
@@ -240,7 +241,7 @@ def test_run_menu_follows_the_buttons_and_the_eta_stays_when_paused_and_stopped(
     acts["stop"].trigger()
     qtbot.waitUntil(lambda: w.controller.state == "stopped", timeout=LONG)
     assert menu() == {"start": True, "pause": False, "resume": False, "stop": False}
-    text = panel.rate_label.text()
+    text = panel.rate_label.text().replace("\u00a0", " ")
     step = w.controller.last_report.step
     assert f"step {step:,}" in text and "left if resumed" in text, text
     assert "Stopped" in panel.state_label.text()
@@ -285,7 +286,7 @@ def test_the_territory_table_shows_each_territorys_colour_and_name(window, finis
     w.tabs.setCurrentWidget(w.inspect)
     qtbot.waitUntil(lambda: w.inspect.result is not None and not w.inspect.busy, timeout=LONG)
     tab = w.inspect.territory_table
-    names = ("largest vessel (yellow)", "second largest vessel (green)", "third largest")
+    names = ("largest (yellow)", "second (green)", "third (purple)")
     img = _pixels(tab.viewport())
     for row, (rgb, name) in enumerate(zip(TERRITORY_RGB, names, strict=True)):
         item = tab.item(row, 0)

@@ -106,7 +106,8 @@ def test_a_root_deep_in_tissue_is_warned_about_not_refused(demo_window):
     deep_mm = t.voxel_to_world_mm(np.array(deep, float))
     w.doc.push_root(deep_mm)
     np.testing.assert_allclose(w.doc.root_mm, deep_mm)
-    assert "deep inside" in w.notifier.texts("status")
+    # said beside the views, where the root is picked (tests/gui/test_feedback.py)
+    assert "deep inside" in w.slices.root_line.text()
     assert w.run_panel.start_button.isEnabled()
 
 
