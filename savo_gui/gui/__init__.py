@@ -4,7 +4,8 @@ A tour, model first (as napari keeps models apart from its Qt views):
 
 * :mod:`.document` - the open document (tissue, angiogram, root, parameters, run directory)
   with signals, and the undoable root command. Views observe it and change it only through
-  its methods.
+  its methods. :mod:`.root_status` (no Qt) words io's verdict on the root for the line
+  under the slice views, and whether Start may use it.
 * :mod:`.slicing` (no Qt), :mod:`.slice_view`, :mod:`.ortho_view` - three linked orthogonal
   slice views drawing numpy slices as QImages, orientation labels from the affine.
 * :mod:`.param_form` - the parameter form built from ``Params`` metadata; :mod:`.run_panel`
@@ -12,7 +13,7 @@ A tour, model first (as napari keeps models apart from its Qt views):
 * :mod:`.anneal_worker` (no Qt) and :mod:`.controller` - the engine's chunked annealer in a
   superqt generator worker; every worker signal goes to a bound slot of a GUI-thread QObject.
 * :mod:`.tree_geometry`, :mod:`.tree_colours` - tube meshes and colour arrays, built in the
-  worker; :mod:`.view3d` - the 3-D view that swaps them in place, drawn by VTK into a native
+  worker, and the territory colours and names; :mod:`.view3d` - the 3-D view that swaps them in place, drawn by VTK into a native
   window (:mod:`.vtk_widget`); :mod:`.plots` - live matplotlib plots drawn in their own
   thread; :mod:`.threads` - thread priorities and the gate that keeps helper threads' work
   out of the 3-D renders.
