@@ -13,10 +13,10 @@ A tour, model first (as napari keeps models apart from its Qt views):
 * :mod:`.anneal_worker` (no Qt) and :mod:`.controller` - the engine's chunked annealer in a
   superqt generator worker; every worker signal goes to a bound slot of a GUI-thread QObject.
 * :mod:`.tree_geometry`, :mod:`.tree_colours` - tube meshes and colour arrays, built in the
-  worker, and the territory colours and names; :mod:`.view3d` - the 3-D view that swaps them in place, drawn by VTK into a native
-  window (:mod:`.vtk_widget`); :mod:`.plots` - live matplotlib plots drawn in their own
-  thread; :mod:`.threads` - thread priorities and the gate that keeps helper threads' work
-  out of the 3-D renders.
+  worker, and the territory colours and names; :mod:`.view3d` - the 3-D view that swaps
+  them in place, drawn by VTK into a native window (:mod:`.vtk_widget`); :mod:`.plots` -
+  live matplotlib plots drawn in their own thread; :mod:`.threads` - thread priorities and
+  the gate that keeps helper threads' work out of the 3-D renders.
 * :mod:`.inspection` (no Qt), :mod:`.inspect_panel` - morphometry beside BraVa, the paper's
   figures, territory volumes; :mod:`.tree_exports` (no Qt), :mod:`.exports` - the Export
   menu, through the same io/analysis functions as ``savo export``.

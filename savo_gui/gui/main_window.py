@@ -386,8 +386,6 @@ class MainWindow(QMainWindow):
             else:
                 self._warned.add(key)
                 self.notifier.warning("Saving the run", note)
-        if upd.phase == "saving":
-            self.run_panel.show_done("Stopped; saving the run directory...")
         if upd.phase in ("stopped", "finished"):
             self._show_progress()
             self.plots.redraw_all()

@@ -176,7 +176,3 @@ class RunPanel(QWidget):
         )
         # the line wraps between its parts, never inside one (no "T" left above its value)
         self.rate_label.setText("   ".join(p.replace(" ", "\u00a0") for p in parts))
-
-    def show_done(self, text: str) -> None:
-        """What the run is doing now (saving, stopped), under the progress line."""
-        self.state_label.setText(text)
