@@ -11,7 +11,7 @@ from savo_gui.core.tissue import GREY, WHITE, Tissue
 
 from .errors import GeometryError, InputError, InputWarning
 
-__all__ = ["RootCheck", "check_root", "DEEP_MM", "MAX_GAP_MM"]
+__all__ = ["RootCheck", "check_root", "nearest_tissue_mm", "DEEP_MM", "MAX_GAP_MM"]
 
 #: A root deeper than this inside tissue (distance to the tissue surface) draws a warning.
 DEEP_MM = 5.0
@@ -98,11 +98,10 @@ def check_root(
             tissue.name,
         )
     lab = tissue.label_at_world_mm(r)
-    centres = tissue.voxel_to_world_mm(np.argwhere(tissue.mask))
-    d2 = ((centres - r) ** 2).sum(axis=1)
-    k = int(np.argmin(d2))
-    dist = 0.0 if lab in (GREY, WHITE) else float(np.sqrt(d2[k]))
-    nearest = r.copy() if lab in (GREY, WHITE) else centres[k]
+    if lab in (GREY, WHITE):
+        dist, nearest = 0.0, r.copy()
+    else:
+        dist, nearest = nearest_tissue_mm(tissue, r)
     if dist > max_gap_mm:
         raise GeometryError(
             f"no tissue is within reach of the root {where}: the nearest tissue voxel is "
@@ -125,6 +124,42 @@ def check_root(
                 warnings.warn(msg, InputWarning, stacklevel=2)
     label = {GREY: "grey", WHITE: "white"}.get(lab, "outside")
     return RootCheck(r, label, dist, depth, nearest, msg)
+
+
+def nearest_tissue_mm(tissue: Tissue, xyz_mm) -> tuple[float, np.ndarray]:
+    """The tissue voxel centre nearest to the world point ``xyz_mm`` and its distance (mm).
+
+    Searches a box of voxels around the point that doubles until it holds a tissue voxel no
+    farther than the box's reach, so a point by the tissue costs a few thousand voxels, not
+    the whole volume (every click in the GUI checks the root). The box's half-width in
+    voxels is the reach over the affine's smallest singular value, so it holds the whole
+    ball of that reach for any affine, oblique or sheared.
+
+    Returns ``(inf, [nan, nan, nan])`` for a tissue without tissue voxels.
+    """
+    p = np.asarray(xyz_mm, dtype=np.float64).reshape(3)
+    lin = np.asarray(tissue.affine, dtype=np.float64)[:3, :3]
+    sigma = float(np.linalg.svd(lin, compute_uv=False).min())  # mm per voxel, at least
+    shape = np.asarray(tissue.shape)
+    centre = np.floor(tissue.world_mm_to_voxel(p) + 0.5).astype(int)
+    reach = 2.0 * float(np.abs(lin).sum(axis=0).max())  # mm: a couple of voxels to start
+    mask = tissue.mask
+    while True:
+        n = int(np.ceil(reach / sigma)) + 1
+        lo, hi = np.maximum(centre - n, 0), np.minimum(centre + n + 1, shape)
+        whole = bool(np.all(lo == 0) and np.all(hi == shape))
+        if np.all(hi > lo):
+            idx = np.argwhere(mask[lo[0] : hi[0], lo[1] : hi[1], lo[2] : hi[2]]) + lo
+            if idx.size:
+                world = tissue.voxel_to_world_mm(idx)
+                d2 = ((world - p) ** 2).sum(axis=1)
+                k = int(np.argmin(d2))
+                d = float(np.sqrt(d2[k]))
+                if d <= reach or whole:
+                    return d, world[k]
+        if whole:
+            return float("inf"), np.full(3, np.nan)
+        reach *= 2.0
 
 
 def _is_numeric(x) -> bool:
