@@ -27,7 +27,7 @@ from savo_gui.commands.analyse import (
     prepare_out,
     writing,
 )
-from savo_gui.io.export import EXPORT_FORMATS, export_tree
+from savo_gui.io.export import EXPORT_FORMATS, export_tree, safe_stem
 from savo_gui.io.povray import VIEWS, PovRayError, render_povray
 
 __all__ = ["register", "run", "FORMATS"]
@@ -45,10 +45,6 @@ def _input_errors(name):
         yield
     except ValueError as e:
         raise _InputError(f"{name}: {e}") from e
-
-
-def _safe(name: str) -> str:
-    return "".join(c if c.isalnum() or c in "._-" else "_" for c in name) or "tree"
 
 
 def run(args: argparse.Namespace) -> int:
@@ -81,7 +77,7 @@ def _run(args: argparse.Namespace) -> int:
         print(f"savo export: {args.input}: {e}", file=sys.stderr)
         return 2
     tree = job.tree
-    stem = out / _safe(args.name or tree.name)
+    stem = out / safe_stem(args.name or tree.name)
     plane = args.mirror_plane_x_mm if args.mirror else None
     need = estimate_output_bytes(job, formats, copies=2 if plane is not None else 1)
     with writing(out, need), _input_errors(args.input):

@@ -1,8 +1,10 @@
 """Opening things: the demo, tissue, angiograms, run directories, sessions, dropped files.
 
 Every loader is the io layer's (the same calls as the command line); every failure a user can
-cause is caught here and reported through the window's notifier, and the document is left as
-it was, so the window stays usable.
+cause is caught here and reported through the window's notifier, titled with what the user
+did in the menu's words ("File > Open angiogram"), and the document is left as it was, so the
+window stays usable. A file that may open as another kind of tissue (io's ``open_as``) is
+answered with the menu items that open it so.
 """
 
 from __future__ import annotations
@@ -20,7 +22,7 @@ from savo_gui.io.demo import load_demo
 from savo_gui.io.errors import SegmentationError
 from savo_gui.io.volumes import load_tissue
 
-from .notifier import USER_ERRORS
+from .notifier import USER_ERRORS, describe_error
 from .runs import is_run_dir, open_run
 from .session import SESSION_SUFFIX, Session, load_session, save_session
 
@@ -52,13 +54,24 @@ class InputActions(QObject):
     def doc(self):
         return self.w.doc
 
+    def words(self, key: str, fallback: str = "") -> str:
+        """The menu's words for action ``key`` ("File > Open angiogram")."""
+        return getattr(self.w, "menu_words", {}).get(key, fallback)
+
+    def _report(self, title: str, err: BaseException) -> None:
+        text = describe_error(err)
+        other = [self.words(f"open_{k}") for k in getattr(err, "open_as", ())]
+        if any(other):
+            text += "; use " + " or ".join(o for o in other if o)
+        self.w.notifier.error(title, text)
+
     @contextmanager
     def _guard(self, title: str):
         QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
         try:
             yield
         except USER_ERRORS as e:
-            self.w.notifier.user_error(title, e)
+            self._report(title, e)
         finally:
             QApplication.restoreOverrideCursor()
 
@@ -73,7 +86,7 @@ class InputActions(QObject):
         if self._busy("opening the demo"):
             return False
         ok = False
-        with self._guard("Opening the demo"):
+        with self._guard(self.words("demo", "Opening the demo")):
             demo = load_demo()
             self.doc.set_tissue(demo.tissue, {"kind": "demo"}, root_mm=demo.root_mm)
             self.doc.set_angiogram(demo.angiogram, None)  # comes with the demo: no path
@@ -87,12 +100,15 @@ class InputActions(QObject):
             ok = True
         return ok
 
-    def open_tissue(self, paths, kind: str = "auto") -> bool:
+    def open_tissue(self, paths, kind: str = "auto", action: str | None = None) -> bool:
+        """Open ``paths`` as tissue of ``kind``; a failure is reported as ``action`` (default:
+        the File menu's item for ``kind``)."""
         if self._busy("opening a tissue"):
             return False
         paths = [str(p) for p in paths]
         ok = False
-        with self._guard("Opening tissue"):
+        name = Path(paths[0]).name if paths else "tissue"
+        with self._guard(action or self.words(f"open_{kind}", f"Opening {name}")):
             tissue = load_tissue(paths if len(paths) > 1 else paths[0], kind=kind)
             self.doc.set_tissue(tissue, {"kind": kind, "paths": paths})
             self.w.settings.add_recent(kind, paths)
@@ -105,7 +121,7 @@ class InputActions(QObject):
             self.w.notifier.status("Open a tissue before its angiogram")
             return False
         ok = False
-        with self._guard("Opening the angiogram"):
+        with self._guard(self.words("open_angiogram", "Opening the angiogram")):
             refine = ANGIO_REFINE if float(np.min(t.voxel_size_mm)) > 1.5 else 1
             vol = load_angiogram(str(path), t, refine=refine)
             self.doc.set_angiogram(vol, str(path))
@@ -123,7 +139,7 @@ class InputActions(QObject):
         if self._busy("opening a run"):
             return False
         ok = False
-        with self._guard("Opening the run directory"):
+        with self._guard(self.words("open_run", "Opening the run directory")):
             info = open_run(path)
             self.doc.set_tissue(
                 info.tissue, {"kind": "run", "paths": [str(info.path)]}, root_mm=info.root_mm
@@ -162,7 +178,7 @@ class InputActions(QObject):
     def save_session(self, path) -> bool:
         path = Path(path)
         ok = False
-        with self._guard("Saving the session"):
+        with self._guard(self.words("save_session", "Saving the session")):
             save_session(path, self.session())
             self.w.settings.add_recent("session", [str(path)])
             self.w.notifier.status(f"Session saved to {path}")
@@ -173,7 +189,7 @@ class InputActions(QObject):
         if self._busy("opening a session"):
             return False
         ok = False
-        with self._guard("Opening the session"):
+        with self._guard(self.words("open_session", "Opening the session")):
             s = load_session(path)
             self.apply_session(s)
             self.w.settings.add_recent("session", [str(path)])
@@ -215,7 +231,11 @@ class InputActions(QObject):
         if p.is_dir():
             if is_run_dir(p):
                 return self.open_run_dir(p)
-            self.w.notifier.error("Opening a folder", f"{p}: not a run directory (no params.toml)")
+            self.w.notifier.error(
+                f"Opening {p.name}",
+                f"{p}: not a run directory (a run's folder holds params.toml); open a run's "
+                f"folder with {self.words('open_run', 'File > Open run directory')}",
+            )
             return False
         if p.name.endswith(".json"):
             return self.open_session(p)
@@ -238,22 +258,26 @@ class InputActions(QObject):
         paths = [Path(p) for p in paths]
         if len(paths) == 1 and (paths[0].is_dir() or paths[0].name.endswith(".json")):
             return self.open_path(paths[0])
+        dropped = "Files dropped on the window"
         if len(paths) == 2:
-            return self.open_tissue(paths, kind="probabilities")
+            return self.open_tissue(
+                paths, kind="probabilities", action=f"{dropped} (as grey/white probability maps)"
+            )
         if len(paths) != 1:
             self.w.notifier.error(
-                "Dropped files",
-                "drop one image, two probability maps, a session file or a run folder",
+                dropped,
+                f"{len(paths)} files: drop one image, two probability maps, a session file or "
+                "a run folder",
             )
             return False
         if self.doc.tissue is None:
-            return self.open_tissue(paths)
+            return self.open_tissue(paths, action=dropped)
         try:
             tissue = load_tissue(str(paths[0]), kind="labels")
         except SegmentationError:
             return self.open_angiogram(paths[0])
         except USER_ERRORS as e:
-            self.w.notifier.user_error("Opening the dropped file", e)
+            self._report(dropped, e)
             return False
         self.doc.set_tissue(tissue, {"kind": "labels", "paths": [str(paths[0])]})
         self.w.settings.add_recent("labels", [str(paths[0])])

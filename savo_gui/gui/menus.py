@@ -1,7 +1,8 @@
 """The window's menus: File, Edit, View, Run, Export, Help.
 
 Every action calls a method of the window's helpers; ``window.menu_actions`` maps a short
-name to each QAction so tests and the toolbar can find them.
+name to each QAction so tests and the toolbar can find them, and ``window.menu_words`` to
+the words a user sees ("File > Open angiogram"), with which messages name what they did.
 """
 
 from __future__ import annotations
@@ -13,6 +14,7 @@ from PySide6.QtWidgets import QMenu
 
 from savo_gui import __version__
 
+from .exports import EXPORTS
 from .inputs import TISSUE_KINDS
 
 __all__ = ["build_menus"]
@@ -28,11 +30,17 @@ def _act(window, menu: QMenu, key: str, text: str, slot, shortcut=None, tip: str
     a.triggered.connect(slot)
     menu.addAction(a)
     window.menu_actions[key] = a
+    window.menu_words[key] = f"{_plain(menu.title())} > {_plain(text)}"
     return a
 
 
+def _plain(text: str) -> str:
+    """A menu's or an action's words as shown: no '&' mnemonic, no trailing '...'."""
+    return text.replace("&&", "\0").replace("&", "").replace("\0", "&").removesuffix("...")
+
+
 def build_menus(w) -> None:
-    w.menu_actions = {}
+    w.menu_actions, w.menu_words = {}, {}
     mb = w.menuBar()
     inputs, exports = w.inputs, w.exports
 
@@ -117,12 +125,27 @@ def build_menus(w) -> None:
     _act(w, r, "stop", "S&top", w.controller.stop, "F8")
 
     x = mb.addMenu("E&xport")
-    _act(w, x, "export_povray", "POV-Ray scene...", exports.povray_dialog)
-    _act(w, x, "export_csv", "Morphometry CSV...", exports.morphometry_csv_dialog)
-    _act(w, x, "export_vtp", "VTP (ParaView)...", exports.vtp_dialog)
-    _act(w, x, "export_swc", "SWC...", exports.swc_dialog)
-    _act(w, x, "export_nifti", "Territory NIfTI...", exports.territory_nifti_dialog)
-    _act(w, x, "export_png", "PNG screenshot...", exports.screenshot_dialog)
+    for kind, (text, _filter, _ending) in EXPORTS.items():
+        _act(w, x, f"export_{kind}", text + "...", partial(exports.dialog, kind))
+    x.addSeparator()
+    _act(
+        w,
+        x,
+        "export_all",
+        "Export all...",
+        exports.export_all_dialog,
+        "Ctrl+E",
+        "Every export above, and the tree.csv table, into one folder",
+    )
+    _act(
+        w,
+        x,
+        "export_render",
+        "Render with POV-Ray...",
+        exports.render_povray_dialog,
+        None,
+        "Write the POV-Ray scene, render it and show the picture",
+    )
 
     h = mb.addMenu("&Help")
     _act(w, h, "notices", "Demo data notices", partial(_show_notices, w))

@@ -51,7 +51,8 @@ def describe_error(err: BaseException) -> str:
             28: "the disk is full; free some space or choose another folder",
             30: "the folder is read-only; choose a folder you can write to",
             13: "permission denied; choose a folder you can write to",
-            2: "no such file or folder",
+            2: "no such file or folder; check the name, or choose the file again",
+            21: "a folder of this name is in the way; choose another name or folder",
         }.get(err.errno, err.strerror)
         return f"{err.filename}: {hint}"
     return str(err) or type(err).__name__
@@ -97,10 +98,14 @@ class Notifier(QObject):
             QMessageBox.warning(self.parent_widget, title, text)
 
     def error(self, title: str, text: str) -> None:
+        """``title`` says what the user did, in the menu's words ("File > Open angiogram");
+        ``text`` what went wrong and what to do."""
         self._record("error", title, text)
         self.statusMessage.emit(f"{title}: {text}")
         if self.interactive:
-            QMessageBox.critical(self.parent_widget, title, text)
+            box = QMessageBox(QMessageBox.Icon.Critical, title, title, parent=self.parent_widget)
+            box.setInformativeText(text)  # the action in the box too, not only its title bar
+            box.exec()
 
     def user_error(self, title: str, err: BaseException) -> None:
         """Report an exception from :data:`USER_ERRORS` readably."""

@@ -67,6 +67,13 @@ class AppSettings:
     def set_last_folder(self, folder) -> None:
         self.q.setValue("last_folder", str(folder))
 
+    def last_export_folder(self) -> str:
+        """Where the last export went (else the last folder used)."""
+        return str(self.q.value("last_export_folder", self.last_folder()))
+
+    def set_last_export_folder(self, folder) -> None:
+        self.q.setValue("last_export_folder", str(folder))
+
     def runs_folder(self) -> str:
         return str(self.q.value("runs_folder", str(Path.home() / "savo-runs")))
 

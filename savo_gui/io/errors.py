@@ -40,11 +40,18 @@ class InputError(TissueError):
         What is wrong and what to do about it.
     source : str or path-like, optional
         The file (or object name) at fault; prefixed to the message as ``"<source>: "``.
+    open_as : tuple of str
+        Tissue kinds (``load_tissue``'s ``kind``: "labels", "probabilities", "t1") as which
+        the file may open instead, for a front end to name in its own words (the desktop
+        application: its File menu's items); the message says it in plain words.
     """
 
-    def __init__(self, message: str, source: str | Path | None = None):
+    def __init__(
+        self, message: str, source: str | Path | None = None, *, open_as: tuple[str, ...] = ()
+    ):
         self.source = None if source is None else str(source)
         self.reason = message
+        self.open_as = tuple(open_as)
         super().__init__(message if source is None else f"{source}: {message}")
 
 

@@ -33,7 +33,7 @@ from .treecsv import write_tree_csv
 from .trees import write_label_nifti
 from .vtp import write_vtp
 
-__all__ = ["EXPORT_FORMATS", "ExportResult", "export_tree", "naming", "suffixes"]
+__all__ = ["EXPORT_FORMATS", "ExportResult", "export_tree", "naming", "safe_stem", "suffixes"]
 
 #: every format, in the order they are written
 EXPORT_FORMATS = ("swc", "treecsv", "vtp", "csv", "pov", "nifti")
@@ -52,6 +52,12 @@ _SUFFIXES = {
 def suffixes(fmt: str) -> tuple[str, ...]:
     """The endings a format's files get after the stem (``"csv"``: two files)."""
     return _SUFFIXES[fmt]
+
+
+def safe_stem(name: str) -> str:
+    """A tree's name as a file name stem: letters, digits, ``.``, ``_`` and ``-`` kept, any
+    other character ``_`` (``savo export``'s default names and the GUI's Export all)."""
+    return "".join(c if c.isalnum() or c in "._-" else "_" for c in name) or "tree"
 
 
 @dataclass

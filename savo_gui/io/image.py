@@ -353,7 +353,7 @@ def _short(err: BaseException) -> str:
     text = str(err).strip().splitlines()
     msg = text[0] if text else ""
     msg = msg if len(msg) <= 160 else msg[:157] + "..."
-    return f"{type(err).__name__}: {msg}" if msg else type(err).__name__
+    return msg or type(err).__name__  # the library's words; its class name only if none
 
 
 def _itk_reason(err: RuntimeError) -> str:

@@ -16,10 +16,15 @@ so a picture can be checked against the tree.
 
 from __future__ import annotations
 
+import codecs
 import os
+import re
 import shutil
 import subprocess
+import threading
 import time
+from collections import deque
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -41,7 +46,9 @@ __all__ = [
     "PovScene",
     "write_povray_scene",
     "render_povray",
+    "find_povray",
     "PovRayError",
+    "PovRayCancelled",
 ]
 
 # view name -> (viewing direction, up), world RAS mm (x right, y anterior, z superior)
@@ -80,6 +87,10 @@ TRUNK_COLOUR = np.array([0.55, 0.55, 0.55])
 
 class PovRayError(RuntimeError):
     """POV-Ray is missing or failed; the message carries its last output lines."""
+
+
+class PovRayCancelled(PovRayError):
+    """The render was cancelled (:func:`render_povray`'s ``cancel``)."""
 
 
 def _unit(v) -> np.ndarray:
@@ -397,31 +408,99 @@ def write_povray_scene(
     return PovScene(pov_path, ini_path, png_path, cam, len(all_prims))
 
 
+def find_povray(executable: str = "povray") -> str:
+    """The path of the POV-Ray program, or :class:`PovRayError` saying how to install it."""
+    exe = shutil.which(executable)
+    if exe is None:
+        raise PovRayError(
+            f"POV-Ray is not installed (no {executable!r} program found): install it (the "
+            "Debian/Ubuntu package povray: sudo apt-get install povray) and try again"
+        )
+    return exe
+
+
+#: POV-Ray's verbose progress line (``+V``), e.g. "Rendered 1024 of 1920000 pixels (0%)"
+_PROGRESS = re.compile(r"Rendered (\d+) of (\d+) pixels")
+
+
 def render_povray(
-    scene: PovScene, *, executable: str = "povray", timeout_s: float | None = None
+    scene: PovScene,
+    *,
+    executable: str = "povray",
+    timeout_s: float | None = None,
+    progress: Callable[[float], None] | None = None,
+    cancel: threading.Event | None = None,
 ) -> tuple[Path, float]:
     """Render ``scene`` with POV-Ray; returns the picture's path and the wall time in s.
 
     POV-Ray runs in the scene's folder (its default file-access policy allows writing
-    there). Raises :class:`PovRayError` if POV-Ray is not installed or fails.
+    there). Raises :class:`PovRayError` if POV-Ray is not installed or fails, and
+    :class:`PovRayCancelled` (one) when ``cancel`` is set before it has finished (POV-Ray is
+    then stopped and no picture is left).
+
+    Parameters
+    ----------
+    progress : callable, optional
+        Called (in this thread) with the fraction of pixels rendered, as POV-Ray reports it.
+    cancel : threading.Event, optional
+        Set it (from another thread) to stop the render.
     """
-    exe = shutil.which(executable)
-    if exe is None:
-        raise PovRayError(
-            f"{executable!r} not found: install POV-Ray (Debian/Ubuntu: apt-get install povray)"
-        )
+    exe = find_povray(executable)
     scene.png_path.unlink(missing_ok=True)  # never report a stale picture as this render
     t0 = time.perf_counter()
-    proc = subprocess.run(
-        [exe, scene.ini_path.name],
+    proc = subprocess.Popen(
+        [exe, scene.ini_path.name] + (["+V"] if progress is not None else []),
         cwd=scene.ini_path.parent,
-        capture_output=True,
-        text=True,
-        timeout=timeout_s,
-        check=False,
+        stdin=subprocess.DEVNULL,
+        stdout=subprocess.PIPE,
+        stderr=subprocess.STDOUT,  # POV-Ray writes its messages and progress to stderr
     )
+    tail: deque[str] = deque(maxlen=15)
+    done = [0.0]
+    reader = threading.Thread(target=_read_output, args=(proc.stdout, tail, done), daemon=True)
+    reader.start()
+    reported = -1.0
+    while True:
+        try:
+            proc.wait(timeout=0.1)
+            break
+        except subprocess.TimeoutExpired:
+            pass
+        if progress is not None and done[0] != reported:
+            reported = done[0]
+            progress(reported)
+        late = timeout_s is not None and time.perf_counter() - t0 > timeout_s
+        if late or (cancel is not None and cancel.is_set()):
+            proc.kill()
+            proc.wait()
+            reader.join(5.0)
+            scene.png_path.unlink(missing_ok=True)  # a partial picture is no picture
+            if late:
+                raise subprocess.TimeoutExpired(proc.args, timeout_s)
+            raise PovRayCancelled(f"the POV-Ray render of {scene.pov_path} was cancelled")
+    reader.join(5.0)
     dt = time.perf_counter() - t0
     if proc.returncode != 0 or not scene.png_path.exists():
-        tail = "\n".join((proc.stderr or proc.stdout).splitlines()[-15:])
-        raise PovRayError(f"POV-Ray failed on {scene.pov_path} (exit {proc.returncode}):\n{tail}")
+        lines = "\n".join(tail)
+        raise PovRayError(f"POV-Ray failed on {scene.pov_path} (exit {proc.returncode}):\n{lines}")
+    if progress is not None:
+        progress(1.0)
     return scene.png_path, dt
+
+
+def _read_output(stream, tail: deque, done: list) -> None:
+    """Keep POV-Ray's last lines (apart from its progress lines, which end in a carriage
+    return) and the fraction of pixels it says it has rendered."""
+    decode = codecs.getincrementaldecoder("utf-8")("replace").decode
+    buf = ""
+    with stream:
+        while chunk := stream.read1(65536):
+            *lines, buf = re.split(r"[\r\n]", buf + decode(chunk))
+            for line in lines:
+                m = _PROGRESS.search(line)
+                if m:
+                    done[0] = int(m.group(1)) / max(int(m.group(2)), 1)
+                elif line.strip():
+                    tail.append(line.rstrip())
+    if buf.strip():
+        tail.append(buf.rstrip())

@@ -86,9 +86,11 @@ def make_tissue(labels: np.ndarray, affine, name: str) -> Tissue:
         have, miss = ("white", "grey") if n_grey == 0 else ("grey", "white")
         raise SegmentationError(
             f"holds only one tissue class ({have}, {max(n_grey, n_white)} voxels) and no "
-            f"{miss} matter; SAVO needs both. A binary brain mask is not a segmentation: give "
-            "it with the T1 (kind='t1'), or say which label values are grey and which white",
+            f"{miss} matter; SAVO needs both. A binary brain mask is not a segmentation: open "
+            "it together with its T1 image (a T1 and brain mask), or say which label values are "
+            "grey and which white",
             name,
+            open_as=("t1",),
         )
     try:
         return Tissue(labels, affine, name=name)
@@ -191,7 +193,7 @@ def _convention_message(data: np.ndarray, affine, many: int = 60) -> str:
         f"FreeSurfer's aseg/SynthSeg labels ({'; '.join(why)}), so SAVO will not guess which "
         f"are tissue. Values found: {listed}. Say which values are grey and which white "
         "(every other value is outside) with --grey-labels and --white-labels (savo run, savo "
-        "ensemble; grey_labels=, white_labels= of load_tissue in Python)"
+        "ensemble)"
     )
     examples = []
     fs_grey = [v for v in vals if v in FREESURFER_GREY or v in _FS_CORTEX]
@@ -254,10 +256,10 @@ def tissue_from_labels(
     if not np.issubdtype(data.dtype, np.integer):
         if np.any(data != np.round(data)):
             raise SegmentationError(
-                "holds fractional values, so it is not a label map; probability maps are "
-                "loaded as a grey/white pair (kind='probabilities'), intensities as a T1 with "
-                "a mask (kind='t1')",
+                "holds fractional values, so it is not a label map: probability maps open as "
+                "a grey/white pair, intensities as a T1 with its brain mask",
                 volume.name,
+                open_as=("probabilities", "t1"),
             )
         data = np.round(data).astype(np.int64)
     values = np.unique(data)

@@ -118,11 +118,11 @@ def load_tissue(
     want = 1 if kind == "labels" else 2
     if len(paths) != want:
         what = {
-            "labels": "one label map",
-            "probabilities": "two files: grey and white probability maps",
-            "t1": "two files: the T1 and its brain mask",
+            "labels": "a label map needs one file",
+            "probabilities": "grey/white probability maps need two files: grey, then white",
+            "t1": "a T1 with its brain mask needs two files: the T1 and its brain mask",
         }[kind]
-        raise InputError(f"kind={kind!r} needs {what}; got {len(paths)}")
+        raise InputError(f"{what}; got {len(paths)}")
     if kind == "labels":
         tissue = tissue_from_labels(_vol(paths[0]), grey_labels, white_labels, name=name)
     elif kind == "probabilities":

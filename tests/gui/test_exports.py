@@ -68,7 +68,7 @@ def test_an_export_into_an_unwritable_folder_reports_and_carries_on(run_window, 
     assert w.exports.export("swc", "/sys/savo-export/tree.swc") == []
     assert w.exports.export("png", "/sys/savo-export/view.png") == []
     errors = w.notifier.texts("error")
-    assert "Export SWC" in errors and "Save 3-D screenshot" in errors
+    assert "Export > SWC" in errors and "Export > PNG screenshot" in errors
     assert "/sys/savo-export" in errors
     (swc,) = w.exports.export("swc", tmp_path / "ok.swc")
     assert swc.is_file()

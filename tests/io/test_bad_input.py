@@ -136,7 +136,7 @@ def test_unknown_label_values_are_refused_listing_them(tmp_path):
     lab[2:4] = 5
     lab[4:6] = 9
     p = _save(tmp_path / "odd.nii.gz", lab)
-    with _raises(SegmentationError, p, "[0, 5, 9]", "grey_labels"):
+    with _raises(SegmentationError, p, "[0, 5, 9]", "--grey-labels"):
         load_tissue(p)
 
 
