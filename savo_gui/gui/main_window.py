@@ -499,6 +499,7 @@ class MainWindow(QMainWindow):
         # analysis of its tree (Inspect tab) or a full-detail mesh in a worker
         self._closing = True
         self.inspect.shutdown()
+        self.exports.shutdown()  # Export all stops after its current file; POV-Ray is stopped
         if self.controller.active:
             self.controller.stop()
             t0 = time.perf_counter()

@@ -13,6 +13,7 @@ as readable messages and then carries on.
 
 from __future__ import annotations
 
+import errno
 import logging
 import sys
 import traceback
@@ -48,11 +49,12 @@ def describe_error(err: BaseException) -> str:
     """A one-paragraph, traceback-free description of a user error."""
     if isinstance(err, OSError) and err.filename and err.strerror:
         hint = {
-            28: "the disk is full; free some space or choose another folder",
-            30: "the folder is read-only; choose a folder you can write to",
-            13: "permission denied; choose a folder you can write to",
-            2: "no such file or folder; check the name, or choose the file again",
-            21: "a folder of this name is in the way; choose another name or folder",
+            errno.ENOSPC: "the disk is full; free some space or choose another folder",
+            errno.EROFS: "the folder is read-only; choose a folder you can write to",
+            errno.EACCES: "permission denied; choose a folder you can write to",
+            errno.EPERM: "not permitted here; choose a folder you can write to",
+            errno.ENOENT: "no such file or folder; check the name, or choose the file again",
+            errno.EISDIR: "a folder of this name is in the way; choose another name or folder",
         }.get(err.errno, err.strerror)
         return f"{err.filename}: {hint}"
     return str(err) or type(err).__name__

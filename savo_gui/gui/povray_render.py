@@ -249,10 +249,11 @@ class RenderDialog(QDialog):
         else:
             p = outcome.picture
             pix = QPixmap(str(p))
-            self.preview.setPixmap(
-                pix.scaled(*PREVIEW_PX, Qt.AspectRatioMode.KeepAspectRatio,
-                           Qt.TransformationMode.SmoothTransformation)
-            )  # fmt: skip
+            shown = pix
+            if pix.width() > PREVIEW_PX[0] or pix.height() > PREVIEW_PX[1]:  # never enlarged
+                shown = pix.scaled(*PREVIEW_PX, Qt.AspectRatioMode.KeepAspectRatio,
+                                   Qt.TransformationMode.SmoothTransformation)  # fmt: skip
+            self.preview.setPixmap(shown)
             w, h = pix.width(), pix.height()
             self.state_label.setText(f"Rendered {w} x {h} pixels in {outcome.seconds:.1f} s.")
             self.path_label.setText(
