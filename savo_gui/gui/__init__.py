@@ -18,7 +18,9 @@ A tour, model first (as napari keeps models apart from its Qt views):
   out of the 3-D renders.
 * :mod:`.inspection` (no Qt), :mod:`.inspect_panel` - morphometry beside BraVa, the paper's
   figures, territory volumes; :mod:`.tree_exports` (no Qt), :mod:`.exports` - the Export
-  menu, through the same io/analysis functions as ``savo export``.
+  menu (one export, or all into a folder in a worker), through the same io/analysis
+  functions as ``savo export``; :mod:`.povray_render` - POV-Ray rendered in the background,
+  with its picture.
 * :mod:`.inputs`, :mod:`.session`, :mod:`.runs`, :mod:`.settings` - opening files, run
   directories and sessions; recent files.
 * :mod:`.notifier` - every message and question (dialogs, or recorded for tests), and the

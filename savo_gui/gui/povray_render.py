@@ -18,6 +18,7 @@ from PySide6.QtWidgets import (
     QDialog,
     QFileDialog,
     QFormLayout,
+    QFrame,
     QHBoxLayout,
     QLabel,
     QLineEdit,
@@ -128,13 +129,16 @@ class RenderDialog(QDialog):
         )
         note.setWordWrap(True)
 
+        # everything has its place from the start: the dialog does not grow as a render goes
         self.progress_bar = QProgressBar()
         self.progress_bar.setRange(0, 100)
-        self.progress_bar.setVisible(False)
+        self.progress_bar.setEnabled(False)
         self.state_label = QLabel("")
         self.state_label.setWordWrap(True)
-        self.preview = QLabel()
+        self.preview = QLabel("The rendered picture appears here.")
         self.preview.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        self.preview.setMinimumSize(PREVIEW_PX[0] // 2, PREVIEW_PX[1] // 2)
+        self.preview.setFrameShape(QFrame.Shape.StyledPanel)
         self.path_label = QLabel("")
         self.path_label.setWordWrap(True)
         self.path_label.setTextInteractionFlags(Qt.TextInteractionFlag.TextSelectableByMouse)
@@ -164,6 +168,8 @@ class RenderDialog(QDialog):
         self._timer = QTimer(self)
         self._timer.setInterval(200)
         self._timer.timeout.connect(self._show_progress)
+        self.setMinimumWidth(PREVIEW_PX[0] // 2 + 160)
+        self.resize(PREVIEW_PX[0] + 40, PREVIEW_PX[1] + 260)
 
     @property
     def busy(self) -> bool:
@@ -200,7 +206,7 @@ class RenderDialog(QDialog):
         self.preview.clear()
         self.path_label.setText("")
         self.progress_bar.setValue(0)
-        self.progress_bar.setVisible(True)
+        self.progress_bar.setEnabled(True)
         self.render_button.setEnabled(False)
         self.cancel_button.setEnabled(True)
         self.worker = create_worker(
@@ -239,6 +245,8 @@ class RenderDialog(QDialog):
     def _on_done(self, outcome: RenderOutcome) -> None:
         self.outcome = outcome
         notifier, title = self.actions.w.notifier, self.actions.title("export_render")
+        if outcome.picture is None:
+            self.preview.setText("No picture.")
         if outcome.cancelled:
             self.state_label.setText("Render cancelled; no picture written.")
             notifier.status("POV-Ray render cancelled")
@@ -265,7 +273,7 @@ class RenderDialog(QDialog):
     def _on_finished(self) -> None:
         self.worker = None
         self._timer.stop()
-        self.progress_bar.setVisible(False)
+        self.progress_bar.setEnabled(False)
         self.render_button.setEnabled(True)
         self.cancel_button.setEnabled(False)
 
