@@ -34,7 +34,7 @@ def test_bad_input_files_give_a_message_and_change_nothing(demo_window, qtbot, t
     junk.write_bytes(b"this is not an image")
     assert not w.inputs.open_tissue([junk])
     err = w.notifier.messages("error")[-1]
-    assert err.title == "Opening tissue" and "labels.nii.gz" in err.text
+    assert err.title == "Opening labels.nii.gz" and "labels.nii.gz" in err.text
     assert "Traceback" not in err.text
     assert w.doc.tissue_source == {"kind": "demo"}
     # an image of other values is no label map: the io layer says which values it found
