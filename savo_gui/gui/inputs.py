@@ -21,7 +21,7 @@ from savo_gui.io.errors import SegmentationError
 from savo_gui.io.volumes import load_tissue
 
 from .notifier import USER_ERRORS
-from .runs import is_run_dir, open_run
+from .runs import DEMO_ANGIOGRAM, is_run_dir, open_run
 from .session import SESSION_SUFFIX, Session, load_session, save_session
 
 __all__ = ["InputActions", "IMAGE_FILTER", "TISSUE_KINDS"]
@@ -99,7 +99,9 @@ class InputActions(QObject):
             ok = True
         return ok
 
-    def open_angiogram(self, path) -> bool:
+    def open_angiogram(self, path, remember: bool = True) -> bool:
+        """Open the angiogram ``path`` over the open tissue; ``remember`` it in File > Recent
+        (not when it comes with a reopened run)."""
         t = self.doc.tissue
         if t is None:
             self.w.notifier.status("Open a tissue before its angiogram")
@@ -109,7 +111,8 @@ class InputActions(QObject):
             refine = ANGIO_REFINE if float(np.min(t.voxel_size_mm)) > 1.5 else 1
             vol = load_angiogram(str(path), t, refine=refine)
             self.doc.set_angiogram(vol, str(path))
-            self.w.settings.add_recent("angiogram", [str(path)])
+            if remember:
+                self.w.settings.add_recent("angiogram", [str(path)])
             cov = vol.meta.get("tissue_coverage")
             if cov is not None and cov < 0.5:
                 self.w.notifier.status(
@@ -137,13 +140,32 @@ class InputActions(QObject):
             )
             if info.tree is not None:
                 self.w.show_tree(info.tree)
+            # its cost history, replayed into the live plots as the anneal reported it
+            for report in info.history:
+                self.w.plots.append(report)
+            self.w.plots.redraw_all()
             self.w.settings.add_recent("run", [str(info.path)])
             self.w.notifier.status(
                 f"Run {info.path.name}: {info.state} at step {info.step:,} of {info.steps:,}"
                 + ("" if info.state == "finished" else "; Start resumes it")
             )
             ok = True
+        if ok and info.angiogram:
+            self._open_run_angiogram(info.angiogram)
         return ok
+
+    def _open_run_angiogram(self, source: str) -> None:
+        """The angiogram a reopened run was made beside (params.toml's ``[source]``)."""
+        if source == DEMO_ANGIOGRAM:
+            with self._guard("Opening the demo's angiogram"):
+                self.doc.set_angiogram(load_demo().angiogram, None)
+        elif Path(source).is_file():
+            self.open_angiogram(source, remember=False)
+        else:
+            self.w.notifier.status(
+                f"The run's angiogram {source} is no longer there: File > Open angiogram "
+                "opens another"
+            )
 
     # --- sessions ---
     def session(self) -> Session:

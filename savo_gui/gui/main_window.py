@@ -44,7 +44,8 @@ from .ortho_view import OrthoViewer
 from .param_form import ParamForm
 from .plots import LivePlots
 from .run_panel import RunPanel
-from .runs import create_run, new_run_path, resume_run
+from .runs import create_run, new_run_path, offer_key, resume_candidate, resume_run, run_source
+from .runs_panel import ResumeOffer, RunsPanel
 from .settings import AppSettings
 from .threads import RenderGate
 from .tree_colours import MeshRecipe
@@ -108,6 +109,9 @@ class MainWindow(QMainWindow):
         self.run_panel.folder_edit.setText(self.settings.runs_folder())
         self.plots = LivePlots(gate=self.render_gate)
         self.inspect = InspectPanel(self.notifier)
+        self.runs_panel = RunsPanel(self.notifier, self._run_sources, self._run_in_use)
+        self.resume_offer = ResumeOffer()
+        self._offer_made = False  # the offer to resume a run is made once, at launch
         self.inputs = InputActions(self)
         self.exports = ExportActions(self)
         self._build_layout()
@@ -119,6 +123,7 @@ class MainWindow(QMainWindow):
         # the first time, wide enough for the docks' contents and the views, within the screen
         if not self.settings.restore_window(self):
             self._fit_to_contents()
+        self.runs_panel.refresh()  # its first reading also decides the offer to resume
 
     # --- layout ---
     def _build_layout(self) -> None:
@@ -126,7 +131,12 @@ class MainWindow(QMainWindow):
         split.addWidget(self.slices)
         split.addWidget(self.view3d)
         split.setSizes([800, 700])
-        self.setCentralWidget(split)
+        central = QWidget()
+        stack = QVBoxLayout(central)
+        stack.setContentsMargins(0, 0, 0, 0)
+        stack.addWidget(self.resume_offer)
+        stack.addWidget(split, 1)
+        self.setCentralWidget(central)
         left = QWidget()
         col = QVBoxLayout(left)
         col.setContentsMargins(0, 0, 0, 0)
@@ -140,6 +150,9 @@ class MainWindow(QMainWindow):
         self.tabs.addTab(self.plots, "Live plots")
         self.tabs.addTab(self.inspect, "Inspect")
         self.plots_dock = self._dock("Anneal", self.tabs, Qt.DockWidgetArea.RightDockWidgetArea)
+        self.runs_dock = self._dock("Runs", self.runs_panel, Qt.DockWidgetArea.RightDockWidgetArea)
+        self.tabifyDockWidget(self.plots_dock, self.runs_dock)
+        self.plots_dock.raise_()
         # the docks open as wide as their contents need (the scroll areas would let them
         # open narrower); the user may narrow them later, and the contents then scroll
         bar = self.style().pixelMetric(QStyle.PixelMetric.PM_ScrollBarExtent)
@@ -199,6 +212,15 @@ class MainWindow(QMainWindow):
         self.view3d.radiusScaleChanged.connect(self._on_radius_scale)
         self.inspect.refreshRequested.connect(self.analyse_current_tree)
         self.tabs.currentChanged.connect(self._on_tab)
+        self.doc.runDirChanged.connect(self._remember_run)
+        self.run_panel.folder_edit.editingFinished.connect(self.runs_panel.refresh_soon)
+        self.runs_panel.openRequested.connect(self.inputs.open_run_dir)
+        self.runs_panel.resumeRequested.connect(self.resume_run_dir)
+        self.runs_panel.deleted.connect(self._on_runs_deleted)
+        self.runs_panel.scanned.connect(self._on_runs_scanned)
+        self.resume_offer.resumeRequested.connect(self.resume_run_dir)
+        self.resume_offer.openRequested.connect(self.inputs.open_run_dir)
+        self.resume_offer.declined.connect(self._on_offer_declined)
 
     def _show_status(self, text: str) -> None:
         self.statusBar().showMessage(text, 15000)
@@ -288,7 +310,7 @@ class MainWindow(QMainWindow):
         else:
             folder = Path(self.run_panel.folder_edit.text() or self.settings.runs_folder())
             self.settings.set_runs_folder(folder)
-            out = new_run_path(folder, self.doc.tissue.name)
+            out = new_run_path(folder, self.doc.tissue.name, self.doc.params.n_end)
             self._origin = {
                 "params": self.doc.params.to_dict(),
                 "seed": self.doc.seed,
@@ -296,8 +318,13 @@ class MainWindow(QMainWindow):
             }
             job = AnnealJob(
                 make_run=_NewRun(
-                    out, self.doc.tissue, self.doc.root_mm, self.doc.params, self.doc.seed
-                ),
+                    out,
+                    self.doc.tissue,
+                    self.doc.root_mm,
+                    self.doc.params,
+                    self.doc.seed,
+                    run_source(self.doc.tissue, self.doc.angiogram, self.doc.angiogram_path),
+                ),  # fmt: skip
                 build_mesh=self.recipe,
                 draw_wait_s=DRAW_WAIT_S,
             )
@@ -311,6 +338,7 @@ class MainWindow(QMainWindow):
         self._shown_level = None
         self._level_costs.clear()
         self._n_live = 0
+        self.resume_offer.withdraw()
         self.controller.start(job)
 
     def _browse_runs_folder(self) -> None:
@@ -321,9 +349,68 @@ class MainWindow(QMainWindow):
             self.run_panel.folder_edit.setText(d)
             self.settings.set_runs_folder(d)
 
+    # --- runs: the Runs panel, recent runs, the offer to resume at launch ---
+    def _run_sources(self) -> tuple[str, list[str]]:
+        """What the Runs panel lists: the runs folder and the recently opened runs."""
+        return self.run_panel.folder_edit.text() or self.settings.runs_folder(), [
+            *self.settings.recent_runs(),
+            *([self.settings.last_run()] if self.settings.last_run() else []),
+        ]
+
+    def _run_in_use(self, path) -> bool:
+        return (
+            self.controller.active
+            and self.doc.run_dir is not None
+            and Path(path).resolve() == Path(self.doc.run_dir).resolve()
+        )
+
+    def _remember_run(self) -> None:
+        """A run started or opened goes to File > Recent and is the last run (offered to
+        resume at the next launch if it is left stopped)."""
+        run = self.doc.run_dir
+        if run is None:
+            return
+        self.settings.add_recent("run", [run], remember_folder=False)
+        self.settings.set_last_run(run)
+        offered = self.resume_offer.run
+        if offered is not None and offered.path.resolve() == Path(run).resolve():
+            self.resume_offer.withdraw()
+        self.runs_panel.refresh_soon()
+
+    def resume_run_dir(self, path) -> bool:
+        """Reopen the run directory ``path`` and continue it from its last checkpoint."""
+        if not self.inputs.open_run_dir(path):
+            return False
+        if not self.resumable():
+            self.notifier.status(f"{Path(path).name} cannot be resumed: it is finished")
+            return False
+        self.start_run()
+        return True
+
+    def _on_runs_scanned(self, runs: list) -> None:
+        if self._offer_made:
+            return
+        self._offer_made = True
+        last = self.settings.last_run()
+        run = resume_candidate(runs, last, self.settings.declined_offer())
+        if run is None or self.controller.active or self.doc.run_dir is not None:
+            return
+        is_last = bool(last) and run.path.resolve() == Path(last).resolve()
+        self.notifier.status(self.resume_offer.offer(run, last_session=is_last))
+
+    def _on_offer_declined(self, run) -> None:
+        self.settings.set_declined_offer(offer_key(run))
+
+    def _on_runs_deleted(self, paths: list) -> None:
+        gone = {Path(p).resolve() for p in paths}
+        if self.doc.run_dir is not None and Path(self.doc.run_dir).resolve() in gone:
+            self._origin = None
+            self.doc.set_run_dir(None)
+
     # --- the running anneal ---
     def _on_state(self, state: str) -> None:
         self._update_start()
+        self.runs_panel.refresh_soon()
         if state == "paused":
             self.notifier.status("Paused")
             self._full_detail()
@@ -421,8 +508,9 @@ class MainWindow(QMainWindow):
             self.notifier.status("No unsaved anneal to write")
             return None
         try:
-            out = new_run_path(Path(folder), self.doc.tissue.name)
-            rd = create_run(out, ann.tissue, ann.root_mm, ann.params, ann.seed)
+            out = new_run_path(Path(folder), self.doc.tissue.name, ann.params.n_end)
+            source = run_source(self.doc.tissue, self.doc.angiogram, self.doc.angiogram_path)
+            rd = create_run(out, ann.tissue, ann.root_mm, ann.params, ann.seed, source)
             rd.finish(ann)
         except USER_ERRORS as e:
             self.notifier.user_error("Saving the run", e)
@@ -499,6 +587,7 @@ class MainWindow(QMainWindow):
         # analysis of its tree (Inspect tab) or a full-detail mesh in a worker
         self._closing = True
         self.inspect.shutdown()
+        self.runs_panel.shutdown()
         if self.controller.active:
             self.controller.stop()
             t0 = time.perf_counter()
@@ -542,12 +631,12 @@ class MainWindow(QMainWindow):
 class _NewRun:
     """Creates the run directory and the annealer (called in the worker thread)."""
 
-    def __init__(self, out, tissue, root_mm, params, seed):
+    def __init__(self, out, tissue, root_mm, params, seed, source=None):
         self.out, self.tissue, self.root_mm = Path(out), tissue, np.array(root_mm, float)
-        self.params, self.seed = params, int(seed)
+        self.params, self.seed, self.source = params, int(seed), source
 
     def __call__(self):
-        rd = create_run(self.out, self.tissue, self.root_mm, self.params, self.seed)
+        rd = create_run(self.out, self.tissue, self.root_mm, self.params, self.seed, self.source)
         return Annealer(self.tissue, self.root_mm, self.params, self.seed), rd
 
 

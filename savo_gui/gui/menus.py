@@ -7,13 +7,16 @@ name to each QAction so tests and the toolbar can find them.
 from __future__ import annotations
 
 from functools import partial
+from pathlib import Path
 
 from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import QMenu
 
 from savo_gui import __version__
+from savo_gui.io.rundir import read_status
 
 from .inputs import TISSUE_KINDS
+from .runs_panel import STATE_WORDS
 
 __all__ = ["build_menus"]
 
@@ -109,6 +112,10 @@ def build_menus(w) -> None:
     v.addSeparator()
     v.addAction(w.run_dock.toggleViewAction())
     v.addAction(w.plots_dock.toggleViewAction())
+    runs = w.runs_dock.toggleViewAction()
+    runs.setStatusTip("Every run in the runs folder: reopen, resume, compare or delete")
+    v.addAction(runs)
+    w.menu_actions["runs"] = runs
 
     r = mb.addMenu("&Run")
     _act(w, r, "start", "&Start", w.start_run, "F5")
@@ -138,10 +145,38 @@ def _fill_recent(w) -> None:
         a.setEnabled(False)
         return
     for entry in entries:
-        a = m.addAction(f"{entry['kind']}: " + " + ".join(entry["paths"]))
+        a = m.addAction(_recent_label(entry))
+        a.setToolTip(" + ".join(entry["paths"]))
         a.triggered.connect(partial(w.inputs.open_recent, entry))
     m.addSeparator()
     m.addAction("Clear", w.settings.clear_recent)
+
+
+#: how each kind of recent entry reads in File > Recent
+_RECENT_KINDS = {
+    "run": "Run",
+    "session": "Session",
+    "angiogram": "Angiogram",
+    "labels": "Label map",
+    "probabilities": "Probability maps",
+    "t1": "T1 + mask",
+    "auto": "Tissue",
+}
+
+
+def _recent_label(entry: dict) -> str:
+    """ "Run 20261217-0912-demo-256 (stopped at step 1,234 of 5,000)", "Label map
+    aseg.nii.gz": the kind in words, the file names (the full paths are the tooltip)."""
+    kind = _RECENT_KINDS.get(entry["kind"], entry["kind"])
+    names = " + ".join(Path(p).name for p in entry["paths"])
+    if entry["kind"] == "run" and entry["paths"]:
+        st = read_status(entry["paths"][0])
+        if st.get("state", "unknown") == "unknown":
+            return f"{kind} {names} (not found)"
+        state = STATE_WORDS.get(st["state"], st["state"]).lower()
+        step, steps = int(st.get("step", 0)), int(st.get("steps", 0))
+        return f"{kind} {names} ({state}, step {step:,} of {steps:,})"
+    return f"{kind} {names}"
 
 
 def _show_notices(w) -> None:

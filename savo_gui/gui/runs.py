@@ -1,8 +1,8 @@
 """Run directories as the GUI uses them: new, resumed, reopened (see docs/run-directory.md).
 
 All the reading and writing is :class:`savo_gui.io.rundir.RunDirectory`'s, the same code the
-command line uses; this module only names new runs and gathers what the window shows when
-a run directory is opened.
+command line uses; this module only names new runs, says what a new run was made from, picks
+the run to offer at launch and gathers what the window shows when a run directory is opened.
 """
 
 from __future__ import annotations
@@ -15,14 +15,46 @@ from pathlib import Path
 from savo_gui.core.annealer import CheckpointError
 from savo_gui.io.lock import read_lock
 from savo_gui.io.rundir import RunDirectory, RunDirError, open_annealer
+from savo_gui.io.runlist import RunSummary, is_run_dir
 
-__all__ = ["new_run_path", "create_run", "resume_run", "open_run", "RunInfo", "is_run_dir"]
+__all__ = [
+    "new_run_path",
+    "short_name",
+    "run_source",
+    "create_run",
+    "resume_run",
+    "open_run",
+    "RunInfo",
+    "is_run_dir",
+    "resume_candidate",
+    "DEMO_ANGIOGRAM",
+]
+
+#: params.toml's ``[source] angiogram`` for the embedded demo's vessel map (not a file)
+DEMO_ANGIOGRAM = "demo"
+#: image endings dropped from a tissue's file name in a run's folder name
+_IMAGE_ENDINGS = re.compile(r"\.(nii\.gz|nii|mgz|mgh|mha|mhd|nrrd|nhdr|gz)$", re.IGNORECASE)
+_SHORT = 20
 
 
-def new_run_path(folder, tissue_name: str) -> Path:
-    """``<folder>/<YYYYmmdd-HHMMSS>-<tissue>``, with a suffix if that exists already."""
-    slug = re.sub(r"[^A-Za-z0-9]+", "-", tissue_name).strip("-").lower()[:40] or "run"
-    base = Path(folder) / f"{time.strftime('%Y%m%d-%H%M%S')}-{slug}"
+def short_name(tissue_name: str) -> str:
+    """A few readable characters for a tissue, for folder names: the last part of a path,
+    without its image ending, up to the first colon ("demo: MNI152 ..." -> "demo"), in
+    lower-case letters, digits and dashes, at most 20 characters (cut at a dash)."""
+    base = re.split(r"[/\\]", tissue_name.strip())[-1]
+    base = _IMAGE_ENDINGS.sub("", base).split(":")[0]
+    slug = re.sub(r"[^A-Za-z0-9]+", "-", base).strip("-").lower()
+    if len(slug) > _SHORT:
+        cut = slug[:_SHORT]
+        slug = cut.rsplit("-", 1)[0] if "-" in cut[4:] else cut
+    return slug or "run"
+
+
+def new_run_path(folder, tissue_name: str, n_end: int | None = None) -> Path:
+    """``<folder>/<YYYYmmdd-HHMM>-<short tissue name>[-<N_end>]``, e.g.
+    ``20261217-0912-demo-256``; ``-2``, ``-3``... when that folder exists already."""
+    size = "" if n_end is None else f"-{int(n_end)}"
+    base = Path(folder) / f"{time.strftime('%Y%m%d-%H%M')}-{short_name(tissue_name)}{size}"
     out, n = base, 1
     while out.exists():
         n += 1
@@ -30,14 +62,42 @@ def new_run_path(folder, tissue_name: str) -> Path:
     return out
 
 
-def is_run_dir(path) -> bool:
-    p = Path(path)
-    return p.is_dir() and (p / "params.toml").is_file()
+def run_source(tissue, angiogram, angiogram_path) -> dict:
+    """params.toml's ``[source]`` for a run of the window's document: the tissue's name and
+    the angiogram shown, its file's absolute path, or :data:`DEMO_ANGIOGRAM` for the one
+    angiogram the window shows without a file (the demo's, also when a demo run is
+    reopened)."""
+    source = {"tissue_name": tissue.name}
+    if angiogram_path:
+        source["angiogram"] = str(Path(angiogram_path).expanduser().resolve())
+    elif angiogram is not None:
+        source["angiogram"] = DEMO_ANGIOGRAM
+    return source
 
 
-def create_run(out, tissue, root_mm, params, seed) -> RunDirectory:
+def create_run(out, tissue, root_mm, params, seed, source: dict | None = None) -> RunDirectory:
     Path(out).parent.mkdir(parents=True, exist_ok=True)
-    return RunDirectory.create(out, tissue, root_mm, params, seed)
+    return RunDirectory.create(out, tissue, root_mm, params, seed, source=source)
+
+
+def resume_candidate(
+    runs: list[RunSummary], last_run=None, dismissed: str = ""
+) -> RunSummary | None:
+    """The run to offer to resume at launch: the last run of the previous session if it is
+    stopped or interrupted, else the newest such run of ``runs`` (newest first); never the
+    one the user declined (``dismissed``: :func:`offer_key` of it) unless it changed since."""
+    usable = [r for r in runs if r.resumable and offer_key(r) != dismissed]
+    if last_run:
+        last = Path(last_run).resolve()
+        for r in usable:
+            if r.path.resolve() == last:
+                return r
+    return usable[0] if usable else None
+
+
+def offer_key(run: RunSummary) -> str:
+    """What identifies an offer: the run and when its status was last written."""
+    return f"{run.path.resolve()}|{run.updated.isoformat() if run.updated else ''}"
 
 
 def resume_run(path):
@@ -68,11 +128,16 @@ class RunInfo:
     step: int
     steps: int
     tree: object | None  # the best tree (model VascularTree), if one was written
+    #: progress.csv as chunk reports, up to the step the run resumes from (for the plots)
+    history: list
+    #: the angiogram shown when the run was made: a file, :data:`DEMO_ANGIOGRAM` or None
+    angiogram: str | None
 
 
 def open_run(path) -> RunInfo:
     rd = RunDirectory.open(path)
     status = rd.status()
+    step = int(status.get("step", 0))
     tree = rd.read_tree() if (rd.path / "tree.csv").is_file() else None
     return RunInfo(
         path=Path(path),
@@ -81,7 +146,11 @@ def open_run(path) -> RunInfo:
         params=rd.params,
         seed=int(rd.seed),
         state=str(status.get("state", "unknown")),
-        step=int(status.get("step", 0)),
+        step=step,
         steps=int(status.get("steps", rd.params.steps)),
         tree=tree,
+        # status.json's step is the last checkpoint's (or the final one): rows past it would
+        # be dropped on resume, and so are left out of the plots now
+        history=rd.read_progress(upto_step=step),
+        angiogram=rd.source.get("angiogram"),
     )

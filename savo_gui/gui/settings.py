@@ -1,5 +1,5 @@
-"""What the application remembers between sessions (QSettings): recent files, last folder,
-the window's geometry and the layout of its docks."""
+"""What the application remembers between sessions (QSettings): recent files and runs, last
+folder, the last run, the window's geometry and the layout of its docks."""
 
 from __future__ import annotations
 
@@ -49,13 +49,34 @@ class AppSettings:
                 continue
         return out
 
-    def add_recent(self, kind: str, paths) -> None:
+    def add_recent(self, kind: str, paths, remember_folder: bool = True) -> None:
+        """Put ``paths`` first in the recent list; with ``remember_folder``, file dialogs
+        start in its folder from now on (not for a run the window just started)."""
         entry = {"kind": kind, "paths": [str(Path(p)) for p in paths]}
         items = [e for e in self.recent() if e != entry]
         self.q.setValue("recent", [json.dumps(e) for e in [entry, *items][:MAX_RECENT]])
         first = Path(entry["paths"][0]) if entry["paths"] else None
-        if first is not None:
+        if first is not None and remember_folder:
             self.set_last_folder(first if first.is_dir() else first.parent)
+
+    def recent_runs(self) -> list[str]:
+        """The run directories in the recent list, newest first."""
+        return [e["paths"][0] for e in self.recent() if e["kind"] == "run" and e["paths"]]
+
+    # --- the last run, and the offer to resume it ---
+    def last_run(self) -> str:
+        """The run directory the window last started or opened ("" if none)."""
+        return str(self.q.value("last_run", "") or "")
+
+    def set_last_run(self, path) -> None:
+        self.q.setValue("last_run", str(path))
+
+    def declined_offer(self) -> str:
+        """The offer to resume a run the user declined (``runs.offer_key``), not made again."""
+        return str(self.q.value("declined_resume_offer", "") or "")
+
+    def set_declined_offer(self, key: str) -> None:
+        self.q.setValue("declined_resume_offer", key)
 
     def clear_recent(self) -> None:
         self.q.setValue("recent", [])

@@ -15,21 +15,23 @@ import io
 import json
 import math
 import os
+import re
 import shutil
 import signal
 import socket
 import threading
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 import tomli_w
+import tomllib
 
 from .. import __version__
 from ..core.annealer import Annealer, CheckpointError, ChunkReport, Costs
 from ..core.atomic import atomic_write_text
-from ..core.params import ParamError, Params
+from ..core.params import Params
 from ..core.reference import full_cost
 from ..core.registry import MOVE_NAMES
 from ..core.tissue import Tissue
@@ -43,6 +45,12 @@ __all__ = [
     "RunDirError",
     "score_tree",
     "PROGRESS_HEADER",
+    "read_run_params",
+    "read_status",
+    "read_progress",
+    "last_progress_row",
+    "RecordedReport",
+    "SOURCE_KEYS",
 ]
 
 #: progress.csv's columns; one acceptance column per move kind of the registry
@@ -67,6 +75,11 @@ PROGRESS_HEADER = [
 
 #: every state status.json can hold; ``interrupted`` is only ever read (see RunDirectory.status)
 STATES = ("created", "running", "stopped", "finished", "failed")
+
+#: what params.toml's optional ``[source]`` table may say about the inputs a run was made
+#: from (docs/run-directory.md): the tissue's name, and the angiogram shown beside it (a
+#: file's absolute path, or "demo" for the embedded demo's vessel map)
+SOURCE_KEYS = ("tissue_name", "angiogram")
 
 
 class RunDirError(RuntimeError):
@@ -125,22 +138,184 @@ def _fmt(x):
     return str(x)
 
 
+#: the date-time stamp that starts the folder names the desktop application gives new runs
+_STAMP = re.compile(r"^\d{8}-\d{4,6}-")
+
+
+def _clean_source(source: dict | None) -> dict:
+    """The ``[source]`` keys that are set, as strings (TOML has no null)."""
+    return {k: str(source[k]) for k in SOURCE_KEYS if source and source.get(k)}
+
+
+def read_run_params(path) -> tuple[Params, dict, dict]:
+    """params.toml of the run directory ``path``: ``(params, [run] table, [source] table)``.
+
+    Cheap (no volume is read): what a list of runs needs. Raises :class:`RunDirError` when
+    there is no params.toml or it cannot be read."""
+    pfile = Path(path) / "params.toml"
+    if not pfile.exists():
+        raise RunDirError(f"{path} is not a run directory (no params.toml)")
+    try:
+        doc = tomllib.loads(pfile.read_text())
+        params = Params.from_dict(doc["params"])
+        run = dict(doc["run"])
+    except (OSError, UnicodeDecodeError, KeyError, TypeError, ValueError) as e:
+        # (TOMLDecodeError and ParamError are ValueErrors)
+        raise RunDirError(f"{pfile}: unreadable run parameters ({e})") from e
+    source = doc.get("source")
+    return params, run, _clean_source(source if isinstance(source, dict) else None)
+
+
+def read_status(path, steps: int = 0) -> dict:
+    """status.json of the run directory ``path``, as written, except that a ``running`` run
+    whose directory no live process holds (killed with SIGKILL, a power cut) reads as
+    ``interrupted``; ``unknown`` (step 0 of ``steps``) when there is none or it is unreadable."""
+    path = Path(path)
+    try:
+        st = json.loads((path / "status.json").read_text())
+        if not isinstance(st, dict):
+            raise ValueError("not a JSON object")
+    except (OSError, ValueError):
+        return {"state": "unknown", "step": 0, "steps": int(steps), "message": ""}
+    if st.get("state") == "running":
+        holder = read_lock(path)
+        if holder is None or holder.alive() is False:
+            st["state"] = "interrupted"
+            st["message"] = (
+                "the process running it is gone (killed?); rerun the command to resume "
+                "from the last checkpoint"
+            )
+    return st
+
+
+def _num(cell: str | None) -> float | None:
+    return float(cell) if cell not in (None, "") else None
+
+
+@dataclass
+class RecordedReport(ChunkReport):
+    """A chunk report read back from progress.csv, which keeps each move kind's acceptance
+    rate but not its counts: :attr:`acceptance` gives the rates as written (None where the
+    chunk proposed none of that kind)."""
+
+    rates: dict = field(default_factory=dict)
+
+    @property
+    def acceptance(self) -> dict[str, float | None]:
+        return dict(self.rates)
+
+
+def _report(row: dict, params: Params, previous_step: int, best_step: int) -> ChunkReport:
+    """A :class:`ChunkReport` from one progress.csv row (as :meth:`RunDirectory.record`
+    wrote it): the same costs, temperature, step, seconds and acceptance rates."""
+    w = (params.a_wv, params.a_o, params.a_s)
+
+    def costs(prefix: str) -> Costs:
+        return Costs(
+            float(row[f"{prefix}C_w"]),
+            float(row[f"{prefix}C_v"]),
+            float(row[f"{prefix}C_o"]),
+            int(float(row[f"{prefix}C_s"])),
+            *w,
+        )
+
+    step = int(row["step"])
+    seconds = float(row.get("seconds") or 0.0)
+    rates = {name: _num(row.get(f"acc_{name}")) for name in MOVE_NAMES}
+    return RecordedReport(
+        step=step,
+        steps_total=int(params.steps),
+        temperature=float(row["temperature"]),
+        current=costs(""),
+        best=costs("best_"),
+        best_step=best_step,
+        proposed={},
+        accepted={},
+        seconds=seconds,
+        steps_per_second=(step - previous_step) / seconds if seconds > 0 else 0.0,
+        done=step >= params.steps,
+        rates=rates,
+    )
+
+
+def read_progress(path, params: Params, upto_step: int | None = None) -> list[ChunkReport]:
+    """The rows of progress.csv in the run directory ``path`` as :class:`ChunkReport` objects
+    (what the anneal yielded for each chunk, so a reader can replay them), up to ``upto_step``
+    (the resumable checkpoint's step: rows past it are dropped on resume). A row that cannot
+    be read ends the list there; no file gives []. ``best_step`` is the first step at which
+    the best total reached its value (progress.csv does not record it)."""
+    out: list[ChunkReport] = []
+    try:
+        fh = open(Path(path) / "progress.csv", newline="")
+    except OSError:
+        return out
+    with fh:
+        previous, best_step, best = 0, 0, None
+        for row in csv.DictReader(fh):
+            try:
+                step = int(row["step"])
+                if upto_step is not None and step > upto_step:
+                    break
+                if row["best_total"] != best:
+                    best, best_step = row["best_total"], step
+                out.append(_report(row, params, previous, best_step))
+            except (KeyError, TypeError, ValueError):
+                break
+            previous = step
+    return out
+
+
+def last_progress_row(path) -> dict | None:
+    """The last complete row of progress.csv in ``path`` as {column: text}, reading only the
+    file's header and its end (a long run's file holds thousands of rows); None without one."""
+    try:
+        with open(Path(path) / "progress.csv", "rb") as fh:
+            first = fh.readline()
+            size = fh.seek(0, os.SEEK_END)
+            fh.seek(max(len(first), size - 8192))
+            tail = fh.read().decode("utf-8", "replace")
+    except OSError:
+        return None
+    header = first.decode("utf-8", "replace").strip()
+    lines = tail.split("\n")[:-1]  # the last piece is a row being appended, or empty
+    lines = [ln for ln in lines if ln.strip()]
+    if not header or not lines:
+        return None
+    names = header.split(",")
+    cells = lines[-1].split(",")
+    return dict(zip(names, cells)) if len(cells) == len(names) else None
+
+
 class RunDirectory:
     """One run's folder (see docs/run-directory.md)."""
 
-    def __init__(self, path, tissue: Tissue, root_mm, params: Params, seed: int):
+    def __init__(
+        self, path, tissue: Tissue, root_mm, params: Params, seed: int, source: dict | None = None
+    ):
         self.path = Path(path)
         self.tissue = tissue
         self.root_mm = np.asarray(root_mm, dtype=np.float64).reshape(3)
         self.params = params
         self.seed = int(seed)
+        #: params.toml's ``[source]`` (:data:`SOURCE_KEYS`); empty when nothing was recorded
+        self.source = _clean_source(source)
 
     # ------------------------------------------------------------------ creation
     @classmethod
     def create(
-        cls, path, tissue: Tissue, root_mm, params: Params, seed: int = 0, exist_ok: bool = True
+        cls,
+        path,
+        tissue: Tissue,
+        root_mm,
+        params: Params,
+        seed: int = 0,
+        exist_ok: bool = True,
+        source: dict | None = None,
     ) -> RunDirectory:
-        """Create (or reuse, when it holds the same run) a run directory."""
+        """Create (or reuse, when it holds the same run) a run directory.
+
+        ``source`` (keys :data:`SOURCE_KEYS`) records where the inputs came from, for a
+        reader that reopens the run as it was made; it does not make a run another one."""
         path = Path(path)
         if (path / "params.toml").exists():
             old = cls.open(path)
@@ -169,7 +344,7 @@ class RunDirectory:
             raise RunDirError(
                 f"{path}: cannot write here ({e.strerror}); choose a writable folder"
             ) from e
-        rd = cls(path, tissue, root_mm, params, seed)
+        rd = cls(path, tissue, root_mm, params, seed, source)
         save_labels_nifti(tissue, path / "tissue.nii.gz")
         rd._write_params()
         rd.write_status("created", 0, "")
@@ -186,26 +361,24 @@ class RunDirectory:
                 "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             },
         }
+        if self.source:
+            doc["source"] = dict(self.source)
         atomic_write_text(self.path / "params.toml", tomli_w.dumps(doc))
 
     @classmethod
     def open(cls, path) -> RunDirectory:
         path = Path(path)
-        pfile = path / "params.toml"
-        if not pfile.exists():
-            raise RunDirError(f"{path} is not a run directory (no params.toml)")
-        import tomllib
-
+        params, run, source = read_run_params(path)
         try:
-            doc = tomllib.loads(pfile.read_text())
-            params = Params.from_dict(doc["params"])
-            run = doc["run"]
             root = np.asarray(run["root_mm"], dtype=float)
             seed = int(run["seed"])
-        except (tomllib.TOMLDecodeError, KeyError, ParamError, ValueError) as e:
-            raise RunDirError(f"{pfile}: unreadable run parameters ({e})") from e
-        tissue = load_labels_nifti(path / run.get("tissue_file", "tissue.nii.gz"))
-        return cls(path, tissue, root, params, seed)
+        except (KeyError, TypeError, ValueError) as e:
+            raise RunDirError(f"{path / 'params.toml'}: unreadable run parameters ({e})") from e
+        # the tissue is named as it was when the run was made (not after tissue.nii.gz, whose
+        # path says nothing about it)
+        name = source.get("tissue_name") or _STAMP.sub("", path.name) or path.name
+        tissue = load_labels_nifti(path / run.get("tissue_file", "tissue.nii.gz"), name=name)
+        return cls(path, tissue, root, params, seed, source)
 
     # ------------------------------------------------------------------ annealer
     @property
@@ -356,20 +529,12 @@ class RunDirectory:
 
     def status(self) -> dict:
         """status.json as written; a ``running`` run whose directory no live process holds
-        (killed with SIGKILL, a power cut) reads as ``interrupted``."""
-        try:
-            st = json.loads((self.path / "status.json").read_text())
-        except (OSError, ValueError):
-            return {"state": "unknown", "step": 0, "steps": self.params.steps, "message": ""}
-        if st.get("state") == "running":
-            holder = read_lock(self.path)
-            if holder is None or holder.alive() is False:
-                st["state"] = "interrupted"
-                st["message"] = (
-                    "the process running it is gone (killed?); rerun the command to resume "
-                    "from the last checkpoint"
-                )
-        return st
+        (killed with SIGKILL, a power cut) reads as ``interrupted`` (:func:`read_status`)."""
+        return read_status(self.path, self.params.steps)
+
+    def read_progress(self, upto_step: int | None = None) -> list[ChunkReport]:
+        """progress.csv as chunk reports (:func:`read_progress`)."""
+        return read_progress(self.path, self.params, upto_step)
 
     def write_best(self, ann: Annealer) -> dict:
         """Write tree.csv and cost.json for the best tree so far."""

@@ -31,7 +31,11 @@ def _no_leaked_plotters():
 
 @pytest.fixture
 def settings(tmp_path) -> QSettings:
-    return QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
+    """A fresh QSettings whose runs folder is the test's own (never the user's ~/savo-runs,
+    which the Runs panel lists and the offer to resume looks in)."""
+    s = QSettings(str(tmp_path / "settings.ini"), QSettings.Format.IniFormat)
+    s.setValue("runs_folder", str(tmp_path / "runs"))
+    return s
 
 
 def _teardown(win) -> None:
