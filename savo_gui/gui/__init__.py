@@ -20,7 +20,9 @@ A tour, model first (as napari keeps models apart from its Qt views):
   figures, territory volumes; :mod:`.tree_exports` (no Qt), :mod:`.exports` - the Export
   menu, through the same io/analysis functions as ``savo export``.
 * :mod:`.inputs`, :mod:`.session`, :mod:`.runs`, :mod:`.settings` - opening files, run
-  directories and sessions; recent files.
+  directories and sessions; recent files; :mod:`.runs_panel` - the list of runs (read by
+  ``io.runlist`` in a worker) to reopen, resume, compare and delete, and the offer to
+  resume a stopped run at launch.
 * :mod:`.notifier` - every message and question (dialogs, or recorded for tests), and the
   excepthook that logs unexpected errors; :mod:`.main_window`, :mod:`.menus`, :mod:`.app` -
   assembly and the ``savo-gui`` entry point.

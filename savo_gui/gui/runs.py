@@ -35,6 +35,18 @@ DEMO_ANGIOGRAM = "demo"
 #: image endings dropped from a tissue's file name in a run's folder name
 _IMAGE_ENDINGS = re.compile(r"\.(nii\.gz|nii|mgz|mgh|mha|mhd|nrrd|nhdr|gz)$", re.IGNORECASE)
 _SHORT = 20
+#: at most this many rows of a reopened run's progress.csv are replayed into the live plots,
+#: evenly spread, the first and last kept (the desktop application writes ten rows a second;
+#: each report appended costs the plots a pass over all before it)
+HISTORY_ROWS = 400
+
+
+def thin_history(reports: list, n: int = HISTORY_ROWS) -> list:
+    """At most ``n`` of ``reports``, evenly spread over them, the first and the last kept."""
+    if len(reports) <= n:
+        return list(reports)
+    keep = sorted({round(i * (len(reports) - 1) / (n - 1)) for i in range(n)})
+    return [reports[i] for i in keep]
 
 
 def short_name(tissue_name: str) -> str:
@@ -151,6 +163,6 @@ def open_run(path) -> RunInfo:
         tree=tree,
         # status.json's step is the last checkpoint's (or the final one): rows past it would
         # be dropped on resume, and so are left out of the plots now
-        history=rd.read_progress(upto_step=step),
+        history=thin_history(rd.read_progress(upto_step=step)),
         angiogram=rd.source.get("angiogram"),
     )

@@ -18,12 +18,14 @@ from pathlib import Path
 
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
+from matplotlib.ticker import FuncFormatter
 from PySide6.QtCore import QFile, QStandardPaths, Qt, QTimer, Signal
 from PySide6.QtGui import QImage, QPixmap, QStandardItem, QStandardItemModel
 from PySide6.QtWidgets import (
     QAbstractItemView,
     QDialog,
     QFrame,
+    QGridLayout,
     QHBoxLayout,
     QHeaderView,
     QLabel,
@@ -64,10 +66,10 @@ STATE_WORDS = {
 COLUMNS = (
     ("Run", "The run's folder"),
     ("State", "Stopped and interrupted runs can be resumed from their last checkpoint"),
-    ("Terminals", "Number of terminal vessels (N_end)"),
     ("Steps done", "Annealing steps done of the steps planned"),
     ("Uncovered tissue", "Tissue voxels no terminal supplies, in the best tree (known once "
      "the run has stopped or finished)"),
+    ("Terminals", "Number of terminal vessels (N_end)"),
     ("Supply score", "C_s: 10 for every unsupplied voxel plus the overlap of the terminals' "
      "supply spheres; lower is better"),
     ("Pumping power", "C_w: the power that pumps the blood through the best tree"),
@@ -222,7 +224,7 @@ class RunsPanel(QWidget):
         self.table.selectionModel().selectionChanged.connect(self._update_buttons)
         lay.addWidget(self.table, 1)
 
-        row = QHBoxLayout()
+        buttons = QGridLayout()  # two by two: all four fit a narrow dock
         self.open_button = QPushButton("Open")
         self.open_button.setToolTip("Reopen the run: tissue, root, parameters, angiogram, plots")
         self.resume_button = QPushButton("Resume")
@@ -231,15 +233,17 @@ class RunsPanel(QWidget):
         self.compare_button.setToolTip("The selected runs' best terms side by side")
         self.delete_button = QPushButton("Delete...")
         self.delete_button.setToolTip("Move the selected run folders to the trash")
-        for b, slot in (
-            (self.open_button, self.open_selected),
-            (self.resume_button, self.resume_selected),
-            (self.compare_button, self.compare_selected),
-            (self.delete_button, self.delete_selected),
+        for i, (b, slot) in enumerate(
+            (
+                (self.open_button, self.open_selected),
+                (self.resume_button, self.resume_selected),
+                (self.compare_button, self.compare_selected),
+                (self.delete_button, self.delete_selected),
+            )
         ):
             b.clicked.connect(slot)
-            row.addWidget(b)
-        lay.addLayout(row)
+            buttons.addWidget(b, i // 2, i % 2)
+        lay.addLayout(buttons)
         self.note_label = QLabel("")
         self.note_label.setWordWrap(True)
         lay.addWidget(self.note_label)
@@ -454,6 +458,7 @@ def history_image(runs: list[RunSummary], width: int, height: int) -> QImage:
     ax_s.set_title("Supply score (best tree)", fontsize=9)
     ax_w.set_title("Pumping + volume cost, W (best tree)", fontsize=9)
     for ax in (ax_s, ax_w):
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _pos: f"{v:,.0f}"))
         ax.set_xlabel("step", fontsize=8)
         ax.tick_params(labelsize=7)
         ax.grid(True, alpha=0.3)
@@ -486,13 +491,16 @@ class CompareDialog(QDialog):
                 it.setToolTip(tips.get(name, ""))
                 self.table.setItem(r, c, it)
         self.table.resizeColumnsToContents()
+        self.table.resizeRowsToContents()
+        rows = sum(self.table.rowHeight(r) for r in range(len(self.ROWS)))
+        self.table.setMinimumHeight(rows + self.table.horizontalHeader().sizeHint().height() + 6)
         lay.addWidget(self.table)
         self.plot_label = QLabel("drawing the cost history...")
         self.plot_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
         self.plot_label.setMinimumSize(640, 260)
         lay.addWidget(self.plot_label, 1)
         self.image: QImage | None = None
-        self.resize(760, 620)
+        self.resize(780, 760)
         w = create_worker(history_image, runs, 720, 280, _start_thread=False, _ignore_errors=True)
         w.returned.connect(self._on_image)
         w.start()

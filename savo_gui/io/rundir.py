@@ -33,7 +33,7 @@ from ..core.annealer import Annealer, CheckpointError, ChunkReport, Costs
 from ..core.atomic import atomic_write_text
 from ..core.params import Params
 from ..core.reference import full_cost
-from ..core.registry import MOVE_NAMES
+from ..core.registry import MOVE_NAMES, MOVES
 from ..core.tissue import Tissue
 from ..model.tree import VascularTree
 from .lock import DirectoryLock, LockHeld, LockOwner, read_lock
@@ -221,7 +221,10 @@ def _report(row: dict, params: Params, previous_step: int, best_step: int) -> Ch
 
     step = int(row["step"])
     seconds = float(row.get("seconds") or 0.0)
-    rates = {name: _num(row.get(f"acc_{name}")) for name in MOVE_NAMES}
+    # the kinds the anneal reports (Annealer's chunk reports): the paper's and any other
+    # with a weight
+    shown = [m.name for m, wk in zip(MOVES, params.kind_weights) if m.paper or wk > 0]
+    rates = {name: _num(row.get(f"acc_{name}")) for name in shown}
     return RecordedReport(
         step=step,
         steps_total=int(params.steps),
