@@ -40,6 +40,7 @@ def main(argv=None) -> int:
     app = QApplication.instance() or QApplication(sys.argv[:1])
     tmp = Path(tempfile.mkdtemp(prefix="savo-shots-"))
     settings = QSettings(str(tmp / "settings.ini"), QSettings.Format.IniFormat)
+    settings.setValue("runs_folder", str(tmp / "runs"))  # not the user's runs
     w = MainWindow(settings=settings, interactive=False)
     w.resize(1600, 1000)
     w.show()
@@ -68,6 +69,12 @@ def main(argv=None) -> int:
     w.inspect.tabs.setCurrentIndex(2)  # the paper's figures
     _spin(app, lambda: False, 1.0)
     w.grab_window().save(str(args.out / "main-window-inspect.png"))
+    w.runs_dock.raise_()
+    w.runs_panel.refresh()
+    _spin(app, lambda: any(r.state == "finished" for r in w.runs_panel.runs), 60)
+    w.runs_panel.select([w.doc.run_dir])
+    _spin(app, lambda: False, 0.5)
+    w.grab_window().save(str(args.out / "main-window-runs.png"))
     w.view3d.set_mirrored(True)
     w.view3d.set_camera("bottom")
     w.view3d.screenshot(args.out / "tree-territories-mirrored.png")
