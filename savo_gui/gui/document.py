@@ -1,8 +1,9 @@
 """The open document: tissue, angiogram, root, parameters and run directory, with signals.
 
 Views observe a :class:`Document` and change it only through its methods (root changes go
-through the undo stack as :class:`SetRootCommand`), as napari's Qt widgets observe its
-``ViewerModel``. Nothing here draws.
+through the undo stack as :class:`SetRootCommand`, committed parameter edits as
+:class:`SetParamsCommand`), as napari's Qt widgets observe its ``ViewerModel``. Nothing here
+draws.
 """
 
 from __future__ import annotations
@@ -22,7 +23,7 @@ from savo_gui.io.root import check_root
 
 from .slicing import grid_factor
 
-__all__ = ["Document", "SetRootCommand", "root_warning"]
+__all__ = ["Document", "SetRootCommand", "SetParamsCommand", "root_warning"]
 
 
 def root_warning(tissue: Tissue, root_mm) -> str | None:
@@ -53,6 +54,20 @@ class SetRootCommand(QUndoCommand):
 
     def undo(self):
         self._doc.set_root(self._old)
+
+
+class SetParamsCommand(QUndoCommand):
+    """Change the parameters from ``old`` to ``new`` (one committed edit of the form)."""
+
+    def __init__(self, doc: Document, old: Params, new: Params, text: str):
+        super().__init__(text)
+        self._doc, self._old, self._new = doc, old, new
+
+    def redo(self):
+        self._doc.set_params(self._new)
+
+    def undo(self):
+        self._doc.set_params(self._old)
 
 
 class Document(QObject):
@@ -128,6 +143,10 @@ class Document(QObject):
     def set_params(self, params: Params) -> None:
         self.params = params
         self.paramsChanged.emit()
+
+    def push_params(self, old: Params, new: Params, text: str = "Change parameters") -> None:
+        """Record the edit from ``old`` to ``new`` as one undoable step (and apply ``new``)."""
+        self.undo_stack.push(SetParamsCommand(self, old, new, text))
 
     def set_run_dir(self, path) -> None:
         self.run_dir = None if path is None else Path(path)

@@ -181,10 +181,13 @@ class MainWindow(QMainWindow):
     def _connect(self) -> None:
         self.notifier.statusMessage.connect(self._show_status)
         self.slices.status.connect(self.notifier.status)
+        self.slices.slicesMoved.connect(self.view3d.set_slice_planes)
         self.doc.tissueChanged.connect(self._on_tissue)
         self.doc.rootChanged.connect(self._on_root)
         self.doc.runDirChanged.connect(self._update_start)
         self.form.paramsChanged.connect(self._on_params)
+        self.form.paramsCommitted.connect(self.doc.push_params)
+        self.doc.paramsChanged.connect(self._on_doc_params)
         self.form.validityChanged.connect(self._update_start)
         self.run_panel.startRequested.connect(self.start_run)
         self.run_panel.pauseRequested.connect(self.controller.pause)
@@ -226,7 +229,16 @@ class MainWindow(QMainWindow):
         self._update_start()
 
     def _on_params(self, params) -> None:
-        self.doc.set_params(params)
+        if params.to_dict() != self.doc.params.to_dict():
+            self.doc.set_params(params)
+        self._update_start()
+
+    def _on_doc_params(self) -> None:
+        """The document's parameters changed (an undo or redo among others): the form shows
+        them."""
+        shown = self.form.params()
+        if shown is None or shown.to_dict() != self.doc.params.to_dict():
+            self.form.set_params(self.doc.params)
         self._update_start()
 
     def _on_seed(self, seed: int) -> None:

@@ -14,6 +14,7 @@ from PySide6.QtWidgets import QMenu
 from savo_gui import __version__
 
 from .inputs import TISSUE_KINDS
+from .shortcuts import show_shortcuts
 
 __all__ = ["build_menus"]
 
@@ -99,6 +100,8 @@ def build_menus(w) -> None:
     e.addAction(undo)
     e.addAction(redo)
     w.menu_actions["undo"], w.menu_actions["redo"] = undo, redo
+    # an edit still in its box (the menu takes no focus from it) is one step before undoing
+    e.aboutToShow.connect(w.form.commit)
 
     v = mb.addMenu("&View")
     for name in ("bottom", "side", "top"):
@@ -106,6 +109,16 @@ def build_menus(w) -> None:
     mirror = _act(w, v, "mirror", "Mirror to the whole brain", w.view3d.set_mirrored)
     mirror.setCheckable(True)
     w.view3d.mirror_box.toggled.connect(mirror.setChecked)
+    slices = _act(w, v, "slice_planes", "Slices in the 3-D view", w.view3d.set_slices_shown)
+    slices.setCheckable(True)
+    slices.setChecked(w.view3d.slices_shown)
+    w.view3d.slices_box.toggled.connect(slices.setChecked)
+    marker = _act(
+        w, v, "orientation_marker", "Orientation cube in the 3-D view", w.view3d.set_marker_shown
+    )
+    marker.setCheckable(True)
+    marker.setChecked(w.view3d.marker_shown)
+    w.view3d.markerShownChanged.connect(marker.setChecked)
     v.addSeparator()
     v.addAction(w.run_dock.toggleViewAction())
     v.addAction(w.plots_dock.toggleViewAction())
@@ -125,6 +138,15 @@ def build_menus(w) -> None:
     _act(w, x, "export_png", "PNG screenshot...", exports.screenshot_dialog)
 
     h = mb.addMenu("&Help")
+    _act(
+        w,
+        h,
+        "shortcuts",
+        "&Keyboard shortcuts",
+        partial(show_shortcuts, w),
+        "Ctrl+/",
+        "Every shortcut of the menus, the slice views and the 3-D view",
+    )
     _act(w, h, "notices", "Demo data notices", partial(_show_notices, w))
     _act(w, h, "about", "&About SAVO Studio", partial(_about, w), "F1")
 

@@ -3,6 +3,9 @@
 A shared crosshair (the cursor, a continuous voxel index) picks the slice of every view;
 clicking sets the root through the document's undo stack; the readout shows the voxel index,
 world mm and value under the pointer; the go-to box moves the cursor to a typed world point.
+The window (the width of the grey ramp) and level (its centre) are numbers to read and type,
+in the background's own intensities (those of the readout), set by a right drag or a preset
+(:data:`~.slicing.WINDOW_PRESETS`).
 """
 
 from __future__ import annotations
@@ -14,11 +17,11 @@ from PySide6.QtCore import Qt, Signal
 from PySide6.QtWidgets import (
     QCheckBox,
     QComboBox,
+    QDoubleSpinBox,
     QFormLayout,
     QGridLayout,
     QLabel,
     QLineEdit,
-    QPushButton,
     QSlider,
     QVBoxLayout,
     QWidget,
@@ -28,7 +31,16 @@ from savo_gui.io.angiogram import maximum_intensity_projection
 
 from .document import Document
 from .slice_view import SliceView
-from .slicing import DisplayGrid, auto_window, compose_rgb, planes_for
+from .slicing import (
+    PLANE_COLOURS,
+    WINDOW_PRESETS,
+    DisplayGrid,
+    compose_rgb,
+    level_window,
+    planes_for,
+    preset_window,
+    window_level,
+)
 
 __all__ = ["OrthoViewer", "BACKGROUNDS"]
 
@@ -41,16 +53,25 @@ class OrthoViewer(QWidget):
     """Axial, coronal and sagittal views with controls; observes a :class:`Document`."""
 
     status = Signal(str)  # short messages for the status bar
+    #: the slices shown moved (or the grid changed): {view name: (4, 3) corners in world mm}
+    slicesMoved = Signal(object)
 
     def __init__(self, doc: Document, parent=None):
         super().__init__(parent)
         self.doc = doc
-        self.views = {name: SliceView(name) for name in ("axial", "coronal", "sagittal")}
+        self.views = {
+            name: SliceView(name, colour=PLANE_COLOURS[name])
+            for name in ("axial", "coronal", "sagittal")
+        }
         self.planes = {}
         self.grid: DisplayGrid | None = None
         self.cursor_ijk: np.ndarray | None = None  # continuous index on self.grid
         self.window: tuple[float, float] = (0.0, 2.0)
+        #: the WINDOW_PRESETS key the window came from; None once dragged or typed
+        self.window_preset: str | None = "auto"
         self._mips: dict[str, np.ndarray] = {}
+        self._value_range: tuple[float, float] = (0.0, 2.0)
+        self._slices_sent = None
         self._build()
         for v in self.views.values():
             v.clicked.connect(self._on_clicked)
@@ -85,10 +106,7 @@ class OrthoViewer(QWidget):
         self.opacity_slider.setToolTip("Opacity of the grey/white segmentation overlay")
         self.opacity_slider.valueChanged.connect(self._render_all)
         form.addRow("Overlay", self.opacity_slider)
-        self.auto_button = QPushButton("Auto window")
-        self.auto_button.setToolTip("Reset window/level to the 1st-99.5th percentile")
-        self.auto_button.clicked.connect(self.auto_window)
-        form.addRow("Window", self.auto_button)
+        self._build_window_controls(form)
         self.pick_root_box = QCheckBox("Click sets the root")
         self.pick_root_box.setChecked(True)
         self.pick_root_box.setToolTip(
@@ -115,12 +133,50 @@ class OrthoViewer(QWidget):
             grid.setColumnStretch(i, 1)
             grid.setRowStretch(i, 1)
 
+    def _build_window_controls(self, form: QFormLayout) -> None:
+        self.window_box = QComboBox()
+        self.window_box.setObjectName("window_preset")
+        for key, p in WINDOW_PRESETS.items():
+            self.window_box.addItem(p.label, key)
+            self.window_box.setItemData(
+                self.window_box.count() - 1, p.why, Qt.ItemDataRole.ToolTipRole
+            )
+        self.window_box.addItem("Custom", None)
+        self.window_box.setToolTip(
+            "Window presets, from percentiles of what the views show (an angiogram's "
+            "intensities have no fixed scale); a right drag or typed numbers make it Custom"
+        )
+        self.window_box.activated.connect(self._on_window_preset)
+        form.addRow("Window preset", self.window_box)
+        unit = "in the background's intensities, as in the readout under the pointer"
+        self.window_spin = QDoubleSpinBox()
+        self.window_spin.setObjectName("window_width")
+        self.window_spin.setToolTip(
+            f"Window: the width of the grey ramp, black at level - window/2 and white at "
+            f"level + window/2 ({unit}); a right drag sideways changes it"
+        )
+        self.level_spin = QDoubleSpinBox()
+        self.level_spin.setObjectName("window_level")
+        self.level_spin.setToolTip(
+            f"Level: the value shown mid-grey ({unit}); a right drag up or down changes it"
+        )
+        for spin, label in ((self.window_spin, "Window"), (self.level_spin, "Level")):
+            spin.setKeyboardTracking(False)  # the image follows on Enter, not every keystroke
+            spin.setAccelerated(True)
+            spin.valueChanged.connect(self._on_window_typed)
+            form.addRow(label, spin)
+
     # --- model -> view ---
     def _on_tissue(self) -> None:
         self._setup_grid(keep_cursor=False)
 
     def _on_angiogram(self) -> None:
         self._setup_grid(keep_cursor=True)
+        model = self.window_box.model()
+        for i in range(self.window_box.count()):
+            key = self.window_box.itemData(i)
+            needs_angiogram = key is not None and WINDOW_PRESETS[key].background is not None
+            model.item(i).setEnabled(self.doc.angiogram is not None or not needs_angiogram)
         if self.doc.angiogram is None and self.background_box.currentText() != "labels":
             self.background_box.setCurrentText("labels")
         elif self.doc.angiogram is not None and self.background_box.currentText() == "labels":
@@ -140,6 +196,7 @@ class OrthoViewer(QWidget):
             pl = self.planes[name]
             v.set_plane(pl, pl.pixel_aspect(g.voxel_size_mm), pl.edge_labels(g.affine))
         self._mips = {}
+        self._slices_sent = None
         if world is None:
             world = (
                 self.doc.root_mm
@@ -149,12 +206,19 @@ class OrthoViewer(QWidget):
         self.cursor_ijk = g.world_mm_to_voxel(world)
         self.auto_window()
 
-    def _on_background(self, _text: str) -> None:
-        if self.background_box.currentText() != "labels" and self.doc.angiogram is None:
+    def _on_background(self, text: str) -> None:
+        if text != "labels" and self.doc.angiogram is None:
             self.status.emit("no angiogram open (File > Open angiogram)")
             self.background_box.setCurrentText("labels")
             return
-        self.auto_window()
+        # the preset carries over when it suits the new background; a vessel preset becomes
+        # the new background's own (slice <-> MIP); otherwise Auto
+        key = self.window_preset
+        meant = None if key is None else WINDOW_PRESETS[key].background
+        if meant is not None and meant != text:
+            fits = [k for k, p in WINDOW_PRESETS.items() if p.background == text]
+            key = fits[0] if fits else None
+        self.apply_window_preset(key or "auto")
 
     def _background_volume(self) -> np.ndarray | None:
         if self.grid is None:
@@ -163,19 +227,91 @@ class OrthoViewer(QWidget):
             return self.grid.labels
         return self.doc.angiogram.data
 
-    def auto_window(self) -> None:
+    def _shown_values(self) -> np.ndarray | None:
+        """What the views show: the background volume, or its three projections."""
         vol = self._background_volume()
-        if vol is None:
+        if vol is None or self.background_box.currentText() != "angiogram MIP":
+            return vol
+        return np.concatenate([self._mip(name).ravel() for name in self.views])
+
+    def auto_window(self) -> None:
+        """The Auto preset: the 1st to 99.5th percentile of what is shown."""
+        self.apply_window_preset("auto")
+
+    def apply_window_preset(self, key: str) -> None:
+        """Window with preset ``key`` of :data:`WINDOW_PRESETS`; a vessel preset also shows
+        the background it is meant for."""
+        p = WINDOW_PRESETS[key]
+        if p.background is not None and self.doc.angiogram is None:
+            self.status.emit(f"{p.label}: open an angiogram first (File > Open angiogram)")
+            self._sync_window_controls()
             return
-        if vol is self.grid.labels:
-            self.window = (0.0, 2.5)
+        self.window_preset = key
+        if p.background is not None and self.background_box.currentText() != p.background:
+            self.background_box.setCurrentText(p.background)  # comes back here
+            return
+        values = self._shown_values()
+        if values is None:
+            return
+        self._value_range = (float(np.min(values)), float(np.max(values)))
+        if values is self.grid.labels and key == "auto":
+            lo, hi = 0.0, 2.5  # grey matter mid-grey, white matter light
         else:
-            self.window = auto_window(vol)
-        self._render_all()
+            lo, hi = preset_window(values, key)
+        self._set_window(lo, hi, key)
 
     def set_window(self, lo: float, hi: float) -> None:
+        """Show values ``lo`` (black) to ``hi`` (white): a custom window."""
+        self._set_window(lo, hi, None)
+
+    def _set_window(self, lo: float, hi: float, preset: str | None) -> None:
         self.window = (float(lo), float(max(hi, lo + 1e-6)))
+        self.window_preset = preset
+        self._sync_window_controls()
         self._render_all()
+
+    def _sync_window_controls(self) -> None:
+        """The preset menu and the window/level numbers show :attr:`window`, with steps and
+        decimals to suit the background's value range (0-1 or 0-4095 alike)."""
+        lo, hi = self._value_range
+        span = max(hi - lo, 1e-9)
+        mag = int(np.floor(np.log10(span)))
+        decimals = int(np.clip(3 - mag, 0, 8))
+        width, level = window_level(*self.window)
+        for spin, lim in (
+            (self.window_spin, (10.0**-decimals, 10.0 * span)),
+            (self.level_spin, (lo - 5.0 * span, hi + 5.0 * span)),
+        ):
+            spin.blockSignals(True)
+            spin.setDecimals(decimals)
+            spin.setSingleStep(10.0 ** (mag - 2))
+            spin.setRange(*lim)
+            spin.setValue(width if spin is self.window_spin else level)
+            spin.blockSignals(False)
+        self.window_box.setCurrentIndex(self.window_box.findData(self.window_preset))
+
+    def _on_window_preset(self, index: int) -> None:
+        key = self.window_box.itemData(index)
+        if key is None:  # "Custom": the window as it is
+            self._sync_window_controls()
+        else:
+            self.apply_window_preset(key)
+
+    def _on_window_typed(self, _value: float) -> None:
+        # the number not typed keeps its exact value (the boxes show rounded ones)
+        width, level = window_level(*self.window)
+        if self.sender() is self.window_spin:
+            width = self.window_spin.value()
+        else:
+            level = self.level_spin.value()
+        self.set_window(*level_window(width, level))
+
+    def _mip(self, name: str) -> np.ndarray:
+        if name not in self._mips:
+            pl = self.planes[name]
+            mip = maximum_intensity_projection(self.doc.angiogram, axis=pl.normal)
+            self._mips[name] = pl.project(mip.image)
+        return self._mips[name]
 
     def _slice_of(self, name: str) -> int:
         pl = self.planes[name]
@@ -187,6 +323,22 @@ class OrthoViewer(QWidget):
         for name in self.views:
             self._render(name)
         self._refresh_marks()
+        self._send_slices()
+
+    def _send_slices(self) -> None:
+        """Tell :attr:`slicesMoved` where the slices are, only when one of them moved."""
+        shown = (id(self.grid), tuple(self._slice_of(name) for name in self.views))
+        if shown == self._slices_sent:
+            return
+        self._slices_sent = shown
+        self.slicesMoved.emit(self.slice_outlines_mm())
+
+    def slice_outlines_mm(self) -> dict[str, np.ndarray]:
+        """{view name: (4, 3) world mm corners of the slice it shows}."""
+        return {
+            name: self.grid.voxel_to_world_mm(pl.outline_voxels(self._slice_of(name)))
+            for name, pl in self.planes.items()
+        }
 
     def _render(self, name: str) -> None:
         pl = self.planes[name]
@@ -194,10 +346,7 @@ class OrthoViewer(QWidget):
         labels = pl.image(self.grid.labels, k)
         mode = self.background_box.currentText()
         if mode == "angiogram MIP" and self.doc.angiogram is not None:
-            if name not in self._mips:
-                mip = maximum_intensity_projection(self.doc.angiogram, axis=pl.normal)
-                self._mips[name] = pl.project(mip.image)
-            bg = self._mips[name]
+            bg = self._mip(name)
         else:
             bg = pl.image(self._background_volume(), k)
         rgb = compose_rgb(bg, self.window, labels, self.opacity_slider.value() / 100.0)
@@ -306,6 +455,7 @@ class OrthoViewer(QWidget):
             "background": self.background_box.currentText(),
             "overlay_opacity": self.opacity_slider.value() / 100.0,
             "window": [float(self.window[0]), float(self.window[1])],
+            "window_preset": self.window_preset,
             "pick_root": self.pick_root_box.isChecked(),
         }
 
@@ -317,6 +467,7 @@ class OrthoViewer(QWidget):
         if "pick_root" in state:
             self.pick_root_box.setChecked(bool(state["pick_root"]))
         if state.get("window"):
-            self.set_window(*state["window"])
+            key = state.get("window_preset")
+            self._set_window(*state["window"], key if key in WINDOW_PRESETS else None)
         if state.get("cursor_mm") is not None:
             self.set_cursor_world(state["cursor_mm"])

@@ -14,6 +14,10 @@ schedule, say) is greyed with the reason, and an invalid value there is ignored 
 valid one is kept) rather than blocking Start. Invalid values elsewhere are marked with the
 reason from :meth:`Params.problems`, in display units; :attr:`ParamForm.valid` is False (and
 ``validityChanged`` tells the window to disable Start) until every one is fixed.
+
+Every valid keystroke goes out as ``paramsChanged``; an edit is *committed* (Enter or leaving
+the box, a choice picked, a preset chosen) as ``paramsCommitted(old, new, text)``, which the
+window turns into one step of the Edit menu's undo stack.
 """
 
 from __future__ import annotations
@@ -134,6 +138,8 @@ class ParamForm(QWidget):
 
     paramsChanged = Signal(object)  # Params (only when valid)
     validityChanged = Signal(bool)
+    #: one committed edit: the parameters before, after, and what changed in words
+    paramsCommitted = Signal(object, object, str)
 
     def __init__(self, params: Params | None = None, parent=None):
         super().__init__(parent)
@@ -146,6 +152,7 @@ class ParamForm(QWidget):
         self.problems: dict[str, str] = {}
         self.unused: dict[str, str] = {}
         self._params = params or preset(DEFAULT_PRESET)
+        self._committed = self._params  # as of the last committed edit (or load)
         self._valid = True
         self._loading = False
         self._build()
@@ -278,10 +285,12 @@ class ParamForm(QWidget):
             edit = QComboBox()
             edit.addItems([str(c) for c in md["choices"]])
             edit.currentTextChanged.connect(self._on_edited)
+            edit.activated.connect(self.commit)
         else:
             edit = QLineEdit()
             edit.setMinimumWidth(60)
             edit.textEdited.connect(self._on_edited)
+            edit.editingFinished.connect(self.commit)
         edit.setObjectName(f"param_{name}")
         edit.setToolTip(self._tooltip(name))
         h.addWidget(edit, 1)
@@ -309,6 +318,8 @@ class ParamForm(QWidget):
         return self._params if self._valid else None
 
     def set_params(self, params: Params) -> None:
+        """Show ``params`` (a load, an undo: not an edit of its own)."""
+        self._committed = params
         self._loading = True
         try:
             for name, edit in self.edits.items():
@@ -329,7 +340,30 @@ class ParamForm(QWidget):
     def _on_preset(self, index: int) -> None:
         name = self.preset_box.itemData(index)
         if name is not None:
+            old = self._committed
             self.select_preset(name)
+            self._emit_commit(old, f"Preset {preset_label(name)}")
+
+    def commit(self, *_args) -> None:
+        """Make the edits since the last commit one undoable step (nothing while a value is
+        invalid or nothing changed)."""
+        old = self._committed
+        new = self.params()
+        if new is None:
+            return
+        changed = [n for n in Params.names() if getattr(old, n) != getattr(new, n)]
+        if len(changed) == 1:
+            text = f"Change {Params.describe(changed[0])['label'].lower()}"
+        else:
+            text = f"Change {len(changed)} parameters"
+        self._emit_commit(old, text)
+
+    def _emit_commit(self, old: Params, text: str) -> None:
+        new = self.params()
+        if new is None or new.to_dict() == old.to_dict():
+            return
+        self._committed = new
+        self.paramsCommitted.emit(old, new, text)
 
     def _on_edited(self, _text: str) -> None:
         if not self._loading:

@@ -5,13 +5,11 @@ hands it an RGB image and the in-plane positions to mark, and listens to its sig
 
 Mouse and keys
 --------------
-left click            ``clicked`` (sets the root when root picking is on)
-Shift + left click    ``clicked`` with ``navigate_only`` (moves the crosshair only)
-left drag on the root ``rootDragged`` while moving, ``rootDropped`` on release
-right drag            window/level (``windowDragged``: horizontal width, vertical level)
-middle or Ctrl+left drag  pan
-wheel, Up/Down, PgUp/PgDn  step slices (``stepRequested``)
-Ctrl + wheel, +/-     zoom about the pointer; 0 resets zoom and pan
+:data:`MOUSE_BINDINGS` and :data:`KEY_BINDINGS` say what the mouse and the keys do, in the
+words of Help > Keyboard shortcuts (which reads them); ``keyPressEvent`` is driven by
+:data:`KEY_BINDINGS` itself. Clicks emit ``clicked`` (with ``navigate_only`` for Shift),
+drags of the root marker ``rootDragged`` then ``rootDropped``, right drags
+``windowDragged``, wheel and keys ``stepRequested``.
 """
 
 from __future__ import annotations
@@ -27,6 +25,32 @@ __all__ = ["SliceView"]
 
 _GRAB_PX = 9.0
 
+_K = Qt.Key
+#: the slice views' keys: (Qt keys, what they do, the SliceView method and its argument)
+KEY_BINDINGS: tuple[tuple[tuple[Qt.Key, ...], str, str, object], ...] = (
+    ((_K.Key_Up, _K.Key_Right), "next slice", "step", 1),
+    ((_K.Key_Down, _K.Key_Left), "previous slice", "step", -1),
+    ((_K.Key_PageUp,), "10 slices on", "step", 10),
+    ((_K.Key_PageDown,), "10 slices back", "step", -10),
+    ((_K.Key_Plus, _K.Key_Equal), "zoom in", "zoom_by", 1.25),
+    ((_K.Key_Minus,), "zoom out", "zoom_by", 0.8),
+    ((_K.Key_0,), "reset zoom and pan", "reset_view", None),
+)
+#: what the mouse does in a slice view (mousePressEvent, mouseMoveEvent, wheelEvent)
+MOUSE_BINDINGS: tuple[tuple[str, str], ...] = (
+    (
+        "Left click",
+        "sets the root there (when Click sets the root is ticked) and moves the crosshair",
+    ),
+    ("Shift + left click", "moves the crosshair only"),
+    ("Left drag on the root marker", "moves the root (one undo step)"),
+    ("Right drag", "window (sideways) and level (up and down); the numbers follow"),
+    ("Wheel", "steps through the slices"),
+    ("Ctrl + wheel", "zooms about the pointer"),
+    ("Middle drag, Ctrl + left drag", "pans"),
+)
+_KEY_ACTIONS = {key: (method, arg) for keys, _does, method, arg in KEY_BINDINGS for key in keys}
+
 
 class SliceView(QWidget):
     """Draws one plane; emits voxel indices (continuous, float64[3]) for what the user does."""
@@ -38,10 +62,12 @@ class SliceView(QWidget):
     stepRequested = Signal(int)  # slices to move by
     windowDragged = Signal(float, float)  # d(width), d(level) as fractions of the width
 
-    def __init__(self, name: str, parent=None):
+    def __init__(self, name: str, parent=None, colour=None):
         super().__init__(parent)
         self.setObjectName(f"slice_{name}")
         self.name = name
+        #: the view's frame and name, the colour of its plane's outline in the 3-D view
+        self.colour = QColor(*colour) if colour is not None else QColor(200, 200, 200)
         self.setMinimumSize(160, 160)
         self.setSizePolicy(QSizePolicy.Policy.Expanding, QSizePolicy.Policy.Expanding)
         self.setFocusPolicy(Qt.FocusPolicy.StrongFocus)
@@ -144,6 +170,11 @@ class SliceView(QWidget):
         if self.root_ijk is not None:
             self._paint_root(p)
         self._paint_labels(p)
+        frame = QPen(self.colour)
+        frame.setWidthF(2.0)
+        p.setPen(frame)
+        p.setBrush(Qt.BrushStyle.NoBrush)
+        p.drawRect(QRectF(self.rect()).adjusted(1, 1, -1, -1))
         p.end()
 
     def _paint_root(self, p: QPainter) -> None:
@@ -174,7 +205,7 @@ class SliceView(QWidget):
         f.setBold(False)
         f.setPointSize(max(7, f.pointSize() - 2))
         p.setFont(f)
-        p.setPen(QColor(200, 200, 200))
+        p.setPen(self.colour)
         p.drawText(r, al.AlignLeft | al.AlignTop, f"{self.name}\n{self.slice_index}")
 
     # --- mouse and keys ---
@@ -254,22 +285,17 @@ class SliceView(QWidget):
         self.pan = QPointF(0.0, 0.0)
         self.update()
 
+    def step(self, n: int) -> None:
+        """Ask for the slice ``n`` slices on (the viewer moves the crosshair)."""
+        self.stepRequested.emit(int(n))
+
     def keyPressEvent(self, e):
-        k = e.key()
-        K = Qt.Key
-        if k in (K.Key_Up, K.Key_Right):
-            self.stepRequested.emit(1)
-        elif k in (K.Key_Down, K.Key_Left):
-            self.stepRequested.emit(-1)
-        elif k == K.Key_PageUp:
-            self.stepRequested.emit(10)
-        elif k == K.Key_PageDown:
-            self.stepRequested.emit(-10)
-        elif k in (K.Key_Plus, K.Key_Equal):
-            self.zoom_by(1.25)
-        elif k == K.Key_Minus:
-            self.zoom_by(0.8)
-        elif k == K.Key_0:
-            self.reset_view()
-        else:
+        action = _KEY_ACTIONS.get(e.key())
+        if action is None:
             super().keyPressEvent(e)
+            return
+        method, arg = action
+        if arg is None:
+            getattr(self, method)()
+        else:
+            getattr(self, method)(arg)

@@ -26,8 +26,15 @@ __all__ = [
     "SlicePlane",
     "planes_for",
     "auto_window",
+    "WINDOW_PRESETS",
+    "WindowPreset",
+    "preset_window",
+    "window_level",
+    "level_window",
     "compose_rgb",
     "LABEL_COLOURS",
+    "PLANE_COLOURS",
+    "direction_letter",
     "DisplayGrid",
     "grid_factor",
 ]
@@ -45,9 +52,23 @@ _LETTERS = {(0, 1): "R", (0, -1): "L", (1, 1): "A", (1, -1): "P", (2, 1): "S", (
 LABEL_COLOURS = np.array([[0, 0, 0], [255, 150, 40], [70, 150, 255]], dtype=np.float32)
 
 
-def _letter(vec: np.ndarray) -> str:
+#: RGB of each view's frame in the slice views and of its plane's outline in the 3-D view; hues
+#: away from the tree's territory colours (yellow, green, purple) so neither is taken for the other
+PLANE_COLOURS: dict[str, tuple[int, int, int]] = {
+    "axial": (230, 75, 50),
+    "coronal": (30, 150, 210),
+    "sagittal": (210, 60, 170),
+}
+
+
+def direction_letter(vec) -> str:
+    """The anatomical letter (R/L, A/P, S/I) of the world RAS axis closest to ``vec``."""
+    vec = np.asarray(vec, dtype=float)
     ax = int(np.argmax(np.abs(vec)))
     return _LETTERS[(ax, 1 if vec[ax] > 0 else -1)]
+
+
+_letter = direction_letter
 
 
 @dataclass(frozen=True)
@@ -132,6 +153,17 @@ class SlicePlane:
         ijk[self.normal] = index
         return ijk
 
+    def outline_voxels(self, index: float) -> np.ndarray:
+        """(4, 3) continuous voxel indices of the corners of slice ``index``, in order around
+        it (the outer faces of the edge voxels)."""
+        out = np.zeros((4, 3))
+        out[:, self.normal] = index
+        c_hi, r_hi = self.n_cols - 0.5, self.n_rows - 0.5
+        for i, (c, r) in enumerate(((-0.5, -0.5), (c_hi, -0.5), (c_hi, r_hi), (-0.5, r_hi))):
+            out[i, self.col_axis] = c
+            out[i, self.row_axis] = r
+        return out
+
     def edge_labels(self, affine: np.ndarray) -> dict[str, str]:
         """Anatomical letters for the "left", "right", "top" and "bottom" screen edges."""
         a = np.asarray(affine, dtype=float)[:3, :3]
@@ -189,6 +221,95 @@ def auto_window(vol: np.ndarray, lo_pct: float = 1.0, hi_pct: float = 99.5) -> t
     if hi <= lo:
         hi = lo + 1.0
     return lo, hi
+
+
+@dataclass(frozen=True)
+class WindowPreset:
+    """A window chosen from percentiles of the values the views show.
+
+    Attributes
+    ----------
+    label : str
+        The name in the window menu.
+    lo_pct, hi_pct : float
+        The percentiles mapped to black and to white.
+    nonzero : bool
+        Percentiles of the non-zero values only (outside the head is 0 and would otherwise
+        count as most of the volume).
+    background : str or None
+        The background it is meant for ("angiogram", "angiogram MIP"); None: any.
+    why : str
+        What it shows, for the tooltip.
+    """
+
+    label: str
+    lo_pct: float
+    hi_pct: float
+    nonzero: bool
+    background: str | None
+    why: str
+
+
+#: The window presets (docs/gui.md says why these). An angiogram's intensities have no
+#: absolute scale (a TOF MRA is not calibrated like CT), so every preset is a pair of
+#: percentiles of what is shown rather than fixed numbers.
+WINDOW_PRESETS: dict[str, WindowPreset] = {
+    "auto": WindowPreset(
+        "Auto (1-99.5 %)",
+        1.0,
+        99.5,
+        True,
+        None,
+        "The 1st to 99.5th percentile of the non-zero values: the whole range of the tissue, "
+        "the brightest 0.5 % white",
+    ),
+    "full": WindowPreset(
+        "Full range",
+        0.0,
+        100.0,
+        False,
+        None,
+        "Lowest to highest value: nothing saturates (the brightest vessel cores stay graded)",
+    ),
+    "vessels": WindowPreset(
+        "Vessels (slice)",
+        90.0,
+        99.9,
+        True,
+        "angiogram",
+        "On an angiogram slice: black up to the 90th percentile (static tissue, most of the "
+        "brain in a TOF MRA), white from the 99.9th: the vessels stand out",
+    ),
+    "vessels_mip": WindowPreset(
+        "Vessels (MIP)",
+        50.0,
+        99.5,
+        True,
+        "angiogram MIP",
+        "On the maximum-intensity projection: black up to its median (the brightest tissue "
+        "along each ray, the MIP's background), white from the 99.5th percentile",
+    ),
+}
+
+
+def preset_window(values: np.ndarray, name: str) -> tuple[float, float]:
+    """Display limits (low, high) of preset ``name`` for the values shown."""
+    p = WINDOW_PRESETS[name]
+    v = np.asarray(values)
+    if p.nonzero:
+        return auto_window(v, p.lo_pct, p.hi_pct)
+    lo, hi = float(np.min(v)), float(np.max(v))
+    return lo, (hi if hi > lo else lo + 1.0)
+
+
+def window_level(lo: float, hi: float) -> tuple[float, float]:
+    """Display limits -> (window, level): the width of the ramp and its centre."""
+    return hi - lo, (hi + lo) / 2.0
+
+
+def level_window(window: float, level: float) -> tuple[float, float]:
+    """(window, level) -> display limits (low, high)."""
+    return level - window / 2.0, level + window / 2.0
 
 
 def compose_rgb(

@@ -1,4 +1,6 @@
-"""The embedded 3-D view: translucent tissue surface, the tree as tubes, the root marker.
+"""The embedded 3-D view: translucent tissue surface, the tree as tubes, the root marker, the
+outlines of the three slices the slice views show, and the anatomical directions (a cube in
+the corner, letters at the edges).
 
 The tree's mesh is built off the GUI thread (:mod:`.tree_geometry`);
 :meth:`TreeView3D.set_tree_mesh` only shallow-copies it into the one polydata the actors
@@ -29,9 +31,11 @@ from PySide6.QtWidgets import (
 )
 from vtkmodules.vtkCommonCore import vtkLookupTable
 from vtkmodules.vtkCommonMath import vtkMatrix4x4
+from vtkmodules.vtkRenderingAnnotation import vtkAnnotatedCubeActor, vtkCornerAnnotation
 
 from savo_gui.io.povray import MIRROR_COLOURS, TERRITORY_COLOURS, TRUNK_COLOUR
 
+from .slicing import PLANE_COLOURS, direction_letter
 from .threads import RenderGate
 from .tree_geometry import (
     live_detail,
@@ -99,6 +103,60 @@ CAMERA_VIEWS = {
 _BACKGROUND = (0.97, 0.97, 0.98)  # light, as the paper's POV-Ray figures
 #: the translucent tissue surface is decimated to about this many triangles (render cost)
 SURFACE_TRIANGLES = 12_000
+#: the orientation cube's corner of the view (x0, y0, x1, y1 as fractions of the view)
+MARKER_VIEWPORT = (0.0, 0.0, 0.17, 0.17)
+
+
+def orientation_cube() -> vtkAnnotatedCubeActor:
+    """A cube whose faces say which way the subject faces: R/L, A/P, S/I on the +/- x, y, z
+    faces (the world is scanner RAS: +x right, +y anterior, +z superior)."""
+    cube = vtkAnnotatedCubeActor()
+    for axis, (plus, minus) in zip("XYZ", (("R", "L"), ("A", "P"), ("S", "I")), strict=True):
+        getattr(cube, f"Set{axis}PlusFaceText")(plus)
+        getattr(cube, f"Set{axis}MinusFaceText")(minus)
+        for side in ("Plus", "Minus"):
+            getattr(cube, f"Get{axis}{side}FaceProperty")().SetColor(0.15, 0.15, 0.2)
+    cube.SetZFaceTextRotation(90.0)  # S and I upright when anterior is up (Bottom, Top)
+    cube.SetFaceTextScale(0.55)
+    # a light grey cube with dark letters: no hue to be taken for a territory's
+    prop = cube.GetCubeProperty()
+    prop.SetColor(0.86, 0.86, 0.88)
+    prop.SetEdgeVisibility(True)
+    prop.SetEdgeColor(0.3, 0.3, 0.35)
+    cube.GetTextEdgesProperty().SetOpacity(0.0)
+    return cube
+
+
+#: vtkCornerAnnotation's slots for the left, right, upper and lower edges
+_EDGE_SLOTS = {"left": 6, "right": 5, "top": 7, "bottom": 4}
+
+
+def edge_letters(direction_of_projection, view_up) -> dict[str, str]:
+    """The anatomical letters at the view's edges for a camera looking along
+    ``direction_of_projection`` with ``view_up`` up (as the slice views' edge letters)."""
+    dop = np.asarray(direction_of_projection, dtype=float)
+    up = np.asarray(view_up, dtype=float)
+    up = up - dop * np.dot(up, dop) / np.dot(dop, dop)  # the part of view-up on the screen
+    right = np.cross(dop, up)
+    return {
+        "left": direction_letter(-right),
+        "right": direction_letter(right),
+        "top": direction_letter(up),
+        "bottom": direction_letter(-up),
+    }
+
+
+def slice_outlines(outlines: dict) -> pv.PolyData:
+    """One polydata of closed lines, one per slice ({view name: (4, 3) corners in mm}),
+    coloured by :data:`~.slicing.PLANE_COLOURS` (cell array "rgb")."""
+    names = list(outlines)
+    points = np.concatenate([np.asarray(outlines[n], dtype=float) for n in names])
+    lines = np.concatenate(
+        [[5, 4 * i, 4 * i + 1, 4 * i + 2, 4 * i + 3, 4 * i] for i in range(len(names))]
+    )
+    mesh = pv.PolyData(points, lines=lines)
+    mesh.cell_data["rgb"] = np.array([PLANE_COLOURS[n] for n in names], dtype=np.uint8)
+    return mesh
 
 
 def _territory_lut(rgb: np.ndarray) -> vtkLookupTable:
@@ -144,6 +202,7 @@ class TreeView3D(QWidget):
 
     screenshotRequested = Signal()
     radiusScaleChanged = Signal(float)
+    markerShownChanged = Signal(bool)
 
     def __init__(self, parent=None, gate: RenderGate | None = None):
         super().__init__(parent)
@@ -171,6 +230,14 @@ class TreeView3D(QWidget):
         )
         self.mirror_box.toggled.connect(self.set_mirrored)
         bar.addWidget(self.mirror_box)
+        self.slices_box = QCheckBox("Slices")
+        self.slices_box.setChecked(True)
+        self.slices_box.setToolTip(
+            "Outline the three slices the slice views show (their frames' colours); they "
+            "follow the crosshair"
+        )
+        self.slices_box.toggled.connect(self.set_slices_shown)
+        bar.addWidget(self.slices_box)
         self.radius_spin = QDoubleSpinBox()
         self.radius_spin.setRange(0.5, 10.0)
         self.radius_spin.setSingleStep(0.5)
@@ -209,6 +276,27 @@ class TreeView3D(QWidget):
         # transparency costs extra full-screen passes, several times the render on llvmpipe
         self.plotter.renderer.SetUseOIT(False)
         lay.addWidget(self.plotter.interactor, 1)
+        # drawn in a small renderer of its own in the corner, turning with the camera
+        self.marker = self.plotter.add_orientation_widget(
+            orientation_cube(), interactive=False, viewport=MARKER_VIEWPORT
+        )
+        # and the letters at the edges, as in the slice views (the paper's views look straight
+        # at one face of the cube: it alone cannot say which way is up)
+        self.edge_annotation = vtkCornerAnnotation()
+        self.edge_annotation.SetMaximumFontSize(18)
+        self.edge_annotation.SetMinimumFontSize(11)
+        tp = self.edge_annotation.GetTextProperty()
+        tp.SetColor(0.3, 0.3, 0.36)
+        tp.SetBold(True)
+        self.edge_annotation.SetPickable(False)
+        self.plotter.renderer.AddViewProp(self.edge_annotation)
+        self._edge_text: dict[str, str] = {}
+        # before every render, the interactor's own (a mouse drag) included
+        self.plotter.renderer.AddObserver("StartEvent", self._update_edge_letters)
+        self._outlines: dict | None = None
+        self._slices = pv.PolyData()
+        self._slices_actor = None
+        self.slices_shown = True
         self._surface_actor = None
         self._mirror_surface_actor = None
         self._tree = pv.PolyData()
@@ -281,6 +369,66 @@ class TreeView3D(QWidget):
                 sphere, color="black", name="root", render=False
             )
         self.request_render()
+
+    # --- the slices and the orientation cube ---
+    def set_slice_planes(self, outlines: dict | None) -> None:
+        """Outline the slices shown ({view name: (4, 3) corners in world mm}; None: none).
+        Renders only when they are shown (the slice views send only moves of a slice)."""
+        self._outlines = outlines
+        if self.slices_shown:
+            self._show_outlines()
+
+    def _show_outlines(self) -> None:
+        if self._outlines is None:
+            self._slices.shallow_copy(pv.PolyData())
+        else:
+            self._slices.shallow_copy(slice_outlines(self._outlines))
+            if self._slices_actor is None:
+                self._slices_actor = self.plotter.add_mesh(
+                    self._slices,
+                    scalars="rgb",
+                    rgb=True,
+                    line_width=2.0,
+                    lighting=False,
+                    pickable=False,
+                    show_scalar_bar=False,
+                    name="slices",
+                    render=False,
+                )
+                # the camera frames the tissue and the tree, not the (larger) image box
+                self._slices_actor.SetUseBounds(False)
+        self._slices.Modified()
+        self.request_render()
+
+    def set_slices_shown(self, on: bool) -> None:
+        self.slices_shown = bool(on)
+        if self.slices_box.isChecked() != self.slices_shown:
+            self.slices_box.setChecked(self.slices_shown)
+        if self._slices_actor is not None:
+            self._slices_actor.SetVisibility(self.slices_shown)
+        if self.slices_shown:
+            self._show_outlines()
+        else:
+            self.request_render()
+
+    def set_marker_shown(self, on: bool) -> None:
+        """Show or hide the orientation cube."""
+        self.marker.SetEnabled(bool(on))
+        self.edge_annotation.SetVisibility(bool(on))
+        self.markerShownChanged.emit(bool(on))
+        self.request_render()
+
+    @property
+    def marker_shown(self) -> bool:
+        return bool(self.marker.GetEnabled())
+
+    def _update_edge_letters(self, *_args) -> None:
+        cam = self.plotter.renderer.GetActiveCamera()
+        letters = edge_letters(cam.GetDirectionOfProjection(), cam.GetViewUp())
+        if letters != self._edge_text:
+            self._edge_text = letters
+            for edge, letter in letters.items():
+                self.edge_annotation.SetText(_EDGE_SLOTS[edge], letter)
 
     # --- the tree ---
     def clear_tree(self) -> None:
@@ -415,6 +563,8 @@ class TreeView3D(QWidget):
             "colour_by": self.colour_mode,
             "mirrored": self.mirrored,
             "radius_scale": self.radius_spin.value(),
+            "slice_planes": self.slices_shown,
+            "orientation_marker": self.marker_shown,
             "camera": {
                 "position": list(cam.position),
                 "focal_point": list(cam.focal_point),
@@ -429,6 +579,10 @@ class TreeView3D(QWidget):
             self.set_mirrored(bool(state["mirrored"]))
         if "radius_scale" in state:
             self.radius_spin.setValue(float(state["radius_scale"]))
+        if "slice_planes" in state:
+            self.set_slices_shown(bool(state["slice_planes"]))
+        if "orientation_marker" in state:
+            self.set_marker_shown(bool(state["orientation_marker"]))
         cam = state.get("camera")
         if cam:
             self.plotter.camera.position = cam["position"]

@@ -102,9 +102,16 @@ class NativeInteractor(QVTKRenderWindowInteractor, BasePlotter):
             super().paintEvent(ev)
 
     #: VTK's one-letter keys act on the scene (w wireframe, s surface, 3 stereo, p pick, f fly
-    #: to, j/t joystick/trackball, e/q exit): only r, reset the camera, reaches VTK; the others
-    #: go on to the window's shortcuts
-    VTK_KEYS = frozenset("r")
+    #: to, j/t joystick/trackball, e/q exit): only these reach VTK (key: what it does, for
+    #: Help > Keyboard shortcuts); the others go on to the window's shortcuts
+    VTK_KEYS = {"r": "fits the camera to the whole scene"}
+    #: what the mouse does in the view (VTK's trackball camera style), for the help page
+    MOUSE_BINDINGS = (
+        ("Left drag", "turns the scene"),
+        ("Shift + left drag, middle drag", "pans"),
+        ("Right drag, wheel", "zooms"),
+        ("Ctrl + left drag", "spins the scene about the view's axis"),
+    )
 
     def _to_vtk(self, ev) -> bool:
         if ev.text() and ev.text().lower() not in self.VTK_KEYS:

@@ -133,7 +133,9 @@ def test_window_level_drag_and_auto_window(demo_window, qtbot):
     qtbot.mouseMove(view, pos=c + QPoint(60, 0))
     qtbot.mouseRelease(view, Qt.MouseButton.RightButton, pos=c + QPoint(60, 0))
     assert (w.slices.window[1] - w.slices.window[0]) > (hi - lo) * 1.1
-    w.slices.auto_button.click()
+    box = w.slices.window_box
+    box.setCurrentIndex(box.findData("auto"))
+    box.activated.emit(box.currentIndex())
     np.testing.assert_allclose(w.slices.window, (lo, hi))
 
 
