@@ -8,6 +8,8 @@ adapting to the render budget. Two trees: "hot", early in the paper's schedule (
 topology, long crossing segments: the most pixels to draw), and "annealed", quenched at low
 temperature (short segments). Also reports full-detail (every vessel a tube) timings and the
 process's memory over a second pass of the same updates (in place: nothing may accumulate).
+The view shows what the window's does: the orientation cube and edge letters and the outlines
+of the three slices through the root (``--bare``: neither, to see what they cost).
 
     QT_QPA_PLATFORM=xcb xvfb-run -a -s "-screen 0 1600x1000x24" \\
         .venv/bin/python bench/gui_3d_update.py
@@ -85,12 +87,33 @@ def _live(app, view, recipe, trees) -> tuple[float, list[int], list[float]]:
     return shown / (time.perf_counter() - t0), levels, renders
 
 
+def _overlay_cost(view, n: int = 40) -> tuple[float, float, float]:
+    """Median render ms with and without the orientation cube, letters and slice outlines,
+    and the median of the paired differences: renders alternate, so a busy machine slows both
+    alike."""
+    on, off = [], []
+    for _ in range(n):
+        for shown, out in ((True, on), (False, off)):
+            view.set_marker_shown(shown)
+            view.set_slices_shown(shown)
+            view._render_now()  # the toggle's own first render
+            view._render_now()
+            out.append(view.last_render_ms)
+    view.set_marker_shown(True)
+    view.set_slices_shown(True)
+    diff = np.median(np.array(on) - np.array(off))
+    return float(np.median(on)), float(np.median(off)), float(diff)
+
+
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     ap.add_argument("--n-end", type=int, default=4096)
     ap.add_argument("--updates", type=int, default=40)
     ap.add_argument(
         "--passes", type=int, default=2, help="passes of --updates after the warm-up (memory)"
+    )
+    ap.add_argument(
+        "--bare", action="store_true", help="no orientation cube, edge letters or slice outlines"
     )
     args = ap.parse_args(argv)
     os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
@@ -109,19 +132,52 @@ def main(argv=None) -> int:
     view.set_tissue(demo.tissue)
     view.set_root(demo.root_mm)
     view.set_camera("side")
+    if args.bare:
+        view.set_marker_shown(False)
+        view.set_slices_shown(False)
+    else:  # the slices through the root, as the window's slice views send them
+        from savo_gui.gui.slicing import DisplayGrid, planes_for
+
+        grid = DisplayGrid.for_volumes(demo.tissue, demo.angiogram)
+        ijk = np.floor(grid.world_mm_to_voxel(demo.root_mm) + 0.5)
+        view.set_slice_planes(
+            {
+                name: grid.voxel_to_world_mm(pl.outline_voxels(ijk[pl.normal]))
+                for name, pl in planes_for(grid.shape, grid.affine).items()
+            }
+        )
     for _ in range(20):
         app.processEvents()
+    bare = []
+    for _ in range(15):
+        view._render_now()
+        bare.append(view.last_render_ms)
     w, h = view.plotter.window_size
     print(
         f"SAVO 3-D view update benchmark: {2 * args.n_end}-node trees on the demo hemisphere, "
         f"view {w}x{h} px, render budget {RENDER_BUDGET_MS:g} ms"
+        + (" (bare: no orientation cube, letters or slice outlines)" if args.bare else "")
     )
+    print(f"  the scene without a tree: render median {np.median(bare[5:]):.1f} ms")
+    if not args.bare:
+        on, off, diff = _overlay_cost(view)
+        print(
+            f"  orientation cube, letters and slice outlines, without a tree: render median "
+            f"{on:.1f} ms with, {off:.1f} ms without (paired difference {diff:+.1f} ms)"
+        )
     for hot in (True, False):
         trees = _trees(demo, args.n_end, args.updates, hot)
         label = "hot (paper schedule, early)" if hot else "annealed (quenched)"
         recipe = MeshRecipe(radius_scale=2.0)
         view.set_tree_mesh(recipe(trees[0], live=True)[0])
         view._render_now()
+        if not args.bare:
+            on, off, diff = _overlay_cost(view, 20)
+            print(
+                f"  {'hot' if hot else 'annealed'} tree, live detail: render median {on:.1f} ms "
+                f"with the cube, letters and outlines, {off:.1f} ms without "
+                f"(paired difference {diff:+.1f} ms)"
+            )
         _live(app, view, recipe, trees)  # warm up (first-use allocations), settle the level
         rss = [_rss_mb()]
         rate, levels, renders = _live(app, view, recipe, trees)

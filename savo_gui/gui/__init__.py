@@ -3,8 +3,8 @@
 A tour, model first (as napari keeps models apart from its Qt views):
 
 * :mod:`.document` - the open document (tissue, angiogram, root, parameters, run directory)
-  with signals, and the undoable root command. Views observe it and change it only through
-  its methods.
+  with signals, and the undoable root and parameter commands. Views observe it and change it
+  only through its methods.
 * :mod:`.slicing` (no Qt), :mod:`.slice_view`, :mod:`.ortho_view` - three linked orthogonal
   slice views drawing numpy slices as QImages, orientation labels from the affine.
 * :mod:`.param_form` - the parameter form built from ``Params`` metadata; :mod:`.run_panel`
@@ -23,7 +23,8 @@ A tour, model first (as napari keeps models apart from its Qt views):
   directories and sessions; recent files.
 * :mod:`.notifier` - every message and question (dialogs, or recorded for tests), and the
   excepthook that logs unexpected errors; :mod:`.main_window`, :mod:`.menus`, :mod:`.app` -
-  assembly and the ``savo-gui`` entry point.
+  assembly and the ``savo-gui`` entry point; :mod:`.shortcuts` - Help > Keyboard shortcuts,
+  read from the actions and the views' key tables.
 
 The GUI computes nothing of its own: numbers come from core, io and analysis.
 """

@@ -31,7 +31,8 @@ from PySide6.QtWidgets import (
 )
 from vtkmodules.vtkCommonCore import vtkLookupTable
 from vtkmodules.vtkCommonMath import vtkMatrix4x4
-from vtkmodules.vtkRenderingAnnotation import vtkAnnotatedCubeActor, vtkCornerAnnotation
+from vtkmodules.vtkRenderingAnnotation import vtkCornerAnnotation
+from vtkmodules.vtkRenderingFreeType import vtkVectorText
 
 from savo_gui.io.povray import MIRROR_COLOURS, TERRITORY_COLOURS, TRUNK_COLOUR
 
@@ -107,24 +108,62 @@ SURFACE_TRIANGLES = 12_000
 MARKER_VIEWPORT = (0.0, 0.0, 0.17, 0.17)
 
 
-def orientation_cube() -> vtkAnnotatedCubeActor:
-    """A cube whose faces say which way the subject faces: R/L, A/P, S/I on the +/- x, y, z
-    faces (the world is scanner RAS: +x right, +y anterior, +z superior)."""
-    cube = vtkAnnotatedCubeActor()
-    for axis, (plus, minus) in zip("XYZ", (("R", "L"), ("A", "P"), ("S", "I")), strict=True):
-        getattr(cube, f"Set{axis}PlusFaceText")(plus)
-        getattr(cube, f"Set{axis}MinusFaceText")(minus)
-        for side in ("Plus", "Minus"):
-            getattr(cube, f"Get{axis}{side}FaceProperty")().SetColor(0.15, 0.15, 0.2)
-    cube.SetZFaceTextRotation(90.0)  # S and I upright when anterior is up (Bottom, Top)
-    cube.SetFaceTextScale(0.55)
-    # a light grey cube with dark letters: no hue to be taken for a territory's
-    prop = cube.GetCubeProperty()
-    prop.SetColor(0.86, 0.86, 0.88)
-    prop.SetEdgeVisibility(True)
-    prop.SetEdgeColor(0.3, 0.3, 0.35)
-    cube.GetTextEdgesProperty().SetOpacity(0.0)
-    return cube
+#: the letter on each face of the orientation cube: (axis, sign of the face's outward normal)
+#: -> letter, and the direction that is up on that face as read (world RAS: +x right, +y
+#: anterior, +z superior; S and I upright with anterior up, as the Bottom and Top views show)
+CUBE_FACES = {
+    (0, +1): ("R", (0, 0, 1)),
+    (0, -1): ("L", (0, 0, 1)),
+    (1, +1): ("A", (0, 0, 1)),
+    (1, -1): ("P", (0, 0, 1)),
+    (2, +1): ("S", (0, 1, 0)),
+    (2, -1): ("I", (0, 1, 0)),
+}
+_FACE_GREYS = (225, 205, 185)  # x, y, z faces: shades enough to see the cube's corners
+
+
+def orientation_cube_mesh() -> pv.PolyData:
+    """The orientation cube as one mesh: a unit cube with light grey faces and each face's
+    letter (:data:`CUBE_FACES`) flat on it in dark grey, readable from outside. Cell arrays:
+    "rgb" (colours) and "letter" (the letter's code point, 0 on the cube's faces).
+
+    One mesh is one draw call: VTK's vtkAnnotatedCubeActor (a cube and six text actors, lit)
+    added 3.6 ms of CPU to every render on llvmpipe, this 0.4 ms (docs/gui.md)."""
+    parts, letters = [pv.Cube()], [0] * 6
+    rgb = [(_FACE_GREYS[a],) * 3 for a in (0, 0, 1, 1, 2, 2)]  # pv.Cube's faces: -x +x -y ...
+    for (axis, sign), (letter, up) in CUBE_FACES.items():
+        text = vtkVectorText()
+        text.SetText(letter)
+        text.Update()
+        glyph = pv.wrap(text.GetOutput()).triangulate()
+        pts = glyph.points - (glyph.bounds[0] + glyph.bounds[1]) / 2 * np.array([1, 0, 0])
+        pts[:, 1] -= (glyph.bounds[2] + glyph.bounds[3]) / 2
+        pts *= 0.6 / max(glyph.bounds[3] - glyph.bounds[2], 1e-9)  # 0.6 of the face high
+        n = np.zeros(3)
+        n[axis] = sign
+        u = np.asarray(up, dtype=float)
+        x = np.cross(u, n)  # the text's left-to-right, seen from outside
+        glyph.points = np.outer(pts[:, 0], x) + np.outer(pts[:, 1], u) + 0.505 * n
+        parts.append(glyph)
+        letters += [ord(letter)] * glyph.n_cells
+        rgb += [(40, 40, 50)] * glyph.n_cells
+    mesh = pv.merge(parts, merge_points=False)
+    mesh.clear_data()
+    mesh.cell_data["rgb"] = np.array(rgb, dtype=np.uint8)
+    mesh.cell_data["letter"] = np.array(letters, dtype=np.int32)
+    return mesh
+
+
+def orientation_cube() -> pv.Actor:
+    """:func:`orientation_cube_mesh` as an actor with flat colours (no lighting)."""
+    mapper = pv.DataSetMapper(orientation_cube_mesh())
+    mapper.SetScalarModeToUseCellFieldData()
+    mapper.SelectColorArray("rgb")
+    mapper.SetColorModeToDirectScalars()
+    mapper.ScalarVisibilityOn()
+    actor = pv.Actor(mapper=mapper)
+    actor.prop.lighting = False
+    return actor
 
 
 #: vtkCornerAnnotation's slots for the left, right, upper and lower edges

@@ -7,6 +7,7 @@ from __future__ import annotations
 from pathlib import Path
 
 import numpy as np
+import pyvista as pv
 from gui_helpers import hue_mask
 from PySide6.QtCore import QPoint, Qt
 from PySide6.QtGui import QAction, QKeySequence
@@ -130,20 +131,16 @@ def test_the_window_preset_is_saved_with_the_session(demo_window, tmp_path):
 
 def test_the_3d_view_shows_which_way_the_subject_faces(demo_window):
     v = demo_window.view3d
-    cube = v.marker.GetOrientationMarker()
-    faces = {
-        f"{axis}{side}": getattr(cube, f"Get{axis}{side}FaceText")()
-        for axis in "XYZ"
-        for side in ("Plus", "Minus")
-    }
-    assert faces == {
-        "XPlus": "R",
-        "XMinus": "L",
-        "YPlus": "A",
-        "YMinus": "P",
-        "ZPlus": "S",
-        "ZMinus": "I",
-    }
+    # the cube in the corner: each letter lies flat on its face (world RAS: +x is right)
+    cube = pv.wrap(v.marker.GetOrientationMarker().GetMapper().GetInput())
+    letter = cube.cell_data["letter"]
+    centres = cube.cell_centers().points
+    faces = (("R", 0, 1), ("L", 0, -1), ("A", 1, 1), ("P", 1, -1), ("S", 2, 1), ("I", 2, -1))
+    for ch, axis, sign in faces:
+        on = centres[letter == ord(ch)]
+        assert len(on) > 0, ch
+        np.testing.assert_allclose(on[:, axis], 0.505 * sign, atol=1e-6, err_msg=ch)
+        assert np.abs(np.delete(on, axis, axis=1)).max() < 0.45, ch  # within the face
     # the letters at the edges, as the slice views': from below, the subject's right on the
     # left (as the axial slice); from the side of a left hemisphere, anterior on the left
     v.view_bottom()
