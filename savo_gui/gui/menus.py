@@ -112,7 +112,8 @@ def build_menus(w) -> None:
     slices = _act(w, v, "slice_planes", "Slices in the 3-D view", w.view3d.set_slices_shown)
     slices.setCheckable(True)
     slices.setChecked(w.view3d.slices_shown)
-    w.view3d.slices_box.toggled.connect(slices.setChecked)
+    slices.setStatusTip("Outline the slices the slice views show (their frames' colours)")
+    w.view3d.slicesShownChanged.connect(slices.setChecked)
     marker = _act(
         w, v, "orientation_marker", "Orientation cube in the 3-D view", w.view3d.set_marker_shown
     )

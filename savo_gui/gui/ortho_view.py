@@ -147,20 +147,25 @@ class OrthoViewer(QWidget):
             "intensities have no fixed scale); a right drag or typed numbers make it Custom"
         )
         self.window_box.activated.connect(self._on_window_preset)
-        form.addRow("Window preset", self.window_box)
+        # as narrow as the background's box: the panel must not widen the window
+        self.window_box.setSizeAdjustPolicy(
+            QComboBox.SizeAdjustPolicy.AdjustToMinimumContentsLengthWithIcon
+        )
+        self.window_box.setMinimumContentsLength(8)
+        form.addRow("Window", self.window_box)
         unit = "in the background's intensities, as in the readout under the pointer"
         self.window_spin = QDoubleSpinBox()
         self.window_spin.setObjectName("window_width")
         self.window_spin.setToolTip(
-            f"Window: the width of the grey ramp, black at level - window/2 and white at "
-            f"level + window/2 ({unit}); a right drag sideways changes it"
+            f"Window width: the width of the grey ramp, black at level - width/2 and white at "
+            f"level + width/2 ({unit}); a right drag sideways changes it"
         )
         self.level_spin = QDoubleSpinBox()
         self.level_spin.setObjectName("window_level")
         self.level_spin.setToolTip(
             f"Level: the value shown mid-grey ({unit}); a right drag up or down changes it"
         )
-        for spin, label in ((self.window_spin, "Window"), (self.level_spin, "Level")):
+        for spin, label in ((self.window_spin, "Width"), (self.level_spin, "Level")):
             spin.setKeyboardTracking(False)  # the image follows on Enter, not every keystroke
             spin.setAccelerated(True)
             spin.valueChanged.connect(self._on_window_typed)

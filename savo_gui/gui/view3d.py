@@ -242,6 +242,7 @@ class TreeView3D(QWidget):
     screenshotRequested = Signal()
     radiusScaleChanged = Signal(float)
     markerShownChanged = Signal(bool)
+    slicesShownChanged = Signal(bool)
 
     def __init__(self, parent=None, gate: RenderGate | None = None):
         super().__init__(parent)
@@ -269,14 +270,6 @@ class TreeView3D(QWidget):
         )
         self.mirror_box.toggled.connect(self.set_mirrored)
         bar.addWidget(self.mirror_box)
-        self.slices_box = QCheckBox("Slices")
-        self.slices_box.setChecked(True)
-        self.slices_box.setToolTip(
-            "Outline the three slices the slice views show (their frames' colours); they "
-            "follow the crosshair"
-        )
-        self.slices_box.toggled.connect(self.set_slices_shown)
-        bar.addWidget(self.slices_box)
         self.radius_spin = QDoubleSpinBox()
         self.radius_spin.setRange(0.5, 10.0)
         self.radius_spin.setSingleStep(0.5)
@@ -440,9 +433,9 @@ class TreeView3D(QWidget):
         self.request_render()
 
     def set_slices_shown(self, on: bool) -> None:
+        """Show or hide the outlines of the slices (View > Slices in the 3-D view)."""
         self.slices_shown = bool(on)
-        if self.slices_box.isChecked() != self.slices_shown:
-            self.slices_box.setChecked(self.slices_shown)
+        self.slicesShownChanged.emit(self.slices_shown)
         if self._slices_actor is not None:
             self._slices_actor.SetVisibility(self.slices_shown)
         if self.slices_shown:

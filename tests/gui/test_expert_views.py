@@ -220,13 +220,13 @@ def test_moving_the_crosshair_renders_the_3d_view_only_when_a_slice_moves(demo_w
     assert v.n_renders == n0 + 1
     # hidden outlines: a move renders nothing, and showing them again shows where they are now
     w.menu_actions["slice_planes"].trigger()
-    assert not v.slices_shown and not v.slices_box.isChecked()
+    assert not v.slices_shown
     qtbot.wait(50)
     n1 = v.n_renders
     qtbot.keyClick(view, Qt.Key.Key_Up)
     qtbot.wait(50)
     assert v.n_renders == n1
-    v.slices_box.setChecked(True)
+    v.set_slices_shown(True)
     assert w.menu_actions["slice_planes"].isChecked()
     np.testing.assert_allclose(
         np.asarray(v._slices.points)[:4], s.slice_outlines_mm()["axial"], atol=1e-9
