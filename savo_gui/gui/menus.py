@@ -19,6 +19,7 @@ from savo_gui.io.rundir import read_status
 from .exports import EXPORTS
 from .inputs import TISSUE_KINDS
 from .runs_panel import STATE_WORDS
+from .shortcuts import show_shortcuts
 
 __all__ = ["build_menus"]
 
@@ -110,6 +111,8 @@ def build_menus(w) -> None:
     e.addAction(undo)
     e.addAction(redo)
     w.menu_actions["undo"], w.menu_actions["redo"] = undo, redo
+    # an edit still in its box (the menu takes no focus from it) is one step before undoing
+    e.aboutToShow.connect(w.form.commit)
 
     v = mb.addMenu("&View")
     for name in ("bottom", "side", "top"):
@@ -117,6 +120,17 @@ def build_menus(w) -> None:
     mirror = _act(w, v, "mirror", "Mirror to the whole brain", w.view3d.set_mirrored)
     mirror.setCheckable(True)
     w.view3d.mirror_box.toggled.connect(mirror.setChecked)
+    slices = _act(w, v, "slice_planes", "Slices in the 3-D view", w.view3d.set_slices_shown)
+    slices.setCheckable(True)
+    slices.setChecked(w.view3d.slices_shown)
+    slices.setStatusTip("Outline the slices the slice views show (their frames' colours)")
+    w.view3d.slicesShownChanged.connect(slices.setChecked)
+    marker = _act(
+        w, v, "orientation_marker", "Orientation cube in the 3-D view", w.view3d.set_marker_shown
+    )
+    marker.setCheckable(True)
+    marker.setChecked(w.view3d.marker_shown)
+    w.view3d.markerShownChanged.connect(marker.setChecked)
     v.addSeparator()
     v.addAction(w.run_dock.toggleViewAction())
     v.addAction(w.plots_dock.toggleViewAction())
@@ -155,6 +169,15 @@ def build_menus(w) -> None:
     )
 
     h = mb.addMenu("&Help")
+    _act(
+        w,
+        h,
+        "shortcuts",
+        "&Keyboard shortcuts",
+        partial(show_shortcuts, w),
+        "Ctrl+/",
+        "Every shortcut of the menus, the slice views and the 3-D view",
+    )
     _act(w, h, "notices", "Demo data notices", partial(_show_notices, w))
     _act(w, h, "about", "&About SAVO Studio", partial(_about, w), "F1")
 
