@@ -47,6 +47,7 @@ __all__ = [
     "Annealer",
     "ChunkReport",
     "Costs",
+    "Supply",
     "CheckpointError",
     "RootError",
     "MOVE_NAMES",
@@ -75,7 +76,10 @@ class RootError(ValueError):
 
 @dataclass(frozen=True)
 class Costs:
-    """The four cost terms (SI) and their weighted total, with the weights used."""
+    """The four cost terms (SI) and their weighted total, with the weights used.
+
+    C_w (pumping) and C_v (the metabolic upkeep of the blood volume) are powers in W; C_v is
+    ``m_b`` (W/m^3) times the blood volume, so that volume is known when ``m_b`` is given."""
 
     c_w: float
     c_v: float
@@ -84,10 +88,17 @@ class Costs:
     a_wv: float
     a_o: float
     a_s: float
+    #: the metabolic cost of blood (W/m^3) C_v was computed with; 0: not given
+    m_b: float = 0.0
 
     @property
     def total(self) -> float:
         return self.a_wv * (self.c_w + self.c_v) + self.a_o * self.c_o + self.a_s * self.c_s
+
+    @property
+    def blood_volume_ml(self) -> float | None:
+        """The tree's blood volume (ml), C_v / m_b; None without ``m_b``."""
+        return self.c_v / self.m_b * 1e6 if self.m_b > 0 else None
 
     def weighted(self) -> dict[str, float]:
         return {
@@ -109,6 +120,17 @@ class Costs:
         }
 
 
+@dataclass(frozen=True)
+class Supply:
+    """How the terminals' supply spheres cover the tissue: the two parts of C_s (paper, Blood
+    Supply Penalty), C_s = 10 ``uncovered_voxels`` + the sum of (b - 1)^2 over the voxels
+    held by b >= 2 spheres (``overlap_voxels`` of them)."""
+
+    tissue_voxels: int
+    uncovered_voxels: int
+    overlap_voxels: int
+
+
 @dataclass
 class ChunkReport:
     step: int
@@ -122,6 +144,10 @@ class ChunkReport:
     seconds: float
     steps_per_second: float
     done: bool
+    #: the current tree's supply (counted from the engine's sphere counts after the chunk)
+    supply: Supply | None = None
+    #: the tree's number of terminals (N_end)
+    n_end: int = 0
 
     @property
     def acceptance(self) -> dict[str, float | None]:
@@ -402,7 +428,15 @@ class Annealer:
             seconds=dt,
             steps_per_second=steps / dt if dt > 0 else 0.0,
             done=self.done,
+            supply=self.supply(),
+            n_end=self.n_end,
         )
+
+    def supply(self) -> Supply:
+        """The current tree's :class:`Supply`, read from the running sphere counts (no
+        recomputation: about 0.1 ms for the demo's hemisphere)."""
+        tissue, unc, over = K.supply_counts(self.grid.labels, self.cache.bcount)
+        return Supply(int(tissue), int(unc), int(over))
 
     def current_costs(self) -> Costs:
         return self._costs(self.fs[K.F_CW], self.fs[K.F_CV], self.fs[K.F_CO], self.xs[K.X_CS])
@@ -412,7 +446,7 @@ class Annealer:
 
     def _costs(self, cw, cv, co, cs) -> Costs:
         p = self.params
-        return Costs(float(cw), float(cv), float(co), int(cs), p.a_wv, p.a_o, p.a_s)
+        return Costs(float(cw), float(cv), float(co), int(cs), p.a_wv, p.a_o, p.a_s, p.m_b_w_per_m3)
 
     # ------------------------------------------------------------------ trees out
     def _model_tree(self, t: TreeArrays) -> VascularTree:
@@ -456,8 +490,8 @@ class Annealer:
         _, _, _, cs = K.rebuild_cache(
             t, self.grid, cache, self.phys.tables, self.phys.ps, self.n_end
         )
-        unc = int(np.count_nonzero((self.grid.labels > 0) & (cache.bcount == 0)))
-        return {"C_s": int(cs), "uncovered_voxels": unc}
+        _, unc, _ = K.supply_counts(self.grid.labels, cache.bcount)
+        return {"C_s": int(cs), "uncovered_voxels": int(unc)}
 
     def state_nbytes(self) -> int:
         """Bytes held by the engine's arrays (tree, best tree, caches, grid, tables)."""

@@ -372,6 +372,27 @@ def rebuild_cache(tree, grid, cache, phys, ps, n_end):
     return cw, cv, co, cs
 
 
+@njit_kernel
+def supply_counts(labels, bcount):
+    """(tissue voxels, those no supply sphere holds, those two or more hold).
+
+    The last two are the parts of C_s (paper, Blood Supply Penalty): 10 per voxel of the first,
+    (b - 1)^2 per voxel of the second. Reads the sphere counts only, branch-free (about 0.1 ms
+    for the demo's 3e5 voxels)."""
+    lab = labels.ravel()
+    cnt = bcount.ravel()
+    tissue = 0
+    uncovered = 0
+    overlap = 0
+    for i in range(lab.size):
+        t = lab[i] > 0
+        b = cnt[i]
+        tissue += t
+        uncovered += t & (b == 0)
+        overlap += t & (b > 1)
+    return tissue, uncovered, overlap
+
+
 # ---------------------------------------------------------------------------------------------
 # topology helpers
 # ---------------------------------------------------------------------------------------------

@@ -26,6 +26,10 @@ class ReferenceCost:
     c_s: int
     uncovered_voxels: int
     terminals_outside_tissue: int
+    #: tissue voxels held by two or more supply spheres
+    overlap_voxels: int = 0
+    #: the segments' blood volume, sum of pi r^2 L (m^3; C_v is m_b times it)
+    blood_volume_m3: float = 0.0
 
     def total(self, p: Params) -> float:
         return p.a_wv * (self.c_w + self.c_v) + p.a_o * self.c_o + p.a_s * self.c_s
@@ -152,7 +156,8 @@ def full_cost(parent, pos_m, tissue: Tissue, params: Params) -> ReferenceCost:
     r = (f / eps) ** (1.0 / p.gamma)
     length = np.linalg.norm(pos[seg] - pos[parent[seg]], axis=1)
     c_w = float(np.sum(8.0 * p.mu_pa_s * length * f**2 / (math.pi * r**4)))
-    c_v = float(p.m_b_w_per_m3 * np.sum(math.pi * r**2 * length))
+    volume = float(np.sum(math.pi * r**2 * length))
+    c_v = float(p.m_b_w_per_m3 * volume)
     # exclusion penalty: D^6 over the voxels each wide segment passes through
     inv = np.linalg.inv(tissue.affine)
     idx = (pos * 1e3) @ inv[:3, :3].T + inv[:3, 3]
@@ -193,4 +198,6 @@ def full_cost(parent, pos_m, tissue: Tissue, params: Params) -> ReferenceCost:
         c_s=int(s.sum()),
         uncovered_voxels=int(np.count_nonzero(b == 0)),
         terminals_outside_tissue=outside,
+        overlap_voxels=int(np.count_nonzero(b > 1)),
+        blood_volume_m3=volume,
     )

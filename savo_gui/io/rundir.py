@@ -45,8 +45,9 @@ __all__ = [
     "PROGRESS_HEADER",
 ]
 
-#: progress.csv's columns; one acceptance column per move kind of the registry
-#: (savo_gui.core.registry.MOVES), empty where the chunk proposed none of that kind
+#: progress.csv's columns; the current tree's supply (``uncovered_voxels``, ``overlap_voxels``:
+#: tissue voxels in no supply sphere, in two or more); one acceptance column per move kind of
+#: the registry (savo_gui.core.registry.MOVES), empty where the chunk proposed none of that kind
 PROGRESS_HEADER = [
     "step",
     "temperature",
@@ -60,6 +61,8 @@ PROGRESS_HEADER = [
     "best_C_v",
     "best_C_o",
     "best_C_s",
+    "uncovered_voxels",
+    "overlap_voxels",
     *(f"acc_{name}" for name in MOVE_NAMES),
     "seconds",
 ]
@@ -110,7 +113,9 @@ def score_tree(tree: VascularTree, tissue: Tissue, params: Params) -> dict:
     out = c.as_dict()
     out.update(
         uncovered_voxels=rc.uncovered_voxels,
+        overlap_voxels=rc.overlap_voxels,
         n_tissue_voxels=tissue.n_tissue_voxels,
+        blood_volume_ml=rc.blood_volume_m3 * 1e6,
         terminals_outside_tissue=rc.terminals_outside_tissue,
         weighted={k: v for k, v in c.weighted().items()},
     )
@@ -308,6 +313,8 @@ class RunDirectory:
             rep.best.c_v,
             rep.best.c_o,
             rep.best.c_s,
+            None if rep.supply is None else rep.supply.uncovered_voxels,
+            None if rep.supply is None else rep.supply.overlap_voxels,
             *(acc.get(name) for name in MOVE_NAMES),
             rep.seconds,
         ]
