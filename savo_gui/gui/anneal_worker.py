@@ -81,6 +81,8 @@ class AnnealUpdate:
     notes: list[str] = field(default_factory=list)  # problems the user should hear about
     run_dir: object | None = None  # path of the run directory
     saved: bool = True  # whether the last checkpoint attempt succeeded
+    #: when the run ends: the final tree's cost.json (None if it could not be written)
+    cost: dict | None = None
     #: set by the GUI once it has drawn ``mesh`` (the worker waits for it: see AnnealJob)
     drawn: threading.Event | None = None
 
@@ -170,6 +172,7 @@ def _run(job: AnnealJob, annealer, rundir):
             notes=result["notes"],
             run_dir=run_path,
             saved=result["saved"],
+            cost=result["cost"],
         )
         return annealer
     except RuntimeError as e:

@@ -377,7 +377,7 @@ class MainWindow(QMainWindow):
             self.run_panel.show_done("Stopped; saving the run directory...")
         if upd.phase in ("stopped", "finished"):
             self._show_progress()
-            self.plots.redraw_all()
+            self.plots.show_final(upd.cost, upd.tree)
             self._tree_settled()
             if not upd.saved:
                 self.notifier.warning(

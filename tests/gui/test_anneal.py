@@ -40,6 +40,13 @@ def test_quick_preview_anneal_shows_the_tree_in_territory_colours(demo_window, q
     assert json.loads((run / "status.json").read_text())["state"] == "finished"
     assert len(w.plots.steps) >= 3 and w.plots.steps[-1] == 400_000
     assert "Finished" in w.notifier.texts("status")
+    # the live plots' summary shows the saved tree's numbers; the x axes end at the last step
+    cost = json.loads((run / "cost.json").read_text())
+    assert w.plots.summary.heading.text().startswith("Final tree")
+    unsupplied = w.plots.summary.values["uncovered"].text().replace("\u00a0", " ")
+    assert unsupplied.startswith(f"{cost['uncovered_voxels']:,} voxels (")
+    assert w.plots.wait_drawn()
+    assert all(p.ax.get_xlim() == (0.0, 400_000) for p in w.plots.canvases)
     # the picture, from the side (the paper's territories: front, side, rear): every
     # territory's colour is there, on that territory's vessels, and centred where they are
     w.view3d.view_side()
