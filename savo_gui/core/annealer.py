@@ -66,6 +66,11 @@ _FORMAT1_XS = ("step", "C_s", "best_C_s", "best_step", "at_best", "steps_total")
 _FORMAT1_N_DIRTY = 16
 
 
+#: chunk reports count the supply (a pass over the grid) once this many steps per grid voxel
+#: have passed since the last count (Annealer.supply_every_steps)
+SUPPLY_STEPS_PER_VOXEL = 0.25
+
+
 class CheckpointError(RuntimeError):
     """A checkpoint cannot be used; the message names the file and what is wrong."""
 
@@ -144,7 +149,8 @@ class ChunkReport:
     seconds: float
     steps_per_second: float
     done: bool
-    #: the current tree's supply (counted from the engine's sphere counts after the chunk)
+    #: the current tree's supply, counted from the engine's sphere counts after the chunk; None
+    #: after the chunks that do not count it (see Annealer.supply_every_steps)
     supply: Supply | None = None
     #: the tree's number of terminals (N_end)
     n_end: int = 0
@@ -185,6 +191,8 @@ class Annealer:
         else:
             self._initialise()
         self._last_wall = None
+        #: the step of the last supply count (None: none yet in this process)
+        self._supply_step: int | None = None
 
     # ------------------------------------------------------------------ setup
     def _check_root(self):
@@ -428,13 +436,30 @@ class Annealer:
             seconds=dt,
             steps_per_second=steps / dt if dt > 0 else 0.0,
             done=self.done,
-            supply=self.supply(),
+            supply=self._chunk_supply(),
             n_end=self.n_end,
         )
 
+    @property
+    def supply_every_steps(self) -> int:
+        """Steps between the supply counts of the chunk reports: a count reads every voxel of
+        the grid (about 0.7 ns each, 0.2 ms for the demo's while the anneal runs), a step
+        takes about 1 us, so at :data:`SUPPLY_STEPS_PER_VOXEL` steps per voxel the counts
+        cost at most a few tenths of a percent of the run, whatever the grid."""
+        return max(1, int(SUPPLY_STEPS_PER_VOXEL * self.grid.labels.size))
+
+    def _chunk_supply(self) -> Supply | None:
+        """The supply for a chunk report: counted after the first chunk, the last, and once
+        :attr:`supply_every_steps` steps have passed since the last count; None otherwise."""
+        last = self._supply_step
+        if last is not None and not self.done and self.step - last < self.supply_every_steps:
+            return None
+        self._supply_step = self.step
+        return self.supply()
+
     def supply(self) -> Supply:
         """The current tree's :class:`Supply`, read from the running sphere counts (no
-        recomputation: about 0.1 ms for the demo's hemisphere)."""
+        recomputation)."""
         tissue, unc, over = K.supply_counts(self.grid.labels, self.cache.bcount)
         return Supply(int(tissue), int(unc), int(over))
 

@@ -468,6 +468,7 @@ class LivePlots(QWidget):
         self.steps: list[int] = []
         self.series: dict[str, list[float]] = {}
         self.last_report = None
+        self.last_supply = None  # the last report's that counted it
         self.steps_total = 0
         self.tissue_voxels = 0
         self.ended = False
@@ -489,6 +490,7 @@ class LivePlots(QWidget):
         self._push("overlap", None if sup is None else sup.overlap_voxels)
         if sup is not None:
             self.tissue_voxels = sup.tissue_voxels
+            self.last_supply = sup
         self._push("C_w", report.current.c_w)
         self._push("C_v", report.current.c_v)
         self._push("T", report.temperature)
@@ -541,7 +543,7 @@ class LivePlots(QWidget):
         rep = self.last_report
         if rep is None or self.ended:
             return
-        sup = rep.supply
+        sup = self.last_supply
         self.summary.show_values(
             "The tree now",
             uncovered=None if sup is None else sup.uncovered_voxels,
@@ -567,14 +569,22 @@ class LivePlots(QWidget):
         self._dirty[index] = True
 
     def _update_lines(self) -> None:
+        steps = np.asarray(self.steps, dtype=float)
         s = _thin(len(self.steps))
-        x = np.asarray(self.steps, dtype=float)[s]
+        x = steps[s]
 
         def y(key):
             return np.asarray(self.series.get(key, []), float)[s]
 
-        self._set(0, "uncovered", "unsupplied", x, y("uncovered"), color="tab:red")
-        self._set(1, "overlap", "supplied twice or more", x, y("overlap"), color="tab:purple")
+        for i, key, label, colour in (
+            (0, "uncovered", "unsupplied", "tab:red"),
+            (1, "overlap", "supplied twice or more", "tab:purple"),
+        ):
+            # counted after some chunks only (Annealer.supply_every_steps): those, thinned
+            vals = np.asarray(self.series.get(key, []), float)
+            have = np.isfinite(vals)
+            t = _thin(int(have.sum()))
+            self._set(i, key, label, steps[have][t], vals[have][t], color=colour)
         cw, cv = y("C_w"), y("C_v")
         finite = (cw + cv)[np.isfinite(cw + cv)]
         unit, k = power_unit(float(finite.max()) if finite.size else 1e-3)

@@ -42,6 +42,24 @@ def test_reported_supply_is_the_reference_count_of_the_current_tree(small_tissue
     assert len(seen) > 2  # the counts moved as the tree did
 
 
+def test_short_chunks_count_the_supply_once_per_supply_every_steps_and_at_the_end(
+    small_tissue,
+):
+    ann = Annealer(small_tissue, ROOT, _params(steps=5_000), seed=1)
+    every = ann.supply_every_steps
+    assert every == int(0.25 * small_tissue.labels.size)  # a quarter of a step per voxel
+    counted = []
+    while not ann.done:
+        rep = ann.run(50)
+        if rep.supply is not None:
+            counted.append(rep.step)
+            rc = full_cost(ann.tree.parent, ann.tree.pos, small_tissue, ann.params)
+            assert rep.supply.uncovered_voxels == rc.uncovered_voxels
+    assert counted[0] == 50 and counted[-1] == 5_000
+    gaps = np.diff(counted[:-1])
+    assert np.all(gaps >= every) and np.all(gaps < every + 50)
+
+
 def test_counting_the_supply_after_every_chunk_changes_nothing(small_tissue):
     one = Annealer(small_tissue, ROOT, _params(), seed=3)
     one.run(10**9)

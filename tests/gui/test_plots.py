@@ -6,6 +6,7 @@ numbers. They are drawn by matplotlib in a thread of their own, never in the GUI
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 import threading
@@ -109,6 +110,23 @@ def test_plots_are_drawn_off_the_gui_thread_and_show_the_reports(plots, reports,
             assert lo <= y.min() and y.max() <= hi
         if plot.ax.get_yscale() == "linear" and plot is not plots.acceptance:
             assert lo == 0.0
+
+
+def test_reports_without_a_supply_count_leave_no_gap_in_its_lines(plots, reports, qtbot):
+    # the engine counts the supply only every so many steps (Annealer.supply_every_steps)
+    some = [r if i % 3 == 0 else dataclasses.replace(r, supply=None) for i, r in enumerate(reports)]
+    for r in some:
+        plots.append(r)
+    _drawn(plots, qtbot)
+    counted = [r for r in some if r.supply is not None]
+    line = plots.uncovered.lines["uncovered"]
+    np.testing.assert_array_equal(line.get_xdata(), [r.step for r in counted])
+    np.testing.assert_array_equal(line.get_ydata(), [r.supply.uncovered_voxels for r in counted])
+    assert len(plots.power.lines["C_w"].get_xdata()) == len(some)  # the others: every chunk
+    # the summary keeps the last count
+    last = counted[-1].supply
+    assert _texts(plots)["uncovered"].startswith(f"{last.uncovered_voxels:,} voxels")
+    assert _texts(plots)["steps"].startswith(f"{some[-1].step:,} of")
 
 
 def test_the_x_axis_ends_at_the_schedule_and_at_the_last_step_of_a_stopped_run(
