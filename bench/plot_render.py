@@ -31,7 +31,7 @@ def _median_ms(fn, repeat: int) -> tuple[float, float]:
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    ap.add_argument("--size", default="238x909", help="the plots widget's size, px (WxH)")
+    ap.add_argument("--size", default="238x900", help="the plots widget's size, px (WxH)")
     ap.add_argument("--repeat", type=int, default=15)
     ap.add_argument("--reports", type=int, default=100, help="chunk reports plotted")
     args = ap.parse_args(argv)
