@@ -450,10 +450,13 @@ class Annealer:
 
     def _chunk_supply(self) -> Supply | None:
         """The supply for a chunk report: counted after the first chunk, the last, and once
-        :attr:`supply_every_steps` steps have passed since the last count; None otherwise."""
+        :attr:`supply_every_steps` steps, or a tenth of the steps done if fewer, have passed
+        since the last count (early in a run, while the supply changes fastest, after every
+        chunk: some 60 counts in all before the steps' rule takes over); None otherwise."""
         last = self._supply_step
-        if last is not None and not self.done and self.step - last < self.supply_every_steps:
-            return None
+        if last is not None and not self.done:
+            if self.step - last < min(self.supply_every_steps, last // 10):
+                return None
         self._supply_step = self.step
         return self.supply()
 

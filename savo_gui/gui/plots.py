@@ -203,18 +203,15 @@ class _Plot:
         glyphs and log-scale math text are cached before a run needs them (the first draws
         with new labels take 100-300 ms, partly in C++ code that holds the GIL)."""
         xlim, ylim = self.ax.get_xlim(), self.ax.get_ylim()
-        for x1 in (1e3, 1e6, 1e9):
+        if self.log:
+            ranges = [(x1, y) for x1 in (1e3, 1e6, 1e9) for y in
+                      ((1e-15, 1e-3), (1e-3, 1e9), (1e9, 1e21), (1e21, 1e36))]  # fmt: skip
+        else:  # short labels of digits, "k" and "M": two draws load the glyphs
+            ranges = [(1e6, self.fixed_ylim or (0, 1e3)), (1e9, self.fixed_ylim or (0, 30.0))]
+        for x1, y in ranges:
             self.ax.set_xlim(0, x1)
-            if self.log:
-                for lo, hi in ((1e-15, 1e-3), (1e-3, 1e9), (1e9, 1e21), (1e21, 1e36)):
-                    self.ax.set_ylim(lo, hi)
-                    self.canvas.draw()
-            elif self.fixed_ylim is None:
-                for hi in (1.0, 1e3, 1e6):
-                    self.ax.set_ylim(0, hi)
-                    self.canvas.draw()
-            else:
-                self.canvas.draw()
+            self.ax.set_ylim(*y)
+            self.canvas.draw()
         self.ax.set_xlim(*xlim)
         self.ax.set_ylim(*ylim)
         self._bg = None

@@ -114,7 +114,7 @@ class RunSummary(QWidget):
         self.clear()
 
     def clear(self) -> None:
-        self.heading.setText("No run yet: press Start")
+        self.heading.setText("The tree's numbers appear here when a run starts")
         for v in self.values.values():
             v.setText("—")
 

@@ -42,7 +42,7 @@ def test_reported_supply_is_the_reference_count_of_the_current_tree(small_tissue
     assert len(seen) > 2  # the counts moved as the tree did
 
 
-def test_short_chunks_count_the_supply_once_per_supply_every_steps_and_at_the_end(
+def test_short_chunks_count_the_supply_ever_less_often_up_to_supply_every_steps(
     small_tissue,
 ):
     ann = Annealer(small_tissue, ROOT, _params(steps=5_000), seed=1)
@@ -56,8 +56,12 @@ def test_short_chunks_count_the_supply_once_per_supply_every_steps_and_at_the_en
             rc = full_cost(ann.tree.parent, ann.tree.pos, small_tissue, ann.params)
             assert rep.supply.uncovered_voxels == rc.uncovered_voxels
     assert counted[0] == 50 and counted[-1] == 5_000
-    gaps = np.diff(counted[:-1])
-    assert np.all(gaps >= every) and np.all(gaps < every + 50)
+    # early after every chunk, while a tenth of the steps done is less than a chunk; then
+    # once a tenth of the steps done, at most supply_every_steps, have passed
+    for a, b in zip(counted[:-2], counted[1:-1]):
+        want = min(every, a // 10)
+        assert want <= b - a < want + 50, (a, b)
+    assert counted[-2] - counted[-3] >= every
 
 
 def test_counting_the_supply_after_every_chunk_changes_nothing(small_tissue):
