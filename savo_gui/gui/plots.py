@@ -406,7 +406,7 @@ class _PlotView(QWidget):
         self.resized.emit()
 
 
-#: each plot's tooltip: what it shows, in a sentence
+#: the plots, top to bottom (LivePlots' attributes), with their tooltips: what each shows
 _TIPS = {
     "uncovered": "Tissue voxels inside no terminal's supply sphere: should fall towards 0",
     "overlap": "Tissue voxels inside two or more terminals' supply spheres",
@@ -434,8 +434,7 @@ class LivePlots(QWidget):
         self.power = _Plot("Power the tree costs", "mW")
         self.temperature = _Plot("Temperature", "cost units", log=True)
         self.acceptance = _Plot("Changes accepted", "% of tries", ylim=(-3.0, 103.0))
-        self.canvases = [self.uncovered, self.overlap, self.power, self.temperature,
-                         self.acceptance]  # fmt: skip
+        self.canvases = [getattr(self, name) for name in _TIPS]
         self.views = [_PlotView(c) for c in self.canvases]
         for v, tip in zip(self.views, _TIPS.values(), strict=True):
             v.setToolTip(tip)
