@@ -487,7 +487,7 @@ class MainWindow(QMainWindow):
                 self.notifier.warning("Saving the run", note)
         if upd.phase in ("stopped", "finished"):
             self._show_progress()
-            self.plots.redraw_all()
+            self.plots.show_final(upd.cost, upd.tree)
             self._tree_settled()
             if not upd.saved:
                 self.notifier.warning(
