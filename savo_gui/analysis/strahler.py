@@ -15,7 +15,9 @@ and number terminal segments 1.
 
 A bound for O + 1 exists only when order O + 1 holds segments in the current assignment; at the
 highest order the parent therefore stays at O, so the number of orders never grows during the
-iteration. Iteration stops when one scan changes no order: then the per-order mean radii are
+iteration. "Exceeds" is exact but for rounding: a radius within a relative :data:`TIE_RTOL`
+(1e-9) of the bound ties with it and does not rise, so the orders do not depend on the order in
+which a chain mean or a percentile was summed. Iteration stops when one scan changes no order: then the per-order mean radii are
 exactly those of the previous iteration (the paper's "until the mean radius at each order
 converges"). If an assignment recurs (a cycle) or ``max_iter`` scans pass, the result says so
 (``converged`` False, ``message`` explains) and :meth:`OrderResult.check` raises.
@@ -43,7 +45,12 @@ __all__ = [
     "order_bounds",
     "OrderResult",
     "OrderingNotConverged",
+    "TIE_RTOL",
 ]
+
+
+#: radii within this relative distance of an order bound are ties with it (they do not exceed it)
+TIE_RTOL = 1e-9
 
 
 class OrderingNotConverged(RuntimeError):
@@ -163,7 +170,12 @@ def _iterate(segs: Segments, scheme: str, percentiles, max_iter: int) -> OrderRe
     seen = {order.tobytes(): 0}
     for it in range(1, max_iter + 1):
         bound = order_bounds(r, order, scheme, percentiles)
-        new = _scan(segs, lambda omax, nmax, ss, b=bound: omax + (r[ss] > b[omax]))
+        # a parent rises only if its radius exceeds the bound by more than TIE_RTOL: voxel
+        # radii (BraVa's 0.62 mm) tie with bounds built from them, and whether the rounding of
+        # a chain mean or a percentile lands one ulp above or below must not decide the order
+        new = _scan(
+            segs, lambda omax, nmax, ss, b=bound: omax + (r[ss] > b[omax] * (1.0 + TIE_RTOL))
+        )
         history.append(_mean_by_order(r, new))
         if np.array_equal(new, order):
             return OrderResult(

@@ -133,3 +133,32 @@ def test_mddso_on_the_y_tree_keeps_strahler_orders(y_tree):
     res = mddso(y_tree.segments())
     assert res.converged and res.iterations == 1
     np.testing.assert_array_equal(res.order, [2, 2, 1, 1, 1])
+
+
+def test_mddso_of_bg0020_does_not_depend_on_the_rounding_of_radii_at_a_tie(brava_cng):
+    """BG0020: six segments of radius 0.62 mm meet a bound of exactly (P75 + P25) / 2 = 0.62;
+    whether a chain mean or a percentile rounds one ulp up or down must not change an order."""
+    import dataclasses
+    import math
+
+    from savo_gui.io.swc import read_swc
+
+    tree = read_swc(brava_cng / "BG0020.CNG.swc")
+    segs = tree.segments()
+    base = mddso(segs).check().order
+    r = segs.radius_mm
+    assert np.count_nonzero(np.abs(r - 0.62) < 1e-12) >= 6
+    # the exactly rounded chain means (math.fsum) give the same orders
+    seg, rad = segs.node_segment[1:], tree.radius_mm[1:]
+    exact = np.array([math.fsum(rad[seg == k]) / np.count_nonzero(seg == k) for k in range(segs.n)])
+    assert np.array_equal(mddso(dataclasses.replace(segs, radius_mm=exact)).order, base)
+    # and so do radii moved by up to two ulps either way (another summation order)
+    for seed in range(6):
+        steps = np.random.default_rng(seed).integers(-2, 3, r.size)
+        rr = r.copy()
+        for k in range(2):
+            rr = np.where(steps > k, np.nextafter(rr, np.inf), rr)
+            rr = np.where(steps < -k, np.nextafter(rr, -np.inf), rr)
+        moved = mddso(dataclasses.replace(segs, radius_mm=rr)).order
+        assert np.array_equal(moved, base), f"seed {seed}: {np.count_nonzero(moved != base)} differ"
+
