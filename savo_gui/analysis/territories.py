@@ -290,6 +290,32 @@ def mirrored_labels(labels: np.ndarray, k: int) -> np.ndarray:
     return np.where(labels > 0, labels + k, 0)
 
 
+def _split_for_exact_mirror(labels, aff, plane_x_mm):
+    """``labels`` and ``aff`` with the voxels split in ``f`` = 1 or 2 along the axis that runs
+    along world x, the smallest ``f`` that makes x -> 2 plane - x map voxel centres onto voxel
+    centres (``mirror_label_volume``); unchanged when neither does or the grid is rotated."""
+    lin = aff[:3, :3]
+    along_x = np.flatnonzero(np.abs(lin[0]) > 0)
+    if along_x.size != 1 or np.any(lin[1:, along_x[0]] != 0):
+        return labels, aff
+    ax = int(along_x[0])
+    step = float(lin[0, ax])
+    # voxel boundaries at c0 - s/2 + j s/f: the reflection maps sub-voxel centres onto
+    # sub-voxel centres iff 2 f (plane - c0 + s/2) / s is an integer
+    half = (plane_x_mm - aff[0, 3]) / step + 0.5
+
+    def whole(t):
+        return abs(t - round(t)) < 1e-6
+
+    if whole(2 * half) or not whole(4 * half):
+        return labels, aff  # exact as it is (f = 1), or not exact with any f
+    f = 2
+    out_aff = aff.copy()
+    out_aff[:3, ax] = aff[:3, ax] / f
+    out_aff[:3, 3] = aff[:3, 3] + aff[:3, ax] * (-0.5 + 0.5 / f)
+    return np.repeat(labels, f, axis=ax), out_aff
+
+
 def mirror_label_volume(
     labels: np.ndarray, affine: np.ndarray, k: int, plane_x_mm: float = 0.0
 ) -> tuple[np.ndarray, np.ndarray]:
@@ -309,10 +335,22 @@ def mirror_label_volume(
     Returns
     -------
     labels2, affine2
-        A grid with the same voxel axes, extended to hold both halves; each voxel takes the
-        original label if the original has tissue there, else the mirrored one (nearest
-        voxel of the reflected position).
+        A grid extended to hold both halves; each voxel takes the original label if the
+        original has tissue there, else the mirrored one.
+
+    Notes
+    -----
+    The mirror is exact (every voxel centre reflects onto a voxel centre) when the voxel axis
+    along world x is parallel to it and the plane lies on a voxel centre or boundary. When the
+    plane lies a quarter voxel off (the demo's 2 mm MNI grid has centres at x = ..., -1.5, 0.5
+    mm), each voxel is split in two along x, so that both halves are still exact and meet at
+    the plane without a gap; the original half keeps its voxels (two halves each). Otherwise
+    (a rotated grid, another offset) the mirrored half takes the nearest voxel of each
+    reflected centre.
     """
+    labels, affine = _split_for_exact_mirror(
+        np.asarray(labels), np.asarray(affine, dtype=np.float64), plane_x_mm
+    )
     labels = np.asarray(labels)
     aff = np.asarray(affine, dtype=np.float64)
     shape = np.asarray(labels.shape)

@@ -138,3 +138,53 @@ def test_mirroring_a_hemisphere_volume_fills_the_other_side_with_offset_labels()
     assert aff2[0, 3] == pytest.approx(-7.0)
     # x = -7..-1 as before, x = 1, 3, 5, 7 mirror x = -1, -3, -5, -7
     np.testing.assert_array_equal(out[:, 0, 0], [1, 2, 0, 3, 6, 0, 5, 4])
+
+
+def test_mirror_of_a_grid_a_quarter_voxel_off_the_plane_is_exact():
+    """The demo's 2 mm MNI grid has voxel centres at x = ..., -3.5, -1.5, 0.5 mm: the mirror
+    about x = 0 must put the voxel at x = -1.5 (-2.5..-0.5) at +0.5..+2.5 (it was put at
+    +1.5..+3.5, leaving an empty 2 mm column at x = +0.5 beside the midline)."""
+    lab = np.array([1, 2, 3, 3, 0]).reshape(5, 1, 1)  # x = -7.5, -5.5, -3.5, -1.5, 0.5
+    aff = np.diag([2.0, 2.0, 2.0, 1.0])
+    aff[0, 3] = -7.5
+    out, aff2 = mirror_label_volume(lab, aff, k=3, plane_x_mm=0.0)
+    x = aff2[0, 0] * np.arange(out.shape[0]) + aff2[0, 3]
+    col = out[:, 0, 0]
+    own = col[(col >= 1) & (col <= 3)]
+    mirrored = col[col > 3]
+    # the hemisphere is where it was: every original voxel's extent carries its label
+    for xc, v in zip(-7.5 + 2 * np.arange(4), [1, 2, 3, 3]):
+        assert np.all(col[np.abs(x - xc) < 1.0] == v)
+    # every labelled point has its reflection labelled + k, and the two halves meet at 0
+    for xi, v in zip(x, col):
+        if 1 <= v <= 3:
+            j = np.flatnonzero(np.abs(x + xi) < 1e-9)
+            assert j.size == 1 and col[j[0]] == v + 3, (xi, v)
+    assert own.size == mirrored.size
+    # the halves are as far from the plane as the hemisphere is (0.5 mm): the empty voxels
+    # (1 mm wide here) are those centred within 0.5 mm of the plane, no more
+    width = aff2[0, 0]
+    empty = (col == 0) & (x > x[col > 0].min()) & (x < x[col > 0].max())
+    assert width == pytest.approx(1.0)
+    np.testing.assert_allclose(x[empty], [0.0])
+
+
+def test_mirror_of_the_demo_hemisphere_is_symmetric_about_the_midline():
+    from savo_gui.io.demo import load_demo
+
+    tissue = load_demo().tissue
+    lab = (tissue.labels > 0).astype(np.int64)
+    out, aff2 = mirror_label_volume(lab, tissue.affine, k=1, plane_x_mm=0.0)
+    x = aff2[0, 0] * np.arange(out.shape[0]) + aff2[0, 3]
+    # column by column the right half is the left half reflected, and no column is empty
+    left = out == 1
+    right = out == 2
+    for i in np.flatnonzero(x < 0):
+        j = np.flatnonzero(np.abs(x + x[i]) < 1e-9)
+        assert j.size == 1
+        np.testing.assert_array_equal(left[i], right[j[0]])
+    # the left half's tissue ends 0.5 mm from the midline and the mirror starts 0.5 mm from it
+    counts = (out > 0).sum(axis=(1, 2))
+    edge = aff2[0, 0] / 2
+    assert x[(x < 0) & (counts > 0)].max() + edge == pytest.approx(-0.5)
+    assert x[(x > 0) & (counts > 0)].min() - edge == pytest.approx(0.5)
