@@ -94,34 +94,55 @@ def gamma_figure(
     bins: int = 40,
     range_=(0.0, 10.0),
     title: str | None = None,
+    fit_series: str | None = None,
 ) -> Figure:
-    """Histogram(s) of bifurcation exponents, normalised to densities, with the fit curve.
+    """Histogram of bifurcation exponents of each series, as a density, one panel per series
+    (a shared gamma axis, each panel its own density axis), with the fit curve.
 
-    Values without a root (NaN) are left out; the legend gives how many were plotted.
+    A generated tree's exponents sit in a spike at the cost's gamma (3.2) while BraVa's spread
+    over [1, 10]; on one density axis the spike squeezed BraVa's histogram into the bottom
+    tenth, so every series gets a panel. ``fit`` is drawn on the panel of ``fit_series``
+    (default: the last series, the reference in :func:`comparison_figures`). Values without a
+    root (NaN) are left out; each panel's legend gives how many were plotted.
     """
-    fig = _new_figure()
-    ax = fig.add_subplot()
+    series = {}
     for label, g in gammas.items():
         g = np.asarray(g, dtype=float)
         g = g[np.isfinite(g)]
-        if g.size == 0:
-            continue
+        if g.size:
+            series[label] = g
+    n = max(len(series), 1)
+    fig = _new_figure((5.0, 1.2 + 1.6 * n))
+    axes = fig.subplots(n, 1, sharex=True, squeeze=False)[:, 0]
+    if fit_series is None and series:
+        fit_series = list(series)[-1]
+    for k, (ax, (label, g)) in enumerate(zip(axes, series.items())):
         ax.hist(
-            g, bins=bins, range=range_, density=True, histtype="step", label=f"{label} (n={g.size})"
+            g,
+            bins=bins,
+            range=range_,
+            density=True,
+            histtype="stepfilled",
+            alpha=0.6,
+            color=f"C{k}",
+            label=f"{label} (n={g.size})",
         )
-    if fit is not None:
-        x = np.linspace(max(range_[0], 1e-3), range_[1], 400)
-        ax.plot(
-            x,
-            fit.density_in_range(x),
-            color="k",
-            label=f"log-normal fit: mean {fit.mean:.2f}, median {fit.median:.2f}",
-        )
-    ax.set_xlabel(r"bifurcation exponent $\gamma$")
-    ax.set_ylabel("density")
-    ax.legend(fontsize="small")
+        if fit is not None and label == fit_series:
+            x = np.linspace(max(range_[0], 1e-3), range_[1], 400)
+            ax.plot(
+                x,
+                fit.density_in_range(x),
+                color="k",
+                label=f"log-normal fit: mean {fit.mean:.2f}, median {fit.median:.2f}",
+            )
+        ax.set_ylabel("density")
+        ax.legend(fontsize="small")
+    if fit is not None and not series:
+        axes[0].set_ylabel("density")
+    axes[-1].set_xlabel(r"bifurcation exponent $\gamma$")
+    axes[-1].set_xlim(*range_)
     if title:
-        ax.set_title(title)
+        axes[0].set_title(title)
     return fig
 
 

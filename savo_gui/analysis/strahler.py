@@ -17,10 +17,11 @@ A bound for O + 1 exists only when order O + 1 holds segments in the current ass
 highest order the parent therefore stays at O, so the number of orders never grows during the
 iteration. "Exceeds" is exact but for rounding: a radius within a relative :data:`TIE_RTOL`
 (1e-9) of the bound ties with it and does not rise, so the orders do not depend on the order in
-which a chain mean or a percentile was summed. Iteration stops when one scan changes no order: then the per-order mean radii are
-exactly those of the previous iteration (the paper's "until the mean radius at each order
-converges"). If an assignment recurs (a cycle) or ``max_iter`` scans pass, the result says so
-(``converged`` False, ``message`` explains) and :meth:`OrderResult.check` raises.
+which a chain mean or a percentile was summed. Iteration stops when one scan changes no order:
+then the per-order mean radii are exactly those of the previous iteration (the paper's "until
+the mean radius at each order converges"). If an assignment recurs (a cycle) or ``max_iter``
+scans pass, the result says so (``converged`` False, ``message`` explains) and
+:meth:`OrderResult.check` raises.
 
 References
 ----------

@@ -10,7 +10,10 @@ Formats (``--formats``, comma-separated; default all that apply):
 * ``nifti``    ``<name>_territories.nii.gz`` label volume (run directories with a tissue only)
 
 ``--mirror`` adds the reflection about the mid-sagittal plane (``--mirror-plane-x-mm``, MNI 0)
-to the VTP, the POV-Ray scene and the territory volume, for whole-brain pictures.
+for whole-brain pictures: inside the VTP, the POV-Ray scene and the territory volume, and as
+``<name>_mirrored.swc``, ``<name>_mirrored.tree.csv`` and ``<name>_mirrored_segments.csv``
+beside the one-tree formats (the orders table is the same for both halves). The orders CSV
+holds the MRI-emulated tree's table too (rows ``mri_emulated`` = 1) for a generated tree.
 """
 
 from __future__ import annotations
@@ -20,6 +23,7 @@ import sys
 from contextlib import contextmanager
 from pathlib import Path
 
+from savo_gui.analysis.mri_emulation import R_C_MM
 from savo_gui.commands.analyse import (
     OutputError,
     estimate_output_bytes,
@@ -100,6 +104,9 @@ def _run(args: argparse.Namespace) -> int:
             view=args.view,
             width=args.width,
             height=args.height,
+            legend=args.render if args.legend is None else args.legend,
+            r_c_mm=args.r_c_mm,
+            seed=args.seed,
         )
     written = list(res.paths)
     if "nifti" in res.skipped and args.formats != ",".join(FORMATS):
@@ -142,7 +149,11 @@ def register(subparsers) -> argparse.ArgumentParser:
         help="radius of a merged chain of points",
     )
     p.add_argument(
-        "--mirror", action="store_true", help="add the mirror image about the mid-sagittal plane"
+        "--mirror",
+        action="store_true",
+        help="add the mirror image about the mid-sagittal plane: in the VTP, POV-Ray scene and "
+        "NIfTI volume, and as <name>_mirrored.swc, _mirrored.tree.csv and "
+        "_mirrored_segments.csv (every format)",
     )
     p.add_argument(
         "--mirror-plane-x-mm",
@@ -163,5 +174,19 @@ def register(subparsers) -> argparse.ArgumentParser:
     p.add_argument("--width", type=int, default=1600, help="picture width (pixels)")
     p.add_argument("--height", type=int, default=1200, help="picture height (pixels)")
     p.add_argument("--render", action="store_true", help="run POV-Ray on the scene")
+    p.add_argument(
+        "--legend",
+        action=argparse.BooleanOptionalAction,
+        default=None,
+        help="draw a colour key, the anatomical directions and a scale bar in the POV-Ray "
+        "picture (default: on with --render)",
+    )
+    p.add_argument(
+        "--r-c-mm",
+        type=float,
+        default=R_C_MM,
+        help="MRI cutoff R_C (mm) of the emulated table in the orders CSV",
+    )
+    p.add_argument("--seed", type=int, default=0, help="seed of the MRI emulation")
     p.set_defaults(func=run)
     return p

@@ -17,15 +17,17 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from ..analysis.morphometry import Morphometry, morphometry
+from ..analysis.mri_emulation import R_C_MM, emulate_mri
 from ..analysis.territories import (
     Territories,
     TerritoryMap,
     label_tissue,
     mirror_label_volume,
+    mirrored_labels,
     split_territories,
 )
 from ..core.params import Params
-from ..model.tree import VascularTree
+from ..model.tree import VascularTree, mirror_tree
 from .morphometry_csv import write_orders_csv, write_segments_csv
 from .povray import PovScene, write_povray_scene
 from .swc import write_swc
@@ -38,7 +40,8 @@ __all__ = ["EXPORT_FORMATS", "ExportResult", "export_tree", "naming", "suffixes"
 #: every format, in the order they are written
 EXPORT_FORMATS = ("swc", "treecsv", "vtp", "csv", "pov", "nifti")
 
-#: what each format adds to the stem
+#: what each format adds to the stem (with a mirror, swc, treecsv and the segments CSV also
+#: write the reflected tree to the stem + ``_mirrored``: see :func:`export_tree`)
 _SUFFIXES = {
     "swc": (".swc",),
     "treecsv": (".tree.csv",),
@@ -63,6 +66,8 @@ class ExportResult:
     territories: Territories | None = None
     territory_map: TerritoryMap | None = None
     scene: PovScene | None = None
+    #: the MRI-emulated tree's morphometry (in the orders CSV), None for a traced tree
+    emulated: Morphometry | None = None
     #: formats asked for but not written, with the reason (e.g. no tissue for NIfTI)
     skipped: dict[str, str] = field(default_factory=dict)
 
@@ -96,6 +101,11 @@ def export_tree(
     view: str = "inferior",
     width: int | None = None,
     height: int | None = None,
+    legend: bool = False,
+    mri_emulation: bool | None = None,
+    r_c_mm: float = R_C_MM,
+    alias_fraction: float = 0.2,
+    seed: int = 0,
 ) -> ExportResult:
     """Write ``tree`` in each of ``formats`` beside ``stem`` (``<stem>.vtp``, ...).
 
@@ -117,9 +127,17 @@ def export_tree(
     radius : {"mean", "median"}
         How a segment's radius is taken from its compartments.
     mirror_plane_x_mm : float, optional
-        Add the reflection about the plane x = this (mm): VTP, POV-Ray and NIfTI.
-    radius_scale, colour_by, view, width, height
+        Add the reflection about the plane x = this (mm): to the VTP, the POV-Ray scene and
+        the NIfTI volume in the same file; as a second file ``<stem>_mirrored.swc``,
+        ``<stem>_mirrored.tree.csv`` and ``<stem>_mirrored_segments.csv`` (territories
+        k+1..2k) for the one-tree formats. The orders CSV is the same for both copies.
+    radius_scale, colour_by, view, width, height, legend
         POV-Ray scene options (:func:`~savo_gui.io.povray.write_povray_scene`).
+    mri_emulation : bool, optional
+        Add the MRI-emulated tree's table to the orders CSV (rows ``mri_emulated`` = 1); by
+        default for every tree but a traced SWC (which already is MRI), as ``savo analyse``.
+    r_c_mm, alias_fraction, seed
+        The emulation (:func:`~savo_gui.analysis.mri_emulation.emulate_mri`).
 
     Returns
     -------
@@ -152,6 +170,8 @@ def export_tree(
     def at(suffix: str) -> Path:
         return stem.with_name(stem.name + suffix)
 
+    mirrored = None if mirror_plane_x_mm is None else mirror_tree(tree, mirror_plane_x_mm)
+
     cells = {
         "strahler": m.strahler,
         "ddso": m.ddso.order,
@@ -160,11 +180,15 @@ def export_tree(
     }
     for fmt in formats:
         if fmt == "swc":
-            with naming(at(".swc")):
-                res.paths.append(Path(write_swc(tree, at(".swc"), comment="SAVO Studio tree")))
+            for t, suffix in ((tree, ".swc"), (mirrored, "_mirrored.swc")):
+                if t is not None:
+                    with naming(at(suffix)):
+                        res.paths.append(Path(write_swc(t, at(suffix), comment="SAVO Studio tree")))
         elif fmt == "treecsv":
-            with naming(at(".tree.csv")):
-                res.paths.append(Path(write_tree_csv(tree, at(".tree.csv"))))
+            for t, suffix in ((tree, ".tree.csv"), (mirrored, "_mirrored.tree.csv")):
+                if t is not None:
+                    with naming(at(suffix)):
+                        res.paths.append(Path(write_tree_csv(t, at(suffix))))
         elif fmt == "vtp":
             with naming(at(".vtp")):
                 out = write_vtp(at(".vtp"), m.segments, cells, mirror_plane_x_mm=mirror_plane_x_mm)
@@ -172,10 +196,29 @@ def export_tree(
         elif fmt == "csv":
             with naming(at("_segments.csv")):
                 res.paths.append(Path(write_segments_csv(at("_segments.csv"), m.segments, **cells)))
+            if mirrored is not None:
+                with naming(at("_mirrored_segments.csv")):
+                    mcells = dict(cells, territory=mirrored_labels(terr.segment_label, terr.k))
+                    path = write_segments_csv(
+                        at("_mirrored_segments.csv"), mirrored.segments(radius), **mcells
+                    )
+                    res.paths.append(Path(path))
+            if mri_emulation is None:
+                mri_emulation = tree.meta.get("format") != "swc"
+            how = ""
+            if mri_emulation:
+                emu = emulate_mri(tree, r_c_mm, alias_fraction=alias_fraction, rng=seed)
+                res.emulated = morphometry(emu, radius=radius, percentiles=percentiles)
+                how = f"R_C {r_c_mm:g} mm, alias fraction {alias_fraction:g}, seed {seed}"
             with naming(at("_orders.csv")):
-                res.paths.append(
-                    Path(write_orders_csv(at("_orders.csv"), m.table, source=tree.name))
+                path = write_orders_csv(
+                    at("_orders.csv"),
+                    m.table,
+                    source=tree.name,
+                    emulated=None if res.emulated is None else res.emulated.table,
+                    emulation=how,
                 )
+                res.paths.append(Path(path))
         elif fmt == "pov":
             size = {k: v for k, v in (("width", width), ("height", height)) if v is not None}
             with naming(at(".pov")):
@@ -188,6 +231,7 @@ def export_tree(
                     radius_scale=radius_scale,
                     mirror_plane_x_mm=mirror_plane_x_mm,
                     view=view,
+                    legend=legend,
                     **size,
                 )
             res.paths += [Path(res.scene.pov_path), Path(res.scene.ini_path)]

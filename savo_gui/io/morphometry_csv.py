@@ -98,10 +98,19 @@ def write_segments_csv(
     return path
 
 
-def write_orders_csv(path: str | os.PathLike, table: OrderTable, *, source: str = "") -> Path:
-    """One row per order: ``ORDER_TABLE_COLUMNS`` (count, radius and length mean and
-    percentiles in mm, asymmetry ratios r_p/r_d> and r_p/r_d< over the branch points whose
-    parent has that order)."""
+def write_orders_csv(
+    path: str | os.PathLike,
+    table: OrderTable,
+    *,
+    source: str = "",
+    emulated: OrderTable | None = None,
+    emulation: str = "",
+) -> Path:
+    """One row per order: ``mri_emulated`` (0: the tree as it is, 1: after MRI-resolution
+    emulation) then ``ORDER_TABLE_COLUMNS`` (count, radius and length mean and percentiles in
+    mm, asymmetry ratios r_p/r_d> and r_p/r_d< over the branch points whose parent has that
+    order). ``emulated`` adds the MRI-emulated tree's rows (``emulation`` describes it: R_C,
+    aliasing, seed), as the paper compares generated trees with BraVa."""
     path = Path(path)
     lo, hi = table.percentiles
     with atomic_open(path, newline="") as fh:
@@ -109,12 +118,18 @@ def write_orders_csv(path: str | os.PathLike, table: OrderTable, *, source: str 
             f"# per-{table.scheme.upper()}-order morphometry{' of ' + source if source else ''}"
             f" ({table.n_trees} tree(s), segments pooled): radius and length in mm; "
             f"p25/p75 = {lo:g}th/{hi:g}th percentiles; ratio_large = r_p/r_d>, ratio_small = "
-            "r_p/r_d< (dimensionless), grouped by the parent's order\n"
-        )
+            "r_p/r_d< (dimensionless), grouped by the parent's order; mri_emulated 1 = "
+            + (f"the tree after MRI-resolution emulation ({emulation})" if emulated is not None
+               else "after MRI-resolution emulation (none here)")
+            + "\n"
+        )  # fmt: skip
         w = csv.writer(fh, lineterminator="\n")
-        w.writerow(ORDER_TABLE_COLUMNS)
-        for k in range(table.orders.size):
-            w.writerow([_fmt(table.columns[c][k]) for c in ORDER_TABLE_COLUMNS])
+        w.writerow(("mri_emulated", *ORDER_TABLE_COLUMNS))
+        for flag, tab in ((0, table), (1, emulated)):
+            if tab is None:
+                continue
+            for k in range(tab.orders.size):
+                w.writerow([flag] + [_fmt(tab.columns[c][k]) for c in ORDER_TABLE_COLUMNS])
     return path
 
 

@@ -42,6 +42,8 @@ __all__ = [
     "write_povray_scene",
     "render_povray",
     "PovRayError",
+    "orientation_names",
+    "scale_bar_mm",
 ]
 
 # view name -> (viewing direction, up), world RAS mm (x right, y anterior, z superior)
@@ -263,6 +265,128 @@ def _geometry(tree: VascularTree, rgb: np.ndarray, scale: float, sign_x: float, 
     return prims, xyz
 
 
+# world axis (RAS) -> anatomical name of its positive and negative direction
+_ANATOMY = (("Right", "Left"), ("Anterior", "Posterior"), ("Superior", "Inferior"))
+
+
+def orientation_names(camera: Camera) -> dict[str, str]:
+    """Anatomical names of the picture's four edges (``left``, ``right``, ``top``,
+    ``bottom``) for RAS world coordinates: the body direction each edge lies towards."""
+    out = {}
+    for edge, v, sign in (
+        ("right", camera.right, 1),
+        ("left", camera.right, -1),
+        ("top", camera.up, 1),
+        ("bottom", camera.up, -1),
+    ):
+        v = sign * np.asarray(v, dtype=np.float64)
+        ax = int(np.argmax(np.abs(v)))
+        out[edge] = _ANATOMY[ax][0 if v[ax] > 0 else 1]
+    return out
+
+
+def scale_bar_mm(mm_per_px: float, width_px: int) -> float:
+    """A round length (1, 2 or 5 x 10^k mm) close to a sixth of the picture's width."""
+    target = mm_per_px * width_px / 6.0
+    k = np.floor(np.log10(target))
+    for m in (5.0, 2.0, 1.0):
+        if m * 10**k <= target:
+            return float(m * 10**k)
+    return float(10**k)
+
+
+class _Overlay:
+    """Flat objects placed by pixel position in the plane through ``centre`` facing the camera
+    (the depth of the tree's centre), so that a length there is a length in the tree."""
+
+    def __init__(self, cam: Camera, centre):
+        self.cam = cam
+        self.t0 = float((np.asarray(centre) - cam.location) @ cam.direction)
+        self.mm_per_px = float(np.linalg.norm(cam.right) * self.t0 / cam.width)
+        self.r = cam.right / np.linalg.norm(cam.right)
+        self.u = cam.up / np.linalg.norm(cam.up)
+        self.lines: list[str] = []
+
+    def at(self, col: float, row: float) -> np.ndarray:
+        x, y = col / self.cam.width - 0.5, 0.5 - row / self.cam.height
+        c = self.cam
+        return c.location + self.t0 * (c.direction + x * c.right + y * c.up)
+
+    def _matrix(self, size_px: float, p) -> str:
+        s = size_px * self.mm_per_px
+        r, u, d = self.r * s, self.u * s, self.cam.direction * s
+        vals = (*r, *u, *d, *p)
+        return "matrix <" + ",".join(f"{v:.6f}" for v in vals) + ">"
+
+    def text(self, s: str, col: float, row: float, h_px: float, *, align: str = "left"):
+        """``s`` with its baseline at pixel row ``row``, starting (or ending) at ``col``."""
+        if align == "right":
+            col -= 0.52 * h_px * len(s)  # internal font 2: about half an em per character
+        esc = s.replace("\\", "\\\\").replace('"', '\\"')
+        self.lines.append(
+            f'text {{ internal 2 "{esc}" 0.01, 0 pigment {{ rgb <0,0,0> }} '
+            f"finish {{ F_FLAT }} {self._matrix(h_px, self.at(col, row))} }}"
+        )
+
+    def swatch(self, rgb, col: float, row: float, size_px: float):
+        """A square of colour ``rgb``, its top-left corner at (col, row)."""
+        self.lines.append(
+            f"box {{ <0,-1,0>, <1,0,0.01> pigment {{ rgb {_vec(rgb)} }} finish {{ F_FLAT }} "
+            f"{self._matrix(size_px, self.at(col, row))} }}"
+        )
+
+    def bar(self, col: float, row: float, length_mm: float, thick_px: float):
+        a = self.at(col, row)
+        b = a + self.r * length_mm
+        self.lines.append(
+            f"cylinder {{ {_vec(a)}, {_vec(b)}, {0.5 * thick_px * self.mm_per_px:.6f} "
+            "pigment { rgb <0,0,0> } finish { F_FLAT } }"
+        )
+
+
+def _legend_lines(cam: Camera, centre, key: list[tuple[str, np.ndarray]], radius_scale) -> list:
+    """The legend: the colour key (top left), the anatomical direction of each edge, a scale
+    bar (bottom left) measured in the plane through the tree's centre."""
+    ov = _Overlay(cam, centre)
+    w, h = cam.width, cam.height
+    th = max(10.0, h / 40.0)  # text height, px
+    pad = th
+    for i, (label, rgb) in enumerate(key):
+        row = pad + i * 1.5 * th
+        ov.swatch(rgb, pad, row, th)
+        ov.text(label, pad + 1.6 * th, row + th * 0.85, th)
+    names = orientation_names(cam)
+    ov.text(names["left"], pad, h / 2, th)
+    ov.text(names["right"], w - pad, h / 2, th, align="right")
+    ov.text(f"{names['top']} (up)", w - pad, pad + th, th, align="right")
+    ov.text(f"{names['bottom']} (down)", w - pad, h - pad, th, align="right")
+    length = scale_bar_mm(ov.mm_per_px, w)
+    ov.bar(pad, h - pad - 0.3 * th, length, max(2.0, th / 3))
+    note = "" if radius_scale == 1 else f" (radii x{radius_scale:g})"
+    ov.text(f"{length:g} mm{note}", pad, h - pad - th, th)
+    return ["#declare F_FLAT = finish { ambient 1 diffuse 0 }", *ov.lines]
+
+
+def _colour_key(colour_by, node_rgb, lab, kk, mirrored, radius_mm) -> list:
+    """(label, colour) rows of the key for the colouring used (none for explicit colours)."""
+    if node_rgb is not None:
+        return []
+    if colour_by == "radius":
+        r = radius_mm[radius_mm > 0]
+        if r.size == 0:
+            return []
+        levels = np.geomspace(r.max(), r.min(), 5)
+        rgb = radius_colours(np.concatenate([levels, [r.min(), r.max()]]))[:5]
+        return [(f"radius {v:.2g} mm", c) for v, c in zip(levels, rgb)]
+    present = sorted(int(v) for v in np.unique(lab) if v > 0)
+    rows = [(f"territory {t}", territory_colours([t], kk)[0]) for t in present]
+    if mirrored:
+        rows += [(f"territory {t}, mirror", territory_colours([t + kk], kk)[0]) for t in present]
+    if np.any(lab == 0) or not present:
+        rows.append(("trunk (above the split)", TRUNK_COLOUR))
+    return rows
+
+
 def write_povray_scene(
     path: str | os.PathLike,
     tree: VascularTree,
@@ -281,6 +405,7 @@ def write_povray_scene(
     fov_deg: float = 30.0,
     background=(1.0, 1.0, 1.0),
     antialias: bool = True,
+    legend: bool = False,
 ) -> PovScene:
     """Write ``<path>.pov`` and ``<path>.ini`` (``path`` without or with a ``.pov`` suffix).
 
@@ -306,6 +431,12 @@ def write_povray_scene(
         Background colour (default white).
     antialias : bool
         Ask POV-Ray for anti-aliasing in the ``.ini``.
+    legend : bool
+        Draw a legend in the picture's margins, which the tree never reaches (the camera frames
+        its bounding sphere within the shorter side): the colour key (territories, or radius
+        steps) at the top left, the anatomical direction of each edge (RAS world coordinates,
+        as the views), and a scale bar at the bottom left, true in the plane through the
+        tree's centre facing the camera (nearer parts look larger: perspective).
     """
     path = Path(path)
     stem = path.with_suffix("") if path.suffix == ".pov" else path
@@ -325,6 +456,11 @@ def write_povray_scene(
         rgb_m = territory_colours(np.where(lab > 0, lab + kk, 0), kk)
     else:
         raise ValueError(f"colour_by must be 'territory' or 'radius', got {colour_by!r}")
+    if colour_by == "territory" and node_rgb is None:
+        mirrored = mirror_plane_x_mm is not None
+        colour_key = _colour_key(colour_by, None, lab, kk, mirrored, tree.radius_mm)
+    else:
+        colour_key = _colour_key(colour_by, node_rgb, None, 0, False, tree.radius_mm)
     copies = [(rgb, 1.0)]
     if mirror_plane_x_mm is not None:
         copies.append((rgb_m, -1.0))
@@ -381,6 +517,10 @@ def write_povray_scene(
         else:
             out.append(f"  cone {{ {_vec(a)}, {ra:.6f}, {_vec(b)}, {rb:.6f} texture {{ T{ci} }} }}")
     out.append("}")
+    if legend:
+        out.append("// legend: colour key, orientation, scale bar (in the plane of the centre)")
+        centre_box = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+        out += _legend_lines(cam, centre_box, colour_key, radius_scale)
     atomic_write_text(pov_path, "\n".join(out) + "\n")
     ini = [
         f"Input_File_Name={pov_path.name}",

@@ -130,13 +130,46 @@ def test_export_writes_every_format_and_they_read_back(tmp_path, run_dir):
     t = read_tree_csv(out / "run.tree.csv")
     assert t.n_nodes == 10
     assert read_swc(out / "run.swc").n_nodes == 10
-    assert read_csv_table(out / "run_orders.csv")["count"].sum() == 9
+    orders = read_csv_table(out / "run_orders.csv")
+    raw = orders["mri_emulated"] == 0
+    assert orders["count"][raw].sum() == 9
+    # the MRI-emulated tree's table is there too (a generated tree), and has fewer segments
+    assert 0 < orders["count"][~raw].sum() <= 9
+    # --mirror reflects the one-tree formats too, as second files
+    for name, reader in (("run_mirrored.swc", read_swc), ("run_mirrored.tree.csv", read_tree_csv)):
+        m = reader(out / name)
+        assert m.n_nodes == 10
+        np.testing.assert_allclose(np.sort(m.xyz_mm[:, 0]), np.sort(60.0 - t.xyz_mm[:, 0]))
+    seg = read_csv_table(out / "run_segments.csv")
+    mseg = read_csv_table(out / "run_mirrored_segments.csv")
+    np.testing.assert_allclose(mseg["x1_mm"], 60.0 - seg["x1_mm"])
+    np.testing.assert_allclose(mseg["y1_mm"], seg["y1_mm"])
+    np.testing.assert_array_equal(
+        mseg["territory"], np.where(seg["territory"] > 0, seg["territory"] + 3, 0)
+    )
     pov = (out / "run.pov").read_text()
     assert pov.count("cylinder {") == 2 * 9  # mirrored: both copies
     assert "Width=1600" in (out / "run.ini").read_text()
     lab = np.asarray(nib.load(out / "run_territories.nii.gz").dataobj)
     assert set(np.unique(lab)) == {0, 1, 2, 3, 4, 5, 6}  # both sides, a gap between
     assert (out / "run.vtp").is_file()
+
+
+def test_export_of_a_traced_swc_has_no_emulated_table_and_render_draws_a_legend(
+    tmp_path, y_tree, povray_exe, capsys
+):
+    write_swc(y_tree, tmp_path / "T1.swc")
+    out = tmp_path / "ex"
+    argv = ["export", tmp_path / "T1.swc", "--out", out, "--formats", "csv,pov"]
+    assert main(argv + ["--render", "--width", "320", "--height", "240"]) == 0
+    orders = read_csv_table(out / "T1_orders.csv")
+    assert np.all(orders["mri_emulated"] == 0)
+    assert "// legend" in (out / "T1.pov").read_text()  # on by default with --render
+    assert (out / "T1.png").is_file()
+    assert main(argv + ["--render", "--no-legend", "--name", "bare"]) == 0
+    assert "// legend" not in (out / "bare.pov").read_text()
+    assert main(argv + ["--name", "scene-only"]) == 0  # without --render: off unless asked
+    assert "// legend" not in (out / "scene-only.pov").read_text()
 
 
 def test_export_refuses_an_unknown_format(tmp_path, run_dir, capsys):

@@ -51,6 +51,23 @@ def test_gamma_figure_histogram_heights_are_the_density_of_the_values():
     assert "mean" in fig2.axes[0].lines[0].get_label()
 
 
+def test_gamma_figure_gives_a_spike_and_a_broad_histogram_their_own_axes():
+    """A generated tree's gammas (all 3.2) beside BraVa's spread must not squeeze BraVa's
+    histogram into the bottom of a shared density axis: each series fills its own panel."""
+    rng = np.random.default_rng(0)
+    spike = np.full(400, 3.2)
+    broad = rng.lognormal(np.log(3.0), 0.45, 3000)
+    fit = fit_lognormal(broad)
+    fig = gamma_figure({"generated": spike, "BraVa": broad}, fit)
+    assert len(fig.axes) == 2
+    for ax, label in zip(fig.axes, ("generated", "BraVa")):
+        assert ax.get_legend().get_texts()[0].get_text().startswith(label)
+        top = max(p.get_path().vertices[:, 1].max() for p in ax.patches)
+        assert top > 0.5 * ax.get_ylim()[1], label  # the histogram fills its axis
+    assert fig.axes[0].get_xlim() == fig.axes[1].get_xlim() == (0.0, 10.0)
+    assert not fig.axes[0].lines and "log-normal" in fig.axes[1].lines[0].get_label()
+
+
 def test_comparison_figures_are_written_as_pngs(tmp_path, flow_tree, y_tree):
     cmp = compare(flow_tree, ReferenceSet.from_analyses([morphometry(y_tree)]), rng=1)
     figs = comparison_figures(cmp)

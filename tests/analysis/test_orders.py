@@ -161,4 +161,3 @@ def test_mddso_of_bg0020_does_not_depend_on_the_rounding_of_radii_at_a_tie(brava
             rr = np.where(steps < -k, np.nextafter(rr, -np.inf), rr)
         moved = mddso(dataclasses.replace(segs, radius_mm=rr)).order
         assert np.array_equal(moved, base), f"seed {seed}: {np.count_nonzero(moved != base)} differ"
-

@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import matplotlib.image as mpimg
 import numpy as np
+import pytest
 
 from savo_gui.analysis.territories import split_territories
 from savo_gui.io.povray import (
@@ -229,3 +230,43 @@ def test_a_real_4000_terminal_tree_renders_with_each_territory_where_it_projects
     got = classify(px, palette)
     for t in (1, 2, 3):
         assert np.mean(got[lab == t] == t) > 0.6
+
+
+def test_legend_shows_each_territory_colour_the_directions_and_a_true_scale_bar(
+    tmp_path, povray_exe
+):
+    from savo_gui.io.povray import _Overlay, orientation_names, scale_bar_mm
+
+    tree = planar_tree()
+    terr = split_territories(tree.segments(), 3)
+    w, h = 640, 480
+    kw = dict(node_label=terr.node_label, k=3, view="anterior", width=w, height=h)
+    bare = write_povray_scene(tmp_path / "bare", tree, **kw)
+    scene = write_povray_scene(tmp_path / "legend", tree, legend=True, **kw)
+    img = read_png(render_povray(scene)[0])
+    plain = read_png(render_povray(bare)[0])
+    # seen from the front, the patient's right is on the picture's left
+    assert orientation_names(scene.camera) == {
+        "left": "Right", "right": "Left", "top": "Superior", "bottom": "Inferior"
+    }  # fmt: skip
+    text = scene.pov_path.read_text()
+    for word in ("Right", "Left", "Superior (up)", "Inferior (down)", "territory 1"):
+        assert f'"{word}' in text
+    # the colour key: a swatch of each territory's colour, top left, one row each
+    th = h / 40
+    palette = np.vstack([TRUNK_COLOUR, TERRITORY_COLOURS[:3]])
+    for row, want in enumerate((1, 2, 3)):
+        r = int(th + row * 1.5 * th + th / 2)
+        px = img[r, int(1.5 * th)]
+        assert classify(px, palette) == want and px.max() - px.min() > 0.3, (row, px)
+    # the scale bar: a dark run along its row as long as the bar's mm at the tree's depth
+    ov = _Overlay(scene.camera, 0.5 * (tree.xyz_mm.min(axis=0) + tree.xyz_mm.max(axis=0)))
+    length = scale_bar_mm(ov.mm_per_px, w)
+    r = int(round(h - th - 0.3 * th))
+    dark = np.flatnonzero(img[r, : w // 2].max(axis=-1) < 0.5)
+    assert dark.size
+    assert (dark.max() - dark.min() + 1) == pytest.approx(length / ov.mm_per_px, abs=3)
+    assert dark.min() == pytest.approx(th, abs=2)
+    # the tree is drawn exactly as without the legend: the legend stays in the margins
+    on_tree = np.abs(plain - 1.0).max(axis=-1) > 0.02
+    np.testing.assert_allclose(img[on_tree], plain[on_tree], atol=2 / 255)
