@@ -119,7 +119,8 @@ def split_territories(segs: Segments, k: int = 3) -> Territories:
         if seg_label[s] == 0 and p >= 0:
             seg_label[s] = seg_label[p]
     node_label = np.zeros(segs.tree.n_nodes, dtype=np.int64)
-    node_label[1:] = seg_label[segs.node_segment[1:]]
+    ns = segs.node_segment[1:]
+    node_label[1:] = np.where(ns >= 0, seg_label[np.maximum(ns, 0)], 0)
     return Territories(segs, top, seg_label, node_label, key_name)
 
 

@@ -37,9 +37,14 @@ __all__ = [
     "TreeError",
     "RADIUS_METHODS",
     "mirror_tree",
+    "COINCIDENT_MM",
 ]
 
 RADIUS_METHODS = ("mean", "median")
+
+#: a segment no longer than this (mm) that ends at a branch point is no vessel: its two ends are
+#: one branch point (a trifurcation written as two bifurcations, docs/analysis.md)
+COINCIDENT_MM = 1e-6
 
 
 class TreeError(ValueError):
@@ -390,11 +395,21 @@ class Segments:
     n_compartments : (m,) int
         Number of compartments merged into the segment.
     node_segment : (n,) int
-        Segment holding each node's compartment (-1 for the root).
+        Segment holding each node's compartment (-1 for the root, and for the nodes of a
+        contracted segment at the root).
     radius_method : str
         "mean" or "median".
+    n_contracted : int
+        Zero-length segments contracted (see below).
 
     Segments are in topological order: a parent segment precedes its children.
+
+    **Coincident branch points.** A segment of length at most :data:`COINCIDENT_MM` that ends
+    at a branch point joins two branch points at one place (an engine tree writes a
+    trifurcation as two bifurcations with a zero-length vessel between them). It is contracted:
+    it is no segment, its daughters become daughters of its parent vessel (or start at the
+    root), and its nodes belong to that parent (``node_segment``). A zero-length terminal
+    segment is kept (it carries a terminal).
     """
 
     tree: VascularTree
@@ -407,9 +422,12 @@ class Segments:
     n_compartments: np.ndarray
     node_segment: np.ndarray
     radius_method: str = "mean"
+    n_contracted: int = 0
 
     @classmethod
-    def from_tree(cls, tree: VascularTree, radius: str = "mean") -> Segments:
+    def from_tree(
+        cls, tree: VascularTree, radius: str = "mean", coincident_mm: float = COINCIDENT_MM
+    ) -> Segments:
         if radius not in RADIUS_METHODS:
             raise ValueError(f"radius must be one of {RADIUS_METHODS}, got {radius!r}")
         n = tree.n_nodes
@@ -446,6 +464,12 @@ class Segments:
         ncomp = np.bincount(node_segment[1:], minlength=m).astype(np.int64)
         rad = _chain_radius(node_segment[1:], tree.radius_mm[1:], m, radius)
         flow = tree.flow_ml_per_min[end]
+        is_end = np.zeros(m, dtype=bool)
+        is_end[seg_parent[seg_parent >= 0]] = True
+        gone = (lens <= coincident_mm) & is_end
+        if np.any(gone):
+            start, seg_parent, node_segment, keep = _contract(start, seg_parent, node_segment, gone)
+            end, lens, rad, flow, ncomp = end[keep], lens[keep], rad[keep], flow[keep], ncomp[keep]
         return cls(
             tree=tree,
             start_node=start,
@@ -457,6 +481,7 @@ class Segments:
             n_compartments=ncomp,
             node_segment=node_segment,
             radius_method=radius,
+            n_contracted=int(np.count_nonzero(gone)),
         )
 
     # --- structure ---
@@ -523,6 +548,36 @@ class Segments:
     @property
     def has_zero_radius(self) -> bool:
         return bool(np.any(self.radius_mm == 0))
+
+
+def _contract(start, parent, node_segment, gone):
+    """Remove the segments ``gone`` (topological order): each child of a removed segment takes
+    the nearest kept ancestor as parent (-1: none) and starts where the topmost removed one of
+    the run above it starts. Returns start, parent, node_segment (renumbered) and the kept
+    mask."""
+    m = start.size
+    up = np.arange(m)  # nearest kept segment at or above s (-1 if none)
+    top_start = start.copy()  # start node of the run of removed segments ending at s
+    for s in range(m):
+        p = parent[s]
+        if gone[s]:
+            up[s] = -1 if p < 0 else up[p]
+            if p >= 0 and gone[p]:
+                top_start[s] = top_start[p]
+    keep = ~gone
+    new_id = np.full(m, -1, dtype=np.int64)
+    new_id[keep] = np.arange(int(keep.sum()))
+    new_parent = np.full(m, -1, dtype=np.int64)
+    new_start = start.copy()
+    for s in np.flatnonzero(keep):
+        p = parent[s]
+        if p >= 0:
+            new_parent[s] = -1 if up[p] < 0 else new_id[up[p]]
+            if gone[p]:
+                new_start[s] = top_start[p]
+    owner = np.where(up >= 0, new_id[np.maximum(up, 0)], -1)
+    ns = np.where(node_segment >= 0, owner[np.maximum(node_segment, 0)], -1)
+    return new_start[keep], new_parent[keep], ns, keep
 
 
 def _chain_radius(seg: np.ndarray, r: np.ndarray, m: int, method: str) -> np.ndarray:

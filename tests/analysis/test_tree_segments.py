@@ -137,3 +137,62 @@ def test_subset_drops_every_descendant_of_a_dropped_point(y_tree):
     s = sub.segments()
     # node 3 now has one child: the root chain runs on into S_B (12 + 13 mm)
     assert s.n == 1 and s.length_mm[0] == pytest.approx(25.0)
+
+
+def coincident_tree() -> VascularTree:
+    """An engine-like tree whose inlet, first bifurcation and second bifurcation coincide (two
+    zero-length vessels: a trifurcation at the inlet written as two bifurcations), and with a
+    second trifurcation written as two bifurcations further down (nodes 4 and 5)::
+
+        0 (0,0,0) inlet -> 1 (0,0,0) -> 2 (0,0,0)     zero-length vessels 0->1, 1->2
+        1 -> 3 (-5, 5, 0) terminal;  2 -> 4 (0, 10, 0);  2 -> 6 (5, 5, 0) terminal
+        4 -> 5 (0, 10, 0) (coincident with 4);  4 -> 7 (-3, 14, 0) terminal
+        5 -> 8 (0, 16, 0) terminal;  5 -> 9 (3, 14, 0) terminal
+    """
+    xyz = [
+        [0, 0, 0], [0, 0, 0], [0, 0, 0], [-5, 5, 0], [0, 10, 0],
+        [0, 10, 0], [5, 5, 0], [-3, 14, 0], [0, 16, 0], [3, 14, 0],
+    ]  # fmt: skip
+    parent = [-1, 0, 1, 1, 2, 4, 2, 4, 5, 5]
+    radius = [2.0, 2.0, 1.8, 1.0, 1.5, 1.4, 1.0, 0.8, 0.9, 0.7]
+    return VascularTree(np.array(xyz, float), np.array(parent), np.array(radius), name="coinc")
+
+
+@pytest.mark.parametrize("via_swc", [False, True])
+def test_coincident_branch_points_are_one_branch_point(tmp_path, via_swc):
+    from savo_gui.analysis.morphometry import bifurcations
+    from savo_gui.analysis.strahler import strahler_order
+    from savo_gui.io.swc import read_swc, write_swc
+
+    tree = coincident_tree()
+    if via_swc:  # a traced tree is treated alike
+        tree = read_swc(write_swc(tree, tmp_path / "c.swc"))
+    segs = tree.segments()
+    assert segs.n_contracted == 3  # 0->1, 1->2 at the inlet; 4->5 inside
+    assert segs.n == 6 and np.all(segs.length_mm > 0)
+    # the inlet's three vessels start at the root, with no parent vessel
+    ends = {int(tree.ids[e]) if via_swc else int(e): s for s, e in enumerate(segs.end_node)}
+    if via_swc:
+        ends = {k - 1: v for k, v in ends.items()}  # SWC ids are 1-based
+    roots = {s for s in range(segs.n) if segs.parent[s] < 0}
+    assert roots == {ends[3], ends[4], ends[6]}
+    assert np.all(segs.start_node[list(roots)] == 0)
+    # the vessel to node 4 ends at one trifurcation: 7, 8 and 9 are its daughters
+    assert {int(c) for c in segs.children(ends[4])} == {ends[7], ends[8], ends[9]}
+    b = bifurcations(segs)
+    assert b.n == 1 and b.n_daughters[0] == 3
+    assert b.r_parent_mm[0] == 1.5 and b.r_large_mm[0] == 0.9 and b.r_small_mm[0] == 0.7
+    so = strahler_order(segs)
+    assert so[ends[4]] == 2  # three terminals meet: two of the top order raise it
+    # no zero-length vessel enters the orders' statistics; the nodes of a contracted vessel
+    # belong to the vessel above it (none at the root)
+    assert segs.node_segment[1] == -1 and segs.node_segment[2] == -1
+    assert segs.node_segment[5] == ends[4]
+
+
+def test_a_zero_length_terminal_vessel_is_kept():
+    xyz = np.array([[0, 0, 0], [0, 5, 0], [0, 5, 0], [3, 8, 0]], float)
+    tree = VascularTree(xyz, np.array([-1, 0, 1, 1]), np.array([2.0, 2.0, 1.0, 1.0]))
+    segs = tree.segments()
+    assert segs.n == 3 and segs.n_contracted == 0
+    assert sorted(segs.length_mm.round(6)) == [0.0, round(np.hypot(3, 3), 6), 5.0]
