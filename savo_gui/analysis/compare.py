@@ -29,6 +29,7 @@ from savo_gui.analysis.morphometry import (
     pooled_order_table,
 )
 from savo_gui.analysis.mri_emulation import R_C_MM, emulate_mri
+from savo_gui.analysis.realism import Realism, realism_score
 from savo_gui.model.tree import VascularTree
 
 __all__ = [
@@ -175,6 +176,8 @@ class Comparison:
     tables: dict[str, OrderTable] = field(default_factory=dict)
     gammas: dict[str, np.ndarray] = field(default_factory=dict)
     reference_fit: LogNormalFit | None = None
+    #: the realism score of the emulated tree (of the tree itself without emulation)
+    realism: Realism | None = None
 
     def format(self) -> str:
         out = []
@@ -187,6 +190,8 @@ class Comparison:
                 f"log-normal fit mean {f.mean:.2f} (median {f.median:.2f}); sample mean "
                 f"{f.sample_mean:.2f}, median {f.sample_median:.2f}"
             )
+        if self.realism is not None:
+            out.append(self.realism.format())
         return "\n\n".join(out)
 
 
@@ -232,7 +237,15 @@ def compare(
         tables[f"{label}, MRI-emulated (R_C {r_c_mm:g} mm)"] = emu.table
         gammas[f"{label}, MRI-emulated"] = emu.gamma
     fit = None
+    realism = None
     if reference is not None and reference.kept:
+        realism = realism_score(
+            emu if emu is not None else raw,
+            reference,
+            emulated=emu is not None,
+            r_c_mm=r_c_mm if emu is not None else None,
+            raw=raw if emu is not None else None,
+        )
         for n in groups:
             if reference.group(n):
                 tables[f"BraVa {n}-order trees"] = reference.table(n)
@@ -240,4 +253,4 @@ def compare(
         gammas["BraVa (kept trees)"] = g
         if np.count_nonzero(np.isfinite(g)) >= MIN_FIT_VALUES:
             fit = reference.gamma_fit("kept")
-    return Comparison(raw, emu, reference, float(r_c_mm), tables, gammas, fit)
+    return Comparison(raw, emu, reference, float(r_c_mm), tables, gammas, fit, realism)

@@ -47,7 +47,7 @@ from savo_gui.analysis.morphometry import (
     fit_lognormal,
     morphometry,
 )
-from savo_gui.analysis.mri_emulation import R_C_MM
+from savo_gui.analysis.mri_emulation import R_C_MM, emulate_mri
 from savo_gui.analysis.territories import (
     Q_GREY_PER_S,
     Q_WHITE_PER_S,
@@ -309,9 +309,17 @@ def write_bifurcations_csv(path: Path, m: Morphometry) -> None:
 
 
 def write_tree_outputs(
-    d: Path, job: TreeJob, m: Morphometry, terr: Territories, tmap: TerritoryMap | None
+    d: Path,
+    job: TreeJob,
+    m: Morphometry,
+    terr: Territories,
+    tmap: TerritoryMap | None,
+    emulated: Morphometry | None = None,
+    emulation: str = "",
 ) -> dict:
-    """Write a tree's files into ``d``; returns its summary (also written as summary.json)."""
+    """Write a tree's files into ``d``; returns its summary (also written as summary.json).
+    ``emulated`` (the MRI-emulated tree's morphometry, ``emulation`` its settings in words)
+    adds its table to orders.csv."""
     with naming(d):
         d.mkdir(parents=True, exist_ok=True)
     segs = m.segments
@@ -325,7 +333,13 @@ def write_tree_outputs(
             territory=terr.segment_label,
         )
     with naming(d / "orders.csv"):
-        write_orders_csv(d / "orders.csv", m.table, source=m.tree.name)
+        write_orders_csv(
+            d / "orders.csv",
+            m.table,
+            source=m.tree.name,
+            emulated=None if emulated is None else emulated.table,
+            emulation=emulation,
+        )
     with naming(d / "orders_strahler.csv"):
         write_orders_csv(d / "orders_strahler.csv", m.table_for("strahler"), source=m.tree.name)
     with naming(d / "bifurcations.csv"):
@@ -392,9 +406,13 @@ def write_tree_outputs(
         summary["territories"]["uncovered_voxels"] = int(
             np.count_nonzero((tmap.labels > 0) & ~tmap.covered)
         )
+    write_summary(d, summary)
+    return summary
+
+
+def write_summary(d: Path, summary: dict) -> None:
     with naming(d / "summary.json"):
         atomic_write_text(d / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
-    return summary
 
 
 def _write_stacked_tables(path: Path, tables: dict) -> None:
@@ -414,6 +432,11 @@ def _write_stacked_tables(path: Path, tables: dict) -> None:
                         for v in row
                     ]
                 )
+
+
+def _emulates(job: TreeJob, args) -> bool:
+    """MRI-emulate this input: ``--mri-emulation on``, or ``auto`` for a generated tree."""
+    return args.mri_emulation == "on" or (args.mri_emulation == "auto" and job.generated)
 
 
 def _reference_from_args(args, analysed: dict[str, Morphometry]) -> ReferenceSet | None:
@@ -538,7 +561,7 @@ def _run(args: argparse.Namespace) -> int:
     prepare_out(out)
     used: set[str] = set()
     analysed: dict[str, Morphometry] = {}
-    jobs: list[tuple[TreeJob, Morphometry, Path]] = []
+    jobs: list[tuple[TreeJob, Morphometry, Path, dict]] = []
     failed = 0
     for p in paths:
         try:
@@ -552,10 +575,19 @@ def _run(args: argparse.Namespace) -> int:
             continue
         d = _unique_dir(out, job.tree.name, used)
         need = estimate_output_bytes(job, ("csv", "vtp", "bifurcations", "nifti"))
+        emu, how = None, ""
+        if _emulates(job, args):
+            emu_tree = emulate_mri(
+                job.tree, args.r_c_mm, alias_fraction=args.alias_fraction, rng=args.seed
+            )
+            emu = morphometry(emu_tree, radius=args.radius, percentiles=args.percentiles)
+            how = (
+                f"R_C {args.r_c_mm:g} mm, alias fraction {args.alias_fraction:g}, seed {args.seed}"
+            )
         with writing(d, need):
-            write_tree_outputs(d, job, m, terr, tmap)
+            summary = write_tree_outputs(d, job, m, terr, tmap, emu, how)
         analysed[str(Path(p).resolve())] = m
-        jobs.append((job, m, d))
+        jobs.append((job, m, d, summary))
         status = "" if m.mddso.converged else "  [MDDSO did not converge]"
         print(
             f"{job.tree.name}: {m.segments.n} segments, Strahler {int(m.strahler.max())}, "
@@ -573,16 +605,16 @@ def _run(args: argparse.Namespace) -> int:
         print(f"savo analyse: reference trees: {e}", file=sys.stderr)
         return 2
     if reference is not None and reference.kept:
-        for job, _m, d in jobs:
+        for job, _m, d, summary in jobs:
             if not job.generated and args.mri_emulation == "auto":
                 continue  # a traced tree is already "MRI"; it belongs to the cohort instead
-            emulate = args.mri_emulation != "off"
+            emulate = _emulates(job, args)
             cmp = compare(
                 job.tree,
                 reference,
                 r_c_mm=args.r_c_mm,
                 alias_fraction=args.alias_fraction,
-                rng=np.random.default_rng(args.seed),
+                rng=args.seed,
                 emulate=emulate,
                 groups=args.groups,
                 radius=args.radius,
@@ -597,15 +629,19 @@ def _run(args: argparse.Namespace) -> int:
                     for q, fig in comparison_figures(cmp).items():
                         with naming(d / f"compare_{q}.png"):
                             save_figure(fig, d / f"compare_{q}.png")
+            if cmp.realism is not None:
+                summary["realism"] = cmp.realism.to_dict()
+                with writing(d):
+                    write_summary(d, summary)
             print(cmp.format())
-    elif reference is None and any(j.generated for j, _, _ in jobs):
+    elif reference is None and any(j.generated for j, _, _, _ in jobs):
         print(f"(no reference trees: set {BRAVA_ENV} or pass --reference to compare with BraVa)")
     if len(jobs) >= 2:
         print()
         n_figures = 0 if args.no_figures else len(QUANTITIES) + 1
         with writing(out / "cohort", len(jobs) * 20_000 + n_figures * _FIGURE_BYTES):
             text = _cohort(
-                out, [m for _, m, _ in jobs], args.groups, args.percentiles, not args.no_figures
+                out, [m for _, m, _, _ in jobs], args.groups, args.percentiles, not args.no_figures
             )
         print(text)
     return 1 if failed else 0

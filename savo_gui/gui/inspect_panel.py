@@ -37,6 +37,12 @@ _TERRITORY_COLUMNS = (
     ("white_ml", "white (ml)", "{:.1f}"),
     ("demand_ml_per_min", "demand (ml/min)", "{:.2f}"),
 )
+_REALISM_WORDS = {
+    "radius": ("radius", " mm"),
+    "length": ("length", " mm"),
+    "ratio_large": ("parent / larger daughter radius", ""),
+    "ratio_small": ("parent / smaller daughter radius", ""),
+}
 _FIGURE_TITLES = {
     "radius": "mean radius vs MDDSO",
     "ratio_large": "r_p / r_d> vs MDDSO",
@@ -107,6 +113,10 @@ class InspectPanel(QWidget):
         self.state_label.setWordWrap(True)  # notes can be long: they wrap, never widen
         top.addWidget(self.state_label, 1)
         lay.addLayout(top)
+        # the realism score: how many per-order means fall in BraVa's middle half
+        self.realism_label = QLabel("")
+        self.realism_label.setWordWrap(True)
+        lay.addWidget(self.realism_label)
         self.tabs = QTabWidget()
         lay.addWidget(self.tabs, 1)
         # territories
@@ -152,6 +162,8 @@ class InspectPanel(QWidget):
             c.deleteLater()
         self.canvases = {}
         self.summary_label.setText("")
+        self.realism_label.setText("")
+        self.realism_label.setToolTip("")
         self.state_label.setText("no tree yet")
 
     @property
@@ -210,6 +222,7 @@ class InspectPanel(QWidget):
         self.series_box.blockSignals(False)
         self._show_series(self.series_box.currentText())
         self._show_figures(res)
+        self._show_realism(res)
         note = ("; ".join(res.notes)) if res.notes else ""
         self.state_label.setText("analysed" + (f" ({note})" if note else ""))
         self.state_label.setToolTip(note)
@@ -229,6 +242,23 @@ class InspectPanel(QWidget):
             for r in res.territories.table
         ]
         _fill(self.territory_table, [h for _k, h, _f in _TERRITORY_COLUMNS], rows)
+
+    def _show_realism(self, res: Inspection) -> None:
+        score = None if res.comparison is None else res.comparison.realism
+        if score is None:
+            self.realism_label.setText("Realism: no BraVa reference trees to compare with")
+            self.realism_label.setToolTip("")
+            return
+        what = "tree as MRI would show it" if score.emulated else "tree"
+        self.realism_label.setText(f"Realism ({what}, against BraVa): {score.summary()}")
+        out = []
+        for c in score.cells:
+            if not c.inside:
+                name, unit = _REALISM_WORDS[c.quantity]
+                v = "none" if not np.isfinite(c.value) else f"{c.value:.3g}{unit}"
+                out.append(f"order {c.order} {name}: {v} (BraVa {c.p25:.3g}-{c.p75:.3g}{unit})")
+        tip = "Outside BraVa's 25-75 % band:\n" + "\n".join(out) if out else "All in band"
+        self.realism_label.setToolTip(tip)
 
     def _show_series(self, label: str) -> None:
         if self.result is None or self.result.comparison is None or not label:

@@ -93,3 +93,10 @@ def test_inspect_tab_shows_morphometry_beside_brava_and_territories(run_window, 
     assert series[0] == "generated" and any(s.startswith("BraVa") for s in series)
     assert w.inspect.order_table.rowCount() == len(res.comparison.raw.table.orders)
     assert set(w.inspect.canvases) == {"radius", "ratio_large", "ratio_small", "length", "gamma"}
+    # the realism row: the score of the MRI-emulated tree in words, the cells out in the tip
+    score = res.comparison.realism
+    text = w.inspect.realism_label.text()
+    assert text.startswith("Realism (tree as MRI would show it, against BraVa): ")
+    assert f"{score.n_in_band} of {len(score.cells)} per-order means" in text
+    out = [c for c in score.cells if not c.inside]
+    assert w.inspect.realism_label.toolTip().count("\norder ") == len(out)
