@@ -3,8 +3,10 @@
 For every tree: segments, Strahler / DDSO / MDDSO orders, the per-order table, asymmetry
 ratios, bifurcation exponents, k territories (a label volume too when the run directory has
 its tissue), CSV and VTP files, and - when reference trees are available - the comparison with
-BraVa (raw and MRI-emulated) as tables and figures. With two or more trees, a cohort summary:
-the paper's filter, the 5-/6-order groups, their per-order tables and the gamma fit.
+BraVa (raw and MRI-emulated) as tables and figures, with the realism score (per-order means in
+BraVa's 25-75 % band, the gamma distance; ``realism`` in summary.json). With two or more trees,
+a cohort summary: the paper's filter, the 5-/6-order groups, their per-order tables and the
+gamma fit.
 
 Output layout (``DIR``)::
 
