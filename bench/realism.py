@@ -24,7 +24,18 @@ terminal (8.2e7; ``--paper-steps-per-terminal 5000 --fast-steps-per-terminal 500
 16,384-terminal trees are less annealed than the smaller ones (docs/analysis.md says what
 that does). Everything else is the presets'.
 ``--methods`` adds the variants of the study (``paper25k``: the paper's preset with 25,000 steps
-per terminal, to show what the budget does; the options of docs/analysis.md).
+per terminal, to show what the budget does; ``savo-fast42k``: the default preset with its own
+schedule, where the study cut it; ``rex50``: the option of docs/analysis.md).
+
+The study as run (``bench/results/realism/``)::
+
+    python bench/realism.py run --sizes 1024,4096
+    python bench/realism.py run --methods paper25k --sizes 1024
+    python bench/realism.py run --sizes 16384 --paper-steps-per-terminal 5000 \\
+        --fast-steps-per-terminal 5000
+    python bench/realism.py run --methods rex50 --sizes 4096
+    python bench/realism.py run --methods savo-fast42k --sizes 16384 --seeds 1
+    python bench/realism.py score && python bench/realism.py report
 """
 
 from __future__ import annotations
@@ -51,6 +62,8 @@ def method_args(method: str, n_end: int, paper_spt: int, fast_spt: int | None = 
         return ["--preset", "savo-fast", *steps]
     if method == "paper":
         return ["--preset", "paper", "--steps", str(paper_spt * n_end)]
+    if method == "savo-fast42k":  # the default preset's own schedule where the study cut it
+        return ["--preset", "savo-fast"]
     if method == "paper25k":
         return ["--preset", "paper", "--steps", str(25_000 * n_end)]
     if method in VARIANTS:
@@ -232,7 +245,11 @@ def brava_calibration(reference) -> dict:
         fib.append(sc.fraction_in_band)
         ks.append(sc.gamma_ks)
     q = np.percentile(fib, [25, 50, 75])
+    five = [m for m in reference.kept if m.n_orders == 5]
     return {
+        "mean_segment_length_mm": float(
+            np.mean(np.concatenate([m.segments.length_mm for m in five]))
+        ),
         "n_trees": len(fib),
         "fraction_in_band_p25_median_p75": [float(v) for v in q],
         "gamma_ks_median": float(np.median(ks)),
@@ -287,12 +304,13 @@ def report(out: Path) -> None:
             f"| {ms([r['raw_contracted'] for r in rs], 1)} "
             f"| {ms([r['emulation_variants']['r_c_0.31']['fraction_in_band'] for r in rs])} |"
         )
-    q = cal["fraction_in_band_p25_median_p75"]
+    cal_q = cal["fraction_in_band_p25_median_p75"]
     lines.append("")
     lines.append(
         f"BraVa itself (each of the {cal['n_trees']} kept 5-order trees against the others): "
-        f"fraction in band {q[1]:.2f} (25-75 %: {q[0]:.2f}-{q[2]:.2f}), gamma KS median "
-        f"{cal['gamma_ks_median']:.2f}."
+        f"fraction in band {cal_q[1]:.2f} (25-75 %: {cal_q[0]:.2f}-{cal_q[2]:.2f}), gamma KS "
+        f"median {cal['gamma_ks_median']:.2f}; mean segment length "
+        f"{cal['mean_segment_length_mm']:.1f} mm."
     )
     # cells: how often each order x quantity is in band, per method and N_end
     lines.append("")
@@ -334,14 +352,18 @@ def report(out: Path) -> None:
             color=f"C{k}",
             label=method,
         )
-    axes[0].axhspan(q[0], q[2], color="0.85", label="BraVa trees (25-75 %)")
+    axes[0].axhspan(cal_q[0], cal_q[2], color="0.85", label="a BraVa tree vs the rest (25-75 %)")
+    axes[0].set_ylim(0, 1)
     axes[0].set_ylabel("fraction of cells in BraVa's 25-75 % band")
     axes[1].axhline(cal["gamma_ks_median"], color="0.5", ls=":", label="BraVa tree vs the rest")
     axes[1].set_ylabel("gamma: Kolmogorov-Smirnov distance")
-    axes[2].axhspan(9.64, 41.70, color="0.85", label="BraVa 5-order: order means 9.6-41.7")
+    axes[2].axhline(cal["mean_segment_length_mm"], color="0.5", ls=":", label="BraVa 5-order trees")
     axes[2].set_ylabel("mean emulated segment length (mm)")
+    sizes = sorted({n for _, n in groups})
     for ax in axes:
         ax.set_xscale("log", base=2)
+        ax.set_xticks(sizes, [str(n) for n in sizes])
+        ax.minorticks_off()
         ax.set_xlabel("terminals N_end")
         ax.legend(fontsize="small")
     fig.savefig(out / "realism.png", dpi=110)
