@@ -42,7 +42,10 @@ def test_exports_write_files_that_read_back(run_window, tmp_path):
     seg_csv, ord_csv = w.exports.export("csv", tmp_path / "morph.csv")
     segs = read_csv_table(seg_csv)
     assert len(segs["segment"]) == mesh.n_cells
-    assert np.all(np.diff(read_csv_table(ord_csv)["order"]) > 0)
+    orders = read_csv_table(ord_csv)
+    for flag in (0, 1):  # the tree's table, then the MRI-emulated tree's, each in order
+        assert np.all(np.diff(orders["order"][orders["mri_emulated"] == flag]) > 0)
+    assert np.any(orders["mri_emulated"] == 1)
     (nii,) = w.exports.export("nifti", tmp_path / "territories.nii.gz")
     img = nib.load(nii)
     lab = np.asarray(img.dataobj)
