@@ -17,9 +17,10 @@ Budgets. The default preset runs its own schedule (42,500 steps per terminal) at
 terminals. The paper's preset asks for S = 1e10 steps whatever N_end; at the 2.4-5e5 steps/s
 measured for it here that is 6-12 hours per tree, so the paper's method runs with
 ``--paper-steps-per-terminal`` (10,000: 1.0e7 and 4.1e7 steps at 1024 and 4096). At 16,384
-terminals the machine (2 cores, load average 9 during the study) gave 3.4e5 steps/s: the
-default preset's own 7.0e8 steps would take some 35 minutes per tree and the paper's at 10,000
-per terminal 14, over two hours for the six trees; both presets ran there with 5,000 steps per
+terminals the machine (2 cores, load average 9 when the budget was chosen) gave 3.4e5 steps/s:
+the default preset's own 7.0e8 steps would have taken some 35 minutes per tree and the paper's
+at 10,000 per terminal 14, over two hours for the six trees (once the load fell, the one
+``savo-fast42k`` tree took 255 s); both presets ran there with 5,000 steps per
 terminal (8.2e7; ``--paper-steps-per-terminal 5000 --fast-steps-per-terminal 5000``), so the
 16,384-terminal trees are less annealed than the smaller ones (docs/analysis.md says what
 that does). Everything else is the presets'.
