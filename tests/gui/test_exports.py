@@ -42,7 +42,10 @@ def test_exports_write_files_that_read_back(run_window, tmp_path):
     seg_csv, ord_csv = w.exports.export("csv", tmp_path / "morph.csv")
     segs = read_csv_table(seg_csv)
     assert len(segs["segment"]) == mesh.n_cells
-    assert np.all(np.diff(read_csv_table(ord_csv)["order"]) > 0)
+    orders = read_csv_table(ord_csv)
+    for flag in (0, 1):  # the tree's table, then the MRI-emulated tree's, each in order
+        assert np.all(np.diff(orders["order"][orders["mri_emulated"] == flag]) > 0)
+    assert np.any(orders["mri_emulated"] == 1)
     (nii,) = w.exports.export("nifti", tmp_path / "territories.nii.gz")
     img = nib.load(nii)
     lab = np.asarray(img.dataobj)
@@ -93,3 +96,10 @@ def test_inspect_tab_shows_morphometry_beside_brava_and_territories(run_window, 
     assert series[0] == "generated" and any(s.startswith("BraVa") for s in series)
     assert w.inspect.order_table.rowCount() == len(res.comparison.raw.table.orders)
     assert set(w.inspect.canvases) == {"radius", "ratio_large", "ratio_small", "length", "gamma"}
+    # the realism row: the score of the MRI-emulated tree in words, the cells out in the tip
+    score = res.comparison.realism
+    text = w.inspect.realism_label.text()
+    assert text.startswith("Realism (tree as MRI would show it, against BraVa): ")
+    assert f"{score.n_in_band} of {len(score.cells)} per-order means" in text
+    out = [c for c in score.cells if not c.inside]
+    assert w.inspect.realism_label.toolTip().count("\norder ") == len(out)
