@@ -49,10 +49,9 @@ def main(argv=None) -> int:
         choices=("normal", "batch", "idle"),
         help="diagnosis: the worker's and plot thread's scheduling class (default: as shipped)",
     )
+    ap.add_argument("--repeat", type=int, default=3, help="runs in a row in one window")
     ap.add_argument(
-        "--draw-wait",
-        type=float,
-        help="diagnosis: seconds the anneal waits for each live mesh to be drawn (0: never)",
+        "--no-headless", action="store_true", help="skip the headless baseline (same anneal)"
     )
     ap.add_argument(
         "--no-gate", action="store_true", help="diagnosis: renders do not wait for plot draws"
@@ -75,12 +74,9 @@ def main(argv=None) -> int:
     from savo_gui.gui import anneal_worker, plots, view3d
 
     view3d.VIEW_BACKEND = args.view_backend
-    from savo_gui.gui import main_window
 
     if args.policy is not None:
         anneal_worker.WORKER_POLICY = plots.PLOT_POLICY = args.policy
-    if args.draw_wait is not None:
-        main_window.DRAW_WAIT_S = args.draw_wait
     if args.no_gate:
         view3d.GATE_WAIT_MS = 0.0
     if args.render_budget_ms is not None:
@@ -90,6 +86,7 @@ def main(argv=None) -> int:
     if args.plot_nice is not None:
         plots.PLOT_NICE = args.plot_nice
 
+    headless = [] if args.no_headless else [_headless_rate(args)]
     win = MainWindow(settings=settings, interactive=False)
     win.resize(1500, 950)
     win.show()
@@ -161,161 +158,210 @@ def main(argv=None) -> int:
         loop.exec()
         poll.stop()
 
-    spin(lambda: False, 1.0)  # settle
-    sampler = _StackSampler(threading.main_thread().ident) if args.profile else None
-    # the tick clock (QElapsedTimer: CLOCK_MONOTONIC) minus time.monotonic()
-    clock_offset = clock.nsecsElapsed() * 1e-9 - time.monotonic()
-    if sampler is not None:
-        sampler.start()
-    t_start = clock.nsecsElapsed() * 1e-9
-    win.start_run()
-    spin(lambda: win.controller.state == "running", 600)
-    t_run = clock.nsecsElapsed() * 1e-9
-    t_run_perf = time.perf_counter()
-    if args.profile:
-        pol = {os.SCHED_OTHER: "other", os.SCHED_IDLE: "idle", os.SCHED_BATCH: "batch"}
-        desc = []
-        for tid in sorted(os.listdir("/proc/self/task"), key=int):
-            with open(f"/proc/self/task/{tid}/comm") as fh:
-                name = fh.read().strip()
-            p = pol.get(os.sched_getscheduler(int(tid)), "?")
-            desc.append(f"{name}/{tid} {p} nice {os.getpriority(os.PRIO_PROCESS, int(tid))}")
-        print("  threads:", "; ".join(desc))
-    xs0 = _x_server_cpu()
-    cpu0, proc0 = time.thread_time(), os.times()
-    threads0 = _thread_cpu()
-    r0 = win.controller.last_report
-    u0 = win.view3d.n_updates
-    spin(lambda: False, args.seconds)
-    t_end = clock.nsecsElapsed() * 1e-9
-    cpu1, proc1 = time.thread_time(), os.times()
-    xs1 = _x_server_cpu()
-    threads1 = _thread_cpu()
-    r1 = win.controller.last_report
-    u1 = win.view3d.n_updates
-    last_live = live_meshes[0] if live_meshes else None
-    win.controller.stop()
-    spin(lambda: win.controller.worker is None, 600)
-    spin(lambda: False, 0.5)  # the stopped tree drawn in full
-    t_stopped = clock.nsecsElapsed() * 1e-9
-    idle_renders = []
-    if args.profile and last_live is not None:
-        # the last live scene again, with no anneal running: what the machine's load adds
-        spin(lambda: False, 1.0)
-        _set_mesh(last_live)
-        for _ in range(10):
-            s0, t0 = _sched(), time.perf_counter()
-            win.view3d._render_now()
-            s1 = _sched()
-            idle_renders.append((1e3 * (time.perf_counter() - t0), (s1[0] - s0[0]) * 1e-6))
-        win.view3d.screenshot(os.path.join(tmp, "last-live.png"))
-        last_live.save(os.path.join(tmp, "last-live.vtp"))
-    timer.stop()
+    def run_once(k: int) -> dict:
+        spin(lambda: False, 1.0)  # settle
+        sampler = _StackSampler(threading.main_thread().ident) if args.profile else None
+        # the tick clock (QElapsedTimer: CLOCK_MONOTONIC) minus time.monotonic()
+        clock_offset = clock.nsecsElapsed() * 1e-9 - time.monotonic()
+        if sampler is not None:
+            sampler.start()
+        t_start = clock.nsecsElapsed() * 1e-9
+        win.start_run()
+        spin(lambda: win.controller.state == "running", 600)
+        t_run = clock.nsecsElapsed() * 1e-9
+        t_run_perf = time.perf_counter()
+        if args.profile:
+            pol = {os.SCHED_OTHER: "other", os.SCHED_IDLE: "idle", os.SCHED_BATCH: "batch"}
+            desc = []
+            for tid in sorted(os.listdir("/proc/self/task"), key=int):
+                with open(f"/proc/self/task/{tid}/comm") as fh:
+                    name = fh.read().strip()
+                p = pol.get(os.sched_getscheduler(int(tid)), "?")
+                desc.append(f"{name}/{tid} {p} nice {os.getpriority(os.PRIO_PROCESS, int(tid))}")
+            print("  threads:", "; ".join(desc))
+        xs0 = _x_server_cpu()
+        cpu0, proc0 = time.thread_time(), os.times()
+        threads0 = _thread_cpu()
+        r0 = win.controller.last_report
+        u0 = win.view3d.n_updates
+        spin(lambda: False, args.seconds)
+        t_end = clock.nsecsElapsed() * 1e-9
+        cpu1, proc1 = time.thread_time(), os.times()
+        xs1 = _x_server_cpu()
+        threads1 = _thread_cpu()
+        r1 = win.controller.last_report
+        u1 = win.view3d.n_updates
+        last_live = live_meshes[0] if live_meshes else None
+        win.controller.stop()
+        spin(lambda: win.controller.worker is None, 600)
+        spin(lambda: win.detail_settled, 120)  # the stopped tree refined, level by level
+        spin(lambda: False, 0.5)
+        t_stopped = clock.nsecsElapsed() * 1e-9
+        idle_renders = []
+        if args.profile and last_live is not None:
+            # the last live scene again, with no anneal running: what the machine's load adds
+            spin(lambda: False, 1.0)
+            _set_mesh(last_live)
+            for _ in range(10):
+                s0, t0 = _sched(), time.perf_counter()
+                win.view3d._render_now()
+                s1 = _sched()
+                idle_renders.append((1e3 * (time.perf_counter() - t0), (s1[0] - s0[0]) * 1e-6))
+            win.view3d.screenshot(os.path.join(tmp, "last-live.png"))
+            last_live.save(os.path.join(tmp, "last-live.vtp"))
+        timer.stop()
 
-    t = np.asarray(ticks)
+        t = np.asarray(ticks)
 
-    def stalls(a, b):
-        sel = t[(t >= a) & (t <= b)]
-        gaps = np.diff(sel) * 1e3 - args.interval_ms
-        return np.maximum(gaps, 0.0)
+        def stalls(a, b):
+            sel = t[(t >= a) & (t <= b)]
+            gaps = np.diff(sel) * 1e3 - args.interval_ms
+            return np.maximum(gaps, 0.0)
 
-    run = stalls(t_run, t_end)
-    start = stalls(t_start, t_run)
-    stopping = stalls(t_end, t_stopped)
-    steps = r1.step - r0.step
-    secs = t_end - t_run
-    print(f"SAVO GUI event-loop stall benchmark: demo hemisphere, N_end = {args.n_end}")
-    print(
-        f"  building the initial tree (worker): {t_run - t_start:.1f} s, longest stall "
-        f"{start.max() if start.size else 0:.1f} ms"
-    )
-    print(
-        f"  stopping (checkpoint, then every vessel drawn as a tube): {t_stopped - t_end:.1f} s,"
-        f" longest stall {stopping.max() if stopping.size else 0:.1f} ms"
-    )
-    print(
-        f"  running {secs:.1f} s: {steps:,} steps ({steps / secs:,.0f} steps/s with the GUI "
-        f"live), {u1 - u0} 3-D updates ({(u1 - u0) / secs:.1f}/s), "
-        f"{len(win.plots.steps)} plot points"
-    )
-    print(
-        f"  stall (timer gap beyond {args.interval_ms:g} ms): longest {run.max():.1f} ms, "
-        f"p99 {np.percentile(run, 99):.1f} ms, p90 {np.percentile(run, 90):.1f} ms, "
-        f"median {np.median(run):.1f} ms"
-    )
-    print(
-        f"  stalls over 50 ms: {int((run > 50).sum())} of {run.size} ticks; target: longest "
-        f"under 50 ms -> {'met' if run.max() < 50 else 'NOT met'}"
-    )
-    proc_cpu = (proc1.user + proc1.system) - (proc0.user + proc0.system)
-    print(
-        f"  CPU time while running: GUI thread {cpu1 - cpu0:.1f} s, whole process "
-        f"{proc_cpu:.1f} s, of {secs:.1f} s wall"
-    )
-    if xs0 is not None and xs1 is not None:
-        print(f"  X server (Xvfb/Xorg) CPU time meanwhile: {xs1 - xs0:.1f} s")
-    job = win.controller.job
-    print(
-        f"  live meshes the anneal waited for: {u1 - u0} drawn, {job.n_draw_timeouts} waits "
-        f"ran out ({job.draw_wait_s:g} s)"
-    )
-    print(f"  machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
-    busy = {}
-    for tid, (name, nice, t1) in threads1.items():
-        key = f"{name} (nice {nice})"
-        busy[key] = busy.get(key, 0.0) + t1 - threads0.get(tid, (name, nice, 0.0))[2]
-    top = sorted(busy.items(), key=lambda kv: -kv[1])[:6]
-    print("  CPU by thread: " + ", ".join(f"{k} {v:.1f} s" for k, v in top))
-    calls = slot_times.pop("_calls", [])
-    for name, v in sorted(slot_times.items(), key=lambda kv: -max(kv[1], default=0)):
-        v = np.asarray(v) * 1e3
-        print(f"  slot {name}: n={v.size} median {np.median(v):.1f} ms, max {v.max():.1f} ms")
-    if args.profile and renders:
-        by_level: dict = {}
-        for level, ms, cells, cpu, lrun, lwait in renders:
-            by_level.setdefault(level, []).append((ms, cells, cpu, lrun, lwait))
-        for level, v in sorted(by_level.items(), key=lambda kv: (kv[0] is None, kv[0] or 0)):
-            ms = np.array([a[0] for a in v])
-            print(
-                f"  renders at live level {level}: n={ms.size} median {np.median(ms):.1f} ms, "
-                f"max {ms.max():.1f} ms, {int(np.median([a[1] for a in v])):,} cells, "
-                f"GUI-thread CPU median {np.median([a[2] for a in v]):.1f} ms, llvmpipe "
-                f"run {np.median([a[3] for a in v]):.1f} ms wait {np.median([a[4] for a in v]):.1f}"
-                f" ms (median)"
-            )
-    if args.profile and renders:
-        slow = sorted(range(len(renders)), key=lambda i: -renders[i][1])[1:6]
-        for i in slow:
-            level, ms, cells, cpu, lrun, lwait = renders[i]
-            print(
-                f"  slow render: {ms:.1f} ms at level {level} ({cells:,} cells): GUI thread "
-                f"{cpu:.1f} ms CPU, llvmpipe run {lrun:.1f} ms, waiting for a core {lwait:.1f} ms"
-                f"; threads that ran: {busy_others[i]}"
-            )
-    if idle_renders:
-        a = np.array(idle_renders)
+        run = stalls(t_run, t_end)
+        start = stalls(t_start, t_run)
+        stopping = stalls(t_end, t_stopped)
+        steps = r1.step - r0.step
+        secs = t_end - t_run
+        print(f"SAVO GUI event-loop stall benchmark: demo hemisphere, N_end = {args.n_end}")
         print(
-            f"  the last live scene ({last_live.n_cells:,} cells) with no anneal running: "
-            f"render median {np.median(a[:, 0]):.1f} ms, max {a[:, 0].max():.1f} ms, llvmpipe "
-            f"run {np.median(a[:, 1]):.1f} ms; picture {os.path.join(tmp, 'last-live.png')}"
+            f"  building the initial tree (worker): {t_run - t_start:.1f} s, longest stall "
+            f"{start.max() if start.size else 0:.1f} ms"
         )
-    t_run_pc = t_run_perf
-    sel = t[(t >= t_run) & (t <= t_end)]
-    if sampler is not None:
-        sampler.halt()
-    if args.profile and sel.size > 1:
-        whole = t[(t >= t_start) & (t <= t_stopped)]
-        gaps = np.diff(whole) * 1e3 - args.interval_ms
-        for k in np.argsort(gaps)[::-1][:6]:
-            a, b = whole[k] - clock_offset, whole[k + 1] - clock_offset
+        print(
+            f"  stopping (checkpoint, then the tree in more detail): {t_stopped - t_end:.1f} s,"
+            f" longest stall {stopping.max() if stopping.size else 0:.1f} ms"
+        )
+        print(
+            f"  running {secs:.1f} s: {steps:,} steps ({steps / secs:,.0f} steps/s with the GUI "
+            f"live), {u1 - u0} 3-D updates ({(u1 - u0) / secs:.1f}/s), "
+            f"{len(win.plots.steps)} plot points"
+        )
+        print(
+            f"  stall (timer gap beyond {args.interval_ms:g} ms): longest {run.max():.1f} ms, "
+            f"p99 {np.percentile(run, 99):.1f} ms, p90 {np.percentile(run, 90):.1f} ms, "
+            f"median {np.median(run):.1f} ms"
+        )
+        print(
+            f"  stalls over 50 ms: {int((run > 50).sum())} of {run.size} ticks; target: longest "
+            f"under 50 ms -> {'met' if run.max() < 50 else 'NOT met'}"
+        )
+        proc_cpu = (proc1.user + proc1.system) - (proc0.user + proc0.system)
+        print(
+            f"  CPU time while running: GUI thread {cpu1 - cpu0:.1f} s, whole process "
+            f"{proc_cpu:.1f} s, of {secs:.1f} s wall"
+        )
+        if xs0 is not None and xs1 is not None:
+            print(f"  X server (Xvfb/Xorg) CPU time meanwhile: {xs1 - xs0:.1f} s")
+            print(f"  machine: {os.cpu_count()} CPUs, load average {os.getloadavg()[0]:.2f}")
+        busy = {}
+        for tid, (name, nice, t1) in threads1.items():
+            key = f"{name} (nice {nice})"
+            busy[key] = busy.get(key, 0.0) + t1 - threads0.get(tid, (name, nice, 0.0))[2]
+        top = sorted(busy.items(), key=lambda kv: -kv[1])[:6]
+        print("  CPU by thread: " + ", ".join(f"{k} {v:.1f} s" for k, v in top))
+        calls = slot_times.pop("_calls", [])
+        for name, v in sorted(slot_times.items(), key=lambda kv: -max(kv[1], default=0)):
+            v = np.asarray(v) * 1e3
+            print(f"  slot {name}: n={v.size} median {np.median(v):.1f} ms, max {v.max():.1f} ms")
+        if args.profile and renders:
+            by_level: dict = {}
+            for level, ms, cells, cpu, lrun, lwait in renders:
+                by_level.setdefault(level, []).append((ms, cells, cpu, lrun, lwait))
+            for level, v in sorted(by_level.items(), key=lambda kv: (kv[0] is None, kv[0] or 0)):
+                ms = np.array([a[0] for a in v])
+                print(
+                    f"  renders at live level {level}: n={ms.size} median {np.median(ms):.1f} ms, "
+                    f"max {ms.max():.1f} ms, {int(np.median([a[1] for a in v])):,} cells, "
+                    f"GUI-thread CPU median {np.median([a[2] for a in v]):.1f} ms, llvmpipe "
+                    f"run {np.median([a[3] for a in v]):.1f} ms "
+                    f"wait {np.median([a[4] for a in v]):.1f} ms (median)"
+                )
+        if args.profile and renders:
+            slow = sorted(range(len(renders)), key=lambda i: -renders[i][1])[1:6]
+            for i in slow:
+                level, ms, cells, cpu, lrun, lwait = renders[i]
+                print(
+                    f"  slow render: {ms:.1f} ms at level {level} ({cells:,} cells): GUI thread "
+                    f"{cpu:.1f} ms CPU, llvmpipe run {lrun:.1f} ms, waiting for a core "
+                    f"{lwait:.1f} ms; threads that ran: {busy_others[i]}"
+                )
+        if idle_renders:
+            a = np.array(idle_renders)
             print(
-                f"  stall: {gaps[k]:.1f} ms ending at {whole[k + 1] - t_run:+.2f} s from running"
-                f"; the GUI thread was in: {sampler.where(a, b)}"
+                f"  the last live scene ({last_live.n_cells:,} cells) with no anneal running: "
+                f"render median {np.median(a[:, 0]):.1f} ms, max {a[:, 0].max():.1f} ms, llvmpipe "
+                f"run {np.median(a[:, 1]):.1f} ms; picture {os.path.join(tmp, 'last-live.png')}"
             )
-    for dt, t0, key in sorted(calls, reverse=True)[:8]:
-        print(f"  longest: {key} {dt * 1e3:.1f} ms at {t0 - t_run_pc:+.2f} s from running")
+        t_run_pc = t_run_perf
+        sel = t[(t >= t_run) & (t <= t_end)]
+        if sampler is not None:
+            sampler.halt()
+        if args.profile and sel.size > 1:
+            whole = t[(t >= t_start) & (t <= t_stopped)]
+            gaps = np.diff(whole) * 1e3 - args.interval_ms
+            for k in np.argsort(gaps)[::-1][:6]:
+                a, b = whole[k] - clock_offset, whole[k + 1] - clock_offset
+                print(
+                    f"  stall: {gaps[k]:.1f} ms ending at {whole[k + 1] - t_run:+.2f} s from "
+                    f"running; the GUI thread was in: {sampler.where(a, b)}"
+                )
+        for dt, t0, key in sorted(calls, reverse=True)[:8]:
+            print(f"  longest: {key} {dt * 1e3:.1f} ms at {t0 - t_run_pc:+.2f} s from running")
+        stop_ms = float(stopping.max()) if stopping.size else 0.0
+        return {"run_ms": float(run.max()), "stop_ms": stop_ms, "rate": steps / secs}
+
+    results = [run_once(k) for k in range(args.repeat)]
     win.close()
+    if not args.no_headless:  # before and after: the machine's drift shows
+        headless.append(_headless_rate(args))
+    _summary(args, results, headless)
     return 0
+
+
+def _headless_rate(args) -> float:
+    """Steps/s of the same anneal (demo, preset, N_end, seed 0) as ``savo run`` runs it: the
+    run service with the command line's chunks, no window, over the same ``--seconds`` from
+    the first chunk on (the initial tree built)."""
+    from savo_gui.core.annealer import Annealer
+    from savo_gui.core.params import preset
+    from savo_gui.io.demo import load_demo
+    from savo_gui.io.rundir import RunService, run_chunks
+
+    demo = load_demo()
+    params = preset(args.preset).replace(n_end=args.n_end, steps=10**10)
+    ann = Annealer(demo.tissue, demo.root_mm, params, 0)
+    service = RunService(run_chunks(ann, None))
+    t0 = s0 = None
+    for _chunk in service:
+        if t0 is None:
+            t0, s0 = time.perf_counter(), ann.step
+        elif time.perf_counter() - t0 >= args.seconds:
+            break
+    rate = (ann.step - s0) / (time.perf_counter() - t0)
+    print(f"headless (savo run's loop, no window): {rate:,.0f} steps/s over {args.seconds:g} s")
+    return rate
+
+
+def _summary(args, results: list[dict], headless: list[float]) -> None:
+    print(f"summary of {len(results)} runs in a row (targets: issue 16, point 8):")
+    for k, r in enumerate(results, start=1):
+        ratio = f", {r['rate'] / np.mean(headless):.0%} of headless" if headless else ""
+        print(
+            f"  run {k}: {r['rate']:,.0f} steps/s with the window live{ratio}; longest stall "
+            f"running {r['run_ms']:.1f} ms, stopping {r['stop_ms']:.1f} ms"
+        )
+    ok_run = all(r["run_ms"] < 50 for r in results)
+    ok_stop = all(r["stop_ms"] < 100 for r in results)
+    print(f"  no stall over 50 ms while running: {'met' if ok_run else 'NOT met'}")
+    print(f"  no stall over 100 ms when stopping: {'met' if ok_stop else 'NOT met'}")
+    if headless:
+        ratio = min(r["rate"] for r in results) / np.mean(headless)
+        hs = " and ".join(f"{h:,.0f}" for h in headless)
+        print(
+            f"  at least 80 % of the headless steps/s ({hs} before and after): worst run "
+            f"{ratio:.0%} -> {'met' if ratio >= 0.8 else 'NOT met'}"
+        )
 
 
 class _StackSampler(threading.Thread):

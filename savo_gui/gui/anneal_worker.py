@@ -4,9 +4,12 @@
 :class:`~savo_gui.gui.controller.AnnealController` in a superqt ``thread_worker``. It builds or
 resumes the annealer, then alternates ``annealer.run(chunk)`` (numba, GIL released) with a
 ``yield`` of an :class:`AnnealUpdate` holding copies only: the chunk report, and a few times a
-second the best tree and its tube mesh (built here, off the GUI thread). The chunk length
-adapts so that each chunk takes about ``chunk_seconds``, which bounds how long Pause and
-Stop take.
+second the best tree (its mesh is built by the window's :class:`~.mesh_builder.MeshBuilder`,
+on another core: the anneal goes straight on). The chunk length adapts so that each chunk
+takes about ``chunk_seconds``, which bounds how long Pause and Stop take. Each chunk is a unit
+of work of the job's :class:`~.threads.RenderGate`: a 3-D render waits for the chunk under way
+to end (at most ``GATE_WAIT_MS``) and no chunk starts while the view renders, so a software
+rasteriser has the cores to itself.
 
 The generator never raises for a failing write (a full disk, a read-only folder): the
 annealer's state stays in memory, the update carries a ``note``, and the next checkpoint
@@ -17,7 +20,6 @@ and return at the next yield.
 from __future__ import annotations
 
 import contextlib
-import threading
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -25,7 +27,7 @@ from dataclasses import dataclass, field
 from savo_gui.io.lock import DirectoryLock, LockHeld, LockOwner
 from savo_gui.io.rundir import RunService, run_chunks
 
-from .threads import background_priority
+from .threads import RenderGate, background_priority
 
 __all__ = ["AnnealJob", "AnnealUpdate", "AnnealFailed", "anneal_updates"]
 
@@ -55,18 +57,18 @@ class AnnealJob:
     """
 
     make_run: Callable[[], tuple]
-    build_mesh: Callable | None = None  # (model tree, live=bool) -> (mesh, extras dict)
-    chunk_seconds: float = 0.1
-    mesh_seconds: float = 0.2  # at most 5 live meshes a second (or build_mesh.min_interval_s)
+    #: seconds a chunk aims at: a render waits for the chunk under way (``gate``)
+    chunk_seconds: float = 0.04
+    #: at most this many best trees a second for the live view (or ``live.min_interval_s``)
+    tree_seconds: float = 0.2
+    #: an object whose ``min_interval_s`` the window adapts to its render times (optional)
+    live: object | None = None
     checkpoint_seconds: float = 60.0
     first_chunk_steps: int = 2000
     #: niceness of the worker thread above the GUI thread's (None: :data:`WORKER_NICE`)
     nice: int | None = None
-    #: after sending a live mesh, wait up to this long for the GUI to say it is drawn
-    #: (:attr:`AnnealUpdate.drawn`) before the next chunk; 0: never wait
-    draw_wait_s: float = 0.0
-    #: how many of those waits ran out (the GUI took longer than ``draw_wait_s``)
-    n_draw_timeouts: int = 0
+    #: keeps the chunks out of the 3-D view's renders (None: chunks never wait)
+    gate: RenderGate | None = None
 
 
 @dataclass
@@ -75,14 +77,10 @@ class AnnealUpdate:
 
     phase: str  # "starting", "running", "saving" (after Stop), "stopped", "finished"
     report: object | None = None  # ChunkReport
-    tree: object | None = None  # the best tree (model VascularTree)
-    mesh: object | None = None  # pyvista.PolyData of the best tree
-    extras: dict = field(default_factory=dict)  # e.g. per-node territory labels
+    tree: object | None = None  # the best tree (model VascularTree), a few times a second
     notes: list[str] = field(default_factory=list)  # problems the user should hear about
     run_dir: object | None = None  # path of the run directory
     saved: bool = True  # whether the last checkpoint attempt succeeded
-    #: set by the GUI once it has drawn ``mesh`` (the worker waits for it: see AnnealJob)
-    drawn: threading.Event | None = None
 
 
 def anneal_updates(job: AnnealJob):
@@ -121,7 +119,8 @@ def _run(job: AnnealJob, annealer, rundir):
     """The run service (:func:`savo_gui.io.rundir.run_chunks`, the loop of ``savo run`` and
     every ensemble member) with the GUI's yields: live meshes, notes, Stop."""
     run_path = getattr(rundir, "path", None)
-    last_mesh = -1.0
+    gate = job.gate if job.gate is not None else RenderGate()
+    last_tree = -1.0
     last_best_step = None
     service = RunService(
         run_chunks(
@@ -133,40 +132,32 @@ def _run(job: AnnealJob, annealer, rundir):
             keep_going=True,  # a full disk: the anneal goes on in memory, the user is told
         )
     )
+    chunks = iter(service)
+    report = None
     try:
-        for got in service:
+        while True:
+            with gate.work():  # not while the 3-D view renders (see the module notes)
+                got = next(chunks, None)
+            if got is None:
+                break
             report = got.report
             upd = AnnealUpdate(
                 "running", report=report, notes=got.notes, run_dir=run_path, saved=got.saved
             )
             now = time.perf_counter()
-            interval = max(job.mesh_seconds, getattr(job.build_mesh, "min_interval_s", 0.0))
-            if report.done or (now - last_mesh >= interval and report.best_step != last_best_step):
+            interval = max(job.tree_seconds, getattr(job.live, "min_interval_s", 0.0))
+            if report.done or (now - last_tree >= interval and report.best_step != last_best_step):
                 upd.tree = annealer.best_tree()
-                if job.build_mesh is not None:
-                    upd.mesh, upd.extras = job.build_mesh(upd.tree, live=not report.done)
-                    if job.draw_wait_s > 0:
-                        upd.drawn = threading.Event()
-                last_mesh, last_best_step = now, report.best_step
-            reply = yield upd
-            if upd.drawn is not None:
-                # the GUI draws while the anneal waits: a software rasteriser then has the
-                # cores (and their caches) to itself, and the window's renders stay short
-                if not upd.drawn.wait(job.draw_wait_s):
-                    job.n_draw_timeouts += 1
-            if reply == "stop":
+                last_tree, last_best_step = now, report.best_step
+            if (yield upd) == "stop":
                 yield AnnealUpdate("saving", report=report, run_dir=run_path)
                 service.stop()
         result = service.result
         phase = "finished" if result["state"] == "finished" else "stopped"
-        tree = annealer.best_tree()
-        mesh, extras = job.build_mesh(tree) if job.build_mesh else (None, {})
         yield AnnealUpdate(
             phase,
             report=report if phase == "stopped" else None,
-            tree=tree,
-            mesh=mesh,
-            extras=extras,
+            tree=annealer.best_tree(),
             notes=result["notes"],
             run_dir=run_path,
             saved=result["saved"],

@@ -28,7 +28,6 @@ from PySide6.QtWidgets import (
     QVBoxLayout,
     QWidget,
 )
-from superqt.utils import create_worker
 
 from savo_gui.core.annealer import Annealer
 
@@ -39,6 +38,7 @@ from .exports import ExportActions
 from .inputs import InputActions
 from .inspect_panel import InspectPanel
 from .menus import build_menus
+from .mesh_builder import MeshBuilder, MeshRequest
 from .notifier import USER_ERRORS, Notifier
 from .ortho_view import OrthoViewer
 from .param_form import ParamForm
@@ -48,15 +48,15 @@ from .runs import create_run, new_run_path, resume_run
 from .settings import AppSettings
 from .threads import RenderGate
 from .tree_colours import MeshRecipe
-from .tree_geometry import max_live_level
+from .tree_geometry import live_detail, max_live_level
 from .view3d import TreeView3D, next_live_level
 
-__all__ = ["MainWindow", "DRAW_WAIT_S"]
+__all__ = ["MainWindow", "STILL_BUDGET_MS"]
 
-#: the anneal waits up to this long after each live mesh until the 3-D view has drawn it, so
-#: that the render has the machine to itself (on a software rasteriser a render that shares
-#: the cores with the anneal took twice as long: docs/gui.md); 0 never waits
-DRAW_WAIT_S = 0.25
+#: a tree that stays on screen (stopped, paused, finished, opened) is drawn in more detail, one
+#: level at a time, only while a render is predicted to take at most this long: every render
+#: holds the window (and a rotation renders every frame). Beyond it, View > Draw every vessel.
+STILL_BUDGET_MS = 80.0
 
 
 class MainWindow(QMainWindow):
@@ -85,8 +85,13 @@ class MainWindow(QMainWindow):
         self._origin: dict | None = None  # what the open run directory was started with
         self._warned: set[str] = set()
         self._inspect_stale = False
-        self._detail_tree = None
+        self._still_tree = None  # the tree being refined for the still view
+        self._still_request: MeshRequest | None = None  # its mesh being built, if any
+        self._still_forced = False
         self._shown_level: int | None = None
+        self._shown_fill = 0.0  # tree_fill_mm2 of the mesh shown
+        #: why the still view stopped short of every vessel as a tube ("" once it shows all)
+        self.detail_note = ""
         self._level_costs: dict[int, float] = {}  # live detail level -> last render ms
         self._n_live = 0
         self._pending_report = None
@@ -108,6 +113,7 @@ class MainWindow(QMainWindow):
         self.run_panel.folder_edit.setText(self.settings.runs_folder())
         self.plots = LivePlots(gate=self.render_gate)
         self.inspect = InspectPanel(self.notifier)
+        self.meshes = MeshBuilder(self.recipe, gate=self.render_gate, parent=self)
         self.inputs = InputActions(self)
         self.exports = ExportActions(self)
         self._build_layout()
@@ -199,6 +205,8 @@ class MainWindow(QMainWindow):
         self.view3d.radiusScaleChanged.connect(self._on_radius_scale)
         self.inspect.refreshRequested.connect(self.analyse_current_tree)
         self.tabs.currentChanged.connect(self._on_tab)
+        self.meshes.built.connect(self._on_mesh)
+        self.meshes.failed.connect(self.notifier.status)
 
     def _show_status(self, text: str) -> None:
         self.statusBar().showMessage(text, 15000)
@@ -236,7 +244,7 @@ class MainWindow(QMainWindow):
     def _on_radius_scale(self, scale: float) -> None:
         self.recipe.radius_scale = float(scale)
         if self.tree is not None and not self.controller.active:
-            self.view3d.set_tree_mesh(self.recipe(self.tree)[0])
+            self._show_still(self.tree)
 
     # --- starting and resuming ---
     def resumable(self) -> bool:
@@ -281,9 +289,7 @@ class MainWindow(QMainWindow):
         gc.freeze()
         if self.resumable():
             path = Path(self.doc.run_dir)
-            job = AnnealJob(
-                make_run=_ResumeRun(path), build_mesh=self.recipe, draw_wait_s=DRAW_WAIT_S
-            )
+            job = AnnealJob(make_run=_ResumeRun(path), live=self.recipe, gate=self.render_gate)
             self.notifier.status(f"Resuming {path}")
         else:
             folder = Path(self.run_panel.folder_edit.text() or self.settings.runs_folder())
@@ -298,8 +304,8 @@ class MainWindow(QMainWindow):
                 make_run=_NewRun(
                     out, self.doc.tissue, self.doc.root_mm, self.doc.params, self.doc.seed
                 ),
-                build_mesh=self.recipe,
-                draw_wait_s=DRAW_WAIT_S,
+                live=self.recipe,
+                gate=self.render_gate,
             )
             self.plots.clear()
             self.notifier.status(f"Starting a run in {out}")
@@ -311,6 +317,8 @@ class MainWindow(QMainWindow):
         self._shown_level = None
         self._level_costs.clear()
         self._n_live = 0
+        self._still_tree = self._still_request = None
+        self.meshes.cancel()
         self.controller.start(job)
 
     def _browse_runs_folder(self) -> None:
@@ -326,7 +334,8 @@ class MainWindow(QMainWindow):
         self._update_start()
         if state == "paused":
             self.notifier.status("Paused")
-            self._full_detail()
+            if self.tree is not None:
+                self._show_still(self.tree)
         elif state == "stopped":
             self.notifier.status("Stopped; the run directory holds a checkpoint to resume from")
         elif state == "finished":
@@ -341,31 +350,11 @@ class MainWindow(QMainWindow):
         if upd.report is not None:
             self.plots.append(upd.report)
             self._pending_report = upd.report  # shown by the progress timer
-        if upd.mesh is not None:
-            level = upd.extras.get("live_level")
-            if level is not None and self._shown_level is not None:
-                # keep the live view within its render budget (the worker reads this)
-                self._n_live += 1
-                if self._n_live % 40 == 0:  # the tree has changed: costs measured anew
-                    self._level_costs.clear()
-                self.recipe.live_level = next_live_level(
-                    self._shown_level,
-                    self.view3d.tree_render_ms,
-                    self.view3d.tree_budget_ms,
-                    max_live_level(self.doc.params.n_end),
-                    self._level_costs,
-                )
-                self.recipe.min_interval_s = max(0.2, 4e-3 * self.view3d.last_render_ms)
-            self._shown_level = level
-            self.view3d.show_detail(level)
-            self.view3d.set_tree_mesh(
-                upd.mesh, on_drawn=None if upd.drawn is None else upd.drawn.set
-            )
-        elif upd.drawn is not None:
-            upd.drawn.set()
         if upd.tree is not None:
             self.tree = upd.tree
-            self.tree_values = upd.extras
+            if upd.phase == "running" and self.recipe is not None:
+                # built on another core (MeshBuilder); shown by _on_mesh
+                self.meshes.submit(MeshRequest(upd.tree, self.recipe.live_level, "live"))
         for note in upd.notes:
             key = note.split(" failed")[0]
             if key in self._warned:
@@ -378,6 +367,8 @@ class MainWindow(QMainWindow):
         if upd.phase in ("stopped", "finished"):
             self._show_progress()
             self.plots.redraw_all()
+            if upd.tree is not None:
+                self._show_still(upd.tree)
             self._tree_settled()
             if not upd.saved:
                 self.notifier.warning(
@@ -387,23 +378,107 @@ class MainWindow(QMainWindow):
                     "write it to another folder.",
                 )
 
-    def _full_detail(self) -> None:
-        """While paused, replace the live (level-of-detail) mesh by full tubes, built off the
-        GUI thread."""
-        if self.tree is None or self._closing:
+    # --- the tree's meshes (built by self.meshes, shown here) ---
+    def _on_mesh(self, req: MeshRequest) -> None:
+        if self._closing:
             return
-        w = create_worker(
-            self.recipe, self.tree, live=False, _start_thread=False, _ignore_errors=True
-        )
-        w.returned.connect(self._on_full_detail)
-        self._detail_tree = self.tree
-        w.start()
+        if req.purpose == "live":
+            self._on_live_mesh(req)
+        elif req is self._still_request:
+            self._still_request = None
+            self._on_still_mesh(req)
 
-    def _on_full_detail(self, result) -> None:
-        if self.controller.state == "paused" and self.tree is self._detail_tree:
-            self._shown_level = None
-            self.view3d.show_detail(None)
-            self.view3d.set_tree_mesh(result[0])
+    def _on_live_mesh(self, req: MeshRequest) -> None:
+        if self.controller.state != "running" or self._still_tree is not None:
+            return  # the run paused or ended meanwhile: the still view has the tree now
+        level = req.level
+        if self._shown_level is not None and level is not None:
+            # keep the live view within its render budget (the next request reads this)
+            self._n_live += 1
+            if self._n_live % 40 == 0:  # the tree has changed: costs measured anew
+                self._level_costs.clear()
+            self.recipe.live_level = next_live_level(
+                self._shown_level,
+                self.view3d.tree_render_ms,
+                self.view3d.tree_budget_ms,
+                max_live_level(self.doc.params.n_end),
+                self._level_costs,
+            )
+            self.recipe.min_interval_s = max(0.2, 4e-3 * self.view3d.last_render_ms)
+        self._show_mesh(req)
+
+    def _show_mesh(self, req: MeshRequest, on_drawn=None) -> None:
+        self._shown_level = req.level
+        self._shown_fill = float(req.extras.get("fill_mm2", 0.0))
+        self.tree_values = req.extras
+        self.view3d.show_detail(req.level)
+        self.view3d.set_tree_mesh(req.mesh, on_drawn=on_drawn)
+
+    def _show_still(self, tree) -> None:
+        """Show ``tree`` to stay (stopped, paused, finished, opened): from the detail on screen
+        (or the coarsest) one level finer at a time, each built off the GUI thread and shown
+        only if its render is predicted within :data:`STILL_BUDGET_MS`, down to every vessel
+        as a tube."""
+        self._still_tree = tree
+        self.detail_note = ""
+        n = int(np.asarray(tree.n_terminals)[tree.parent < 0].sum()) if tree.n_nodes else 0
+        if self._shown_level is None or self.view3d._tree.n_cells == 0:
+            start = max_live_level(max(n, 1))  # nothing measured yet: the coarsest first
+            self._request_still(start)
+        else:
+            self._request_still(_finer(self._shown_level))
+
+    def _request_still(self, level, forced: bool = False) -> None:
+        self._still_forced = forced
+        if isinstance(level, str):  # "none": every vessel is drawn as a tube already
+            self._still_request = None
+            self.detail_note = ""
+            return
+        self._still_request = MeshRequest(self._still_tree, level, "still")
+        self.meshes.submit(self._still_request)
+
+    def _predicted_ms(self, fill: float) -> float:
+        base = self.view3d.base_render_ms or 0.0
+        if self._shown_fill <= 0 or self.view3d._tree.n_cells == 0:
+            return 0.0  # nothing shown to scale from: the coarsest level is always drawn
+        return base + self.view3d.tree_render_ms * fill / self._shown_fill
+
+    def _on_still_mesh(self, req: MeshRequest) -> None:
+        fill = float(req.extras.get("fill_mm2", 0.0))
+        predicted = self._predicted_ms(fill)
+        if predicted > STILL_BUDGET_MS and not self._still_forced:
+            hide = live_detail(self._shown_level)[1] if self._shown_level is not None else 0
+            self.detail_note = (
+                f"3-D: vessels feeding more than {hide} terminals"
+                if self._shown_level
+                else "3-D: the thinnest vessels as lines"
+            ) + (
+                f" (every vessel as a tube would take about {predicted / 1e3:.1f} s a frame:"
+                " View > Draw every vessel)"
+            )
+            self.view3d.detail_label.setText(self.detail_note)
+            return
+        self._show_mesh(req, on_drawn=self._on_still_drawn)
+
+    def _on_still_drawn(self) -> None:
+        if not self._closing and self._still_tree is not None and not self._still_forced:
+            self._request_still(_finer(self._shown_level))
+
+    def draw_every_vessel(self) -> None:
+        """View > Draw every vessel: every vessel as a tube, however long it takes to draw."""
+        if self.tree is None:
+            self.notifier.status("No tree yet: start an anneal or open a run directory")
+            return
+        if self.controller.state == "running":
+            self.notifier.status("Pause or stop the anneal first (the live view draws less)")
+            return
+        self._still_tree = self.tree
+        self._request_still(None, forced=True)
+
+    @property
+    def detail_settled(self) -> bool:
+        """Whether the still view has stopped refining (tests, screenshots)."""
+        return self._still_request is None and self.meshes.idle
 
     def _show_progress(self) -> None:
         if self._pending_report is not None:
@@ -433,9 +508,9 @@ class MainWindow(QMainWindow):
 
     # --- tree shown without a run (opened run directories) ---
     def show_tree(self, tree) -> None:
-        mesh, values = self.recipe(tree)
-        self.tree, self.tree_values = tree, values
-        self.view3d.set_tree_mesh(mesh)
+        self.tree = tree
+        self._shown_level = None
+        self._show_still(tree)
         self._tree_settled()
 
     def _tree_settled(self) -> None:
@@ -507,6 +582,7 @@ class MainWindow(QMainWindow):
                 self.controller.wait(10.0)
             self.notifier.status(f"Stopped in {time.perf_counter() - t0:.1f} s")
         self._await_workers()
+        self.meshes.stop()
         self._progress_timer.stop()
         self.settings.save_window(self)
         self.settings.sync()
@@ -537,6 +613,14 @@ class MainWindow(QMainWindow):
         if paths:
             self.inputs.open_dropped(paths)
             e.acceptProposedAction()
+
+
+def _finer(level):
+    """The next finer detail: live levels down to 0 (the thinnest as lines), then None
+    (every vessel as a tube), then "none" (nothing finer)."""
+    if level is None:
+        return "none"
+    return None if level <= 0 else level - 1
 
 
 class _NewRun:

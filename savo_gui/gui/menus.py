@@ -106,6 +106,16 @@ def build_menus(w) -> None:
     mirror = _act(w, v, "mirror", "Mirror to the whole brain", w.view3d.set_mirrored)
     mirror.setCheckable(True)
     w.view3d.mirror_box.toggled.connect(mirror.setChecked)
+    _act(
+        w,
+        v,
+        "draw_every_vessel",
+        "Draw every vessel",
+        w.draw_every_vessel,
+        None,
+        "Every vessel as a tube, however long it takes to draw (a stopped random tree can "
+        "take a second a frame)",
+    )
     v.addSeparator()
     v.addAction(w.run_dock.toggleViewAction())
     v.addAction(w.plots_dock.toggleViewAction())

@@ -14,7 +14,7 @@ from savo_gui.analysis.strahler import strahler_order
 from savo_gui.analysis.territories import split_territories
 from savo_gui.model.tree import VascularTree
 
-from .tree_geometry import live_detail, tree_mesh
+from .tree_geometry import live_detail, tree_fill_mm2, tree_mesh
 
 __all__ = ["node_colour_values", "MeshRecipe", "N_TERRITORIES"]
 
@@ -54,8 +54,14 @@ class MeshRecipe:
         self.min_interval_s = 0.2
 
     def __call__(self, tree: VascularTree, live: bool = False):
+        return self.build(tree, self.live_level if live else None)
+
+    def build(self, tree: VascularTree, level: int | None):
+        """``(mesh, extras)`` at live detail ``level``, or every vessel as a tube for None;
+        ``extras["fill_mm2"]`` estimates what the mesh costs to draw
+        (:func:`~.tree_geometry.tree_fill_mm2`)."""
         values = node_colour_values(tree)
-        lines_up_to, hide_up_to = live_detail(self.live_level) if live else (0, 0)
+        lines_up_to, hide_up_to = (0, 0) if level is None else live_detail(level)
         mesh = tree_mesh(
             tree,
             territory=values["territory"],
@@ -65,5 +71,6 @@ class MeshRecipe:
             lines_up_to=lines_up_to,
             hide_up_to=hide_up_to,
         )
-        values["live_level"] = self.live_level if live else None
+        values["live_level"] = level
+        values["fill_mm2"] = tree_fill_mm2(tree, self.radius_scale, lines_up_to, hide_up_to)
         return mesh, values

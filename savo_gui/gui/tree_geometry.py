@@ -16,6 +16,7 @@ __all__ = [
     "segment_lines",
     "tube_mesh",
     "tree_mesh",
+    "tree_fill_mm2",
     "live_detail",
     "max_live_level",
     "tissue_surface",
@@ -122,6 +123,34 @@ def tree_mesh(
         if name not in hair.point_data:
             tubes.point_data.remove(name)
     return tubes.merge(hair, merge_points=False)
+
+
+#: the width (mm) a vessel drawn as a line counts for in :func:`tree_fill_mm2`: about a pixel
+#: of a hemisphere filling the view
+LINE_WIDTH_MM = 0.25
+
+
+def tree_fill_mm2(
+    tree, radius_scale: float = 1.0, lines_up_to: int = 0, hide_up_to: int = 0
+) -> float:
+    """The area (mm^2) the tree's mesh at this level of detail covers when seen side-on: the
+    sum of each tube's 2 r L and each line's width times L, hidden vessels left out.
+
+    A 3-D render of a tree is paid per pixel drawn (a software rasteriser is fill-bound: a
+    random tree of long wide tubes took 1.1 s to draw, an annealed one of as many triangles
+    0.12 s), so the window predicts a mesh's render time from this ratio to the last one's.
+    """
+    parent = np.asarray(tree.parent)
+    nterm = np.asarray(tree.n_terminals)
+    xyz = np.asarray(tree.xyz_mm, dtype=float)
+    seg = parent >= 0
+    length = np.zeros(len(parent))
+    length[seg] = np.linalg.norm(xyz[seg] - xyz[parent[seg]], axis=1)
+    r = np.asarray(tree.radius_mm, dtype=float) * float(radius_scale)
+    tube = nterm > max(lines_up_to, hide_up_to) if (lines_up_to or hide_up_to) else seg
+    line = ~tube & (nterm > hide_up_to)
+    tubes = np.sum((2.0 * r * length)[seg & tube])
+    return float(tubes + LINE_WIDTH_MM * np.sum(length[seg & line]))
 
 
 def max_live_level(n_end: int) -> int:

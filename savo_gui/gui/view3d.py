@@ -300,6 +300,9 @@ class TreeView3D(QWidget):
         for a in (self._tree_actor, self._mirror_tree_actor):
             a.GetProperty().SetInterpolationToPhong()
             a.GetProperty().SetSpecular(0.0)  # matte: the paper's figures; cheaper per pixel
+            # the tubes' inner faces are never seen (only through an open end, a pixel or
+            # two): not drawing them took 40 % off a random tree's render (docs/gui.md)
+            a.GetProperty().BackfaceCullingOn()
         self._mirror_tree_actor.SetUserMatrix(self._mirror_matrix)
         self._apply_colours()
 

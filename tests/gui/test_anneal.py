@@ -104,7 +104,9 @@ def test_reopening_a_stopped_run_resumes_where_it_stopped(demo_window, make_wind
     stopped_at, run = _step(w), w.doc.run_dir
     w2 = make_window()
     assert w2.inputs.open_run_dir(run), w2.notifier.texts()
-    assert w2.tree is not None and w2.view3d.n_updates == 1
+    assert w2.tree is not None
+    # its mesh is built off the GUI thread and refined one level at a time
+    qtbot.waitUntil(lambda: w2.detail_settled and w2.view3d.n_updates >= 1, timeout=LONG)
     assert w2.resumable() and w2.run_panel.start_button.text() == "Resume run"
     w2.run_panel.start_button.click()
     qtbot.waitUntil(lambda: w2.controller.last_report is not None, timeout=LONG)

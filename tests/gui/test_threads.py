@@ -155,57 +155,75 @@ class _FakeAnnealer:
         return SimpleNamespace(step=self.step)
 
 
-def _mesh_job(draw_wait_s):
-    return AnnealJob(
-        make_run=lambda: (_FakeAnnealer(), None),
-        build_mesh=lambda tree, live=False: (f"mesh at {tree.step}", {}),
-        mesh_seconds=0.0,
-        draw_wait_s=draw_wait_s,
-        nice=0,
-    )
+def _tree_job(gate=None):
+    return AnnealJob(make_run=lambda: (_FakeAnnealer(), None), tree_seconds=0.0, gate=gate, nice=0)
 
 
-def _first_mesh(gen):
+def _first_tree(gen):
     assert next(gen).phase == "starting"
     upd = gen.send(None)
-    while upd.mesh is None:
+    while upd.tree is None:
         upd = gen.send(None)
     return upd
 
 
-def test_the_anneal_waits_for_each_live_mesh_to_be_drawn():
-    job = _mesh_job(draw_wait_s=30.0)
-    gen = anneal_updates(job)
-    upd = _first_mesh(gen)
-    assert upd.drawn is not None and not upd.drawn.is_set()
+def test_the_worker_hands_over_trees_not_meshes():
+    """Building a mesh took a tenth of the anneal's time in its own thread: the worker now
+    yields the best tree and goes on; the window's mesh thread builds it."""
+    gen = anneal_updates(_tree_job())
+    upd = _first_tree(gen)
+    assert upd.tree.step == upd.report.step
+    assert not hasattr(upd, "mesh")
+    gen.close()
+
+
+def test_no_chunk_runs_while_the_3d_view_renders():
+    """The render gate: while the GUI holds it (a render under way), the anneal starts no new
+    chunk; released, the chunk runs at once."""
+    gate = RenderGate()
+    gen = anneal_updates(_tree_job(gate))
+    _first_tree(gen)
+    gate.hold()
     resumed = threading.Event()
 
     def go_on():
-        gen.send(None)  # the next chunk: only once the mesh is drawn
+        gen.send(None)  # the next chunk: only once the gate is released
         resumed.set()
 
     t = threading.Thread(target=go_on)
     t.start()
-    assert not resumed.wait(0.4)
-    upd.drawn.set()  # the GUI has rendered it
+    assert not resumed.wait(0.3)
+    gate.release()
     assert resumed.wait(5.0)
     t.join(5)
-    assert job.n_draw_timeouts == 0
     gen.close()
 
 
-def test_a_gui_that_never_draws_holds_the_anneal_only_for_draw_wait_s():
-    job = _mesh_job(draw_wait_s=0.2)
-    gen = anneal_updates(job)
-    _first_mesh(gen)
+def test_a_gui_that_never_releases_the_gate_holds_the_anneal_only_briefly():
+    gate = RenderGate()
+    gen = anneal_updates(_tree_job(gate))
+    _first_tree(gen)
+    gate.hold()
     t0 = time.perf_counter()
     gen.send(None)
-    assert 0.15 <= time.perf_counter() - t0 < 5.0
-    assert job.n_draw_timeouts == 1
+    assert 0.3 <= time.perf_counter() - t0 < 5.0  # RenderGate.work's timeout (0.5 s)
     gen.close()
 
 
-def test_with_no_draw_wait_the_updates_carry_no_event():
-    gen = anneal_updates(_mesh_job(draw_wait_s=0.0))
-    assert _first_mesh(gen).drawn is None
+def test_a_render_waits_for_the_chunk_under_way():
+    """While a chunk runs, the gate reports a helper busy (the view waits before rendering)."""
+    gate = RenderGate()
+    seen = []
+
+    class Slow(_FakeAnnealer):
+        def run(self, n):
+            seen.append(gate.busy)
+            return super().run(n)
+
+    job = AnnealJob(make_run=lambda: (Slow(), None), tree_seconds=0.0, gate=gate, nice=0)
+    gen = anneal_updates(job)
+    _first_tree(gen)
+    gen.send(None)
+    assert seen and all(seen)
+    assert not gate.busy  # between chunks
     gen.close()

@@ -39,11 +39,12 @@ def test_tree_updates_are_in_place_and_nothing_accumulates(demo_window):
     assert w.view3d.n_updates >= 16
 
 
-def test_colour_modes_switch_the_colour_array_not_the_geometry(demo_window):
+def test_colour_modes_switch_the_colour_array_not_the_geometry(demo_window, qtbot):
     w = demo_window
     ann = Annealer(w.doc.tissue, w.doc.root_mm, quick(steps=10**9), seed=0)
     ann.run(50_000)
     w.show_tree(ann.best_tree())
+    qtbot.waitUntil(lambda: w.detail_settled, timeout=30_000)
     w.view3d.view_side()
     cells = w.view3d._tree.n_cells
     yellow = hue_mask(w.view3d.screenshot(), (255, 217, 0)).sum()
