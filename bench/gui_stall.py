@@ -53,6 +53,7 @@ def main(argv=None) -> int:
     ap.add_argument(
         "--no-headless", action="store_true", help="skip the headless baseline (same anneal)"
     )
+    ap.add_argument("--headless-only", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument(
         "--no-gate", action="store_true", help="diagnosis: renders do not wait for plot draws"
     )
@@ -60,6 +61,9 @@ def main(argv=None) -> int:
         "--render-budget-ms", type=float, help="diagnosis: the live view's render budget"
     )
     args = ap.parse_args(argv)
+    if args.headless_only:
+        print(f"HEADLESS {_headless_rate(args)!r}")
+        return 0
     os.environ.setdefault("QT_QPA_PLATFORM", "xcb")
     from PySide6.QtCore import QElapsedTimer, QSettings, Qt, QTimer
     from PySide6.QtWidgets import QApplication
@@ -86,7 +90,7 @@ def main(argv=None) -> int:
     if args.plot_nice is not None:
         plots.PLOT_NICE = args.plot_nice
 
-    headless = [] if args.no_headless else [_headless_rate(args)]
+    headless = [] if args.no_headless else [_headless_subprocess(args)]
     win = MainWindow(settings=settings, interactive=False)
     win.resize(1500, 950)
     win.show()
@@ -314,7 +318,7 @@ def main(argv=None) -> int:
     results = [run_once(k) for k in range(args.repeat)]
     win.close()
     if not args.no_headless:  # before and after: the machine's drift shows
-        headless.append(_headless_rate(args))
+        headless.append(_headless_subprocess(args))
     _summary(args, results, headless)
     return 0
 
@@ -341,6 +345,17 @@ def _headless_rate(args) -> float:
     rate = (ann.step - s0) / (time.perf_counter() - t0)
     print(f"headless (savo run's loop, no window): {rate:,.0f} steps/s over {args.seconds:g} s")
     return rate
+
+
+def _headless_subprocess(args) -> float:
+    """:func:`_headless_rate` in a process of its own, as ``savo run`` would be."""
+    import subprocess
+
+    cmd = [sys.executable, __file__, "--headless-only", "--seconds", str(args.seconds)]
+    cmd += ["--n-end", str(args.n_end), "--preset", args.preset]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+    print(out.split("HEADLESS")[0].strip())
+    return float(out.split("HEADLESS")[1])
 
 
 def _summary(args, results: list[dict], headless: list[float]) -> None:
