@@ -48,7 +48,7 @@ from .runs import create_run, new_run_path, resume_run
 from .settings import AppSettings
 from .threads import RenderGate
 from .tree_colours import MeshRecipe
-from .tree_geometry import live_detail, max_live_level
+from .tree_geometry import live_detail, max_live_level, tree_fill_mm2
 from .view3d import TreeView3D, next_live_level
 
 __all__ = ["MainWindow", "STILL_BUDGET_MS"]
@@ -88,6 +88,7 @@ class MainWindow(QMainWindow):
         self._still_tree = None  # the tree being refined for the still view
         self._still_request: MeshRequest | None = None  # its mesh being built, if any
         self._still_forced = False
+        self._still_drawing = False  # a still level shown, its render awaited
         self._shown_level: int | None = None
         self._shown_fill = 0.0  # tree_fill_mm2 of the mesh shown
         #: why the still view stopped short of every vessel as a tube ("" once it shows all)
@@ -443,6 +444,10 @@ class MainWindow(QMainWindow):
             return 0.0  # nothing shown to scale from: the coarsest level is always drawn
         return base + self.view3d.tree_render_ms * fill / self._shown_fill
 
+    def _full_ms(self) -> float:
+        """The predicted render time of the still tree with every vessel as a tube."""
+        return self._predicted_ms(tree_fill_mm2(self._still_tree, self.recipe.radius_scale))
+
     def _on_still_mesh(self, req: MeshRequest) -> None:
         fill = float(req.extras.get("fill_mm2", 0.0))
         predicted = self._predicted_ms(fill)
@@ -453,14 +458,16 @@ class MainWindow(QMainWindow):
                 if self._shown_level
                 else "3-D: the thinnest vessels as lines"
             ) + (
-                f" (every vessel as a tube would take about {predicted / 1e3:.1f} s a frame:"
-                " View > Draw every vessel)"
+                f" (every vessel as a tube would take about {self._full_ms() / 1e3:.1f} s a "
+                "frame: View > Draw every vessel)"
             )
             self.view3d.detail_label.setText(self.detail_note)
             return
+        self._still_drawing = True
         self._show_mesh(req, on_drawn=self._on_still_drawn)
 
     def _on_still_drawn(self) -> None:
+        self._still_drawing = False
         if not self._closing and self._still_tree is not None and not self._still_forced:
             self._request_still(_finer(self._shown_level))
 
@@ -478,7 +485,7 @@ class MainWindow(QMainWindow):
     @property
     def detail_settled(self) -> bool:
         """Whether the still view has stopped refining (tests, screenshots)."""
-        return self._still_request is None and self.meshes.idle
+        return self._still_request is None and not self._still_drawing and self.meshes.idle
 
     def _show_progress(self) -> None:
         if self._pending_report is not None:
