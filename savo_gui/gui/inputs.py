@@ -1,8 +1,10 @@
 """Opening things: the demo, tissue, angiograms, run directories, sessions, dropped files.
 
 Every loader is the io layer's (the same calls as the command line); every failure a user can
-cause is caught here and reported through the window's notifier, and the document is left as
-it was, so the window stays usable.
+cause is caught here and reported through the window's notifier, titled with what the user
+did in the menu's words ("File > Open angiogram"), and the document is left as it was, so the
+window stays usable. A file that may open as another kind of tissue (io's ``open_as``) is
+answered with the menu items that open it so.
 """
 
 from __future__ import annotations
@@ -20,8 +22,8 @@ from savo_gui.io.demo import load_demo
 from savo_gui.io.errors import SegmentationError
 from savo_gui.io.volumes import load_tissue
 
-from .notifier import USER_ERRORS
-from .runs import is_run_dir, open_run
+from .notifier import USER_ERRORS, describe_error
+from .runs import DEMO_ANGIOGRAM, is_run_dir, open_run
 from .session import SESSION_SUFFIX, Session, load_session, save_session
 
 __all__ = ["InputActions", "IMAGE_FILTER", "TISSUE_KINDS"]
@@ -39,6 +41,8 @@ TISSUE_KINDS = {
 #: an angiogram is resampled onto the tissue grid refined this many times when the tissue's
 #: voxels are coarser than 1.5 mm (the demo's 2 mm tissue gets a 1 mm angiogram view)
 ANGIO_REFINE = 2
+#: an angiogram covering less than this fraction of the tissue draws a warning dialog
+ANGIO_MIN_COVERAGE = 0.5
 
 
 class InputActions(QObject):
@@ -52,13 +56,24 @@ class InputActions(QObject):
     def doc(self):
         return self.w.doc
 
+    def words(self, key: str, fallback: str = "") -> str:
+        """The menu's words for action ``key`` ("File > Open angiogram")."""
+        return getattr(self.w, "menu_words", {}).get(key, fallback)
+
+    def _report(self, title: str, err: BaseException) -> None:
+        text = describe_error(err)
+        other = [self.words(f"open_{k}") for k in getattr(err, "open_as", ())]
+        if any(other):
+            text += "; use " + " or ".join(o for o in other if o)
+        self.w.notifier.error(title, text)
+
     @contextmanager
     def _guard(self, title: str):
         QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
         try:
             yield
         except USER_ERRORS as e:
-            self.w.notifier.user_error(title, e)
+            self._report(title, e)
         finally:
             QApplication.restoreOverrideCursor()
 
@@ -73,7 +88,7 @@ class InputActions(QObject):
         if self._busy("opening the demo"):
             return False
         ok = False
-        with self._guard("Opening the demo"):
+        with self._guard(self.words("demo", "Opening the demo")):
             demo = load_demo()
             self.doc.set_tissue(demo.tissue, {"kind": "demo"}, root_mm=demo.root_mm)
             self.doc.set_angiogram(demo.angiogram, None)  # comes with the demo: no path
@@ -87,33 +102,43 @@ class InputActions(QObject):
             ok = True
         return ok
 
-    def open_tissue(self, paths, kind: str = "auto") -> bool:
+    def open_tissue(self, paths, kind: str = "auto", action: str | None = None) -> bool:
+        """Open ``paths`` as tissue of ``kind``; a failure is reported as ``action`` (default:
+        the File menu's item for ``kind``)."""
         if self._busy("opening a tissue"):
             return False
         paths = [str(p) for p in paths]
         ok = False
-        with self._guard("Opening tissue"):
+        name = Path(paths[0]).name if paths else "tissue"
+        with self._guard(action or self.words(f"open_{kind}", f"Opening {name}")):
             tissue = load_tissue(paths if len(paths) > 1 else paths[0], kind=kind)
             self.doc.set_tissue(tissue, {"kind": kind, "paths": paths})
             self.w.settings.add_recent(kind, paths)
             ok = True
         return ok
 
-    def open_angiogram(self, path) -> bool:
+    def open_angiogram(self, path, remember: bool = True) -> bool:
+        """Open the angiogram ``path`` over the open tissue; ``remember`` it in File > Recent
+        (not when it comes with a reopened run)."""
         t = self.doc.tissue
         if t is None:
             self.w.notifier.status("Open a tissue before its angiogram")
             return False
         ok = False
-        with self._guard("Opening the angiogram"):
+        with self._guard(self.words("open_angiogram", "Opening the angiogram")):
             refine = ANGIO_REFINE if float(np.min(t.voxel_size_mm)) > 1.5 else 1
             vol = load_angiogram(str(path), t, refine=refine)
             self.doc.set_angiogram(vol, str(path))
-            self.w.settings.add_recent("angiogram", [str(path)])
+            if remember:
+                self.w.settings.add_recent("angiogram", [str(path)])
             cov = vol.meta.get("tissue_coverage")
-            if cov is not None and cov < 0.5:
-                self.w.notifier.status(
-                    f"Warning: the angiogram covers only {100 * cov:.0f}% of the tissue"
+            if cov is not None and cov < ANGIO_MIN_COVERAGE:
+                self.w.notifier.warning(
+                    "The angiogram covers little of the tissue",
+                    f"{Path(path).name} covers only {100 * cov:.1f} % of the tissue. It is "
+                    "shown where it overlaps; if it should cover the whole brain, it is "
+                    "probably of another subject or in another space (check that both "
+                    "images share the scanner's world coordinates).",
                 )
             ok = True
         return ok
@@ -123,7 +148,7 @@ class InputActions(QObject):
         if self._busy("opening a run"):
             return False
         ok = False
-        with self._guard("Opening the run directory"):
+        with self._guard(self.words("open_run", "Opening the run directory")):
             info = open_run(path)
             self.doc.set_tissue(
                 info.tissue, {"kind": "run", "paths": [str(info.path)]}, root_mm=info.root_mm
@@ -137,13 +162,32 @@ class InputActions(QObject):
             )
             if info.tree is not None:
                 self.w.show_tree(info.tree)
+            # its cost history, replayed into the live plots as the anneal reported it
+            for report in info.history:
+                self.w.plots.append(report)
+            self.w.plots.redraw_all()
             self.w.settings.add_recent("run", [str(info.path)])
             self.w.notifier.status(
                 f"Run {info.path.name}: {info.state} at step {info.step:,} of {info.steps:,}"
                 + ("" if info.state == "finished" else "; Start resumes it")
             )
             ok = True
+        if ok and info.angiogram:
+            self._open_run_angiogram(info.angiogram)
         return ok
+
+    def _open_run_angiogram(self, source: str) -> None:
+        """The angiogram a reopened run was made beside (params.toml's ``[source]``)."""
+        if source == DEMO_ANGIOGRAM:
+            with self._guard("Opening the demo's angiogram"):
+                self.doc.set_angiogram(load_demo().angiogram, None)
+        elif Path(source).is_file():
+            self.open_angiogram(source, remember=False)
+        else:
+            self.w.notifier.status(
+                f"The run's angiogram {source} is no longer there: File > Open angiogram "
+                "opens another"
+            )
 
     # --- sessions ---
     def session(self) -> Session:
@@ -162,7 +206,7 @@ class InputActions(QObject):
     def save_session(self, path) -> bool:
         path = Path(path)
         ok = False
-        with self._guard("Saving the session"):
+        with self._guard(self.words("save_session", "Saving the session")):
             save_session(path, self.session())
             self.w.settings.add_recent("session", [str(path)])
             self.w.notifier.status(f"Session saved to {path}")
@@ -173,7 +217,7 @@ class InputActions(QObject):
         if self._busy("opening a session"):
             return False
         ok = False
-        with self._guard("Opening the session"):
+        with self._guard(self.words("open_session", "Opening the session")):
             s = load_session(path)
             self.apply_session(s)
             self.w.settings.add_recent("session", [str(path)])
@@ -215,7 +259,11 @@ class InputActions(QObject):
         if p.is_dir():
             if is_run_dir(p):
                 return self.open_run_dir(p)
-            self.w.notifier.error("Opening a folder", f"{p}: not a run directory (no params.toml)")
+            self.w.notifier.error(
+                f"Opening {p.name}",
+                f"{p}: not a run directory (a run's folder holds params.toml); open a run's "
+                f"folder with {self.words('open_run', 'File > Open run directory')}",
+            )
             return False
         if p.name.endswith(".json"):
             return self.open_session(p)
@@ -238,22 +286,26 @@ class InputActions(QObject):
         paths = [Path(p) for p in paths]
         if len(paths) == 1 and (paths[0].is_dir() or paths[0].name.endswith(".json")):
             return self.open_path(paths[0])
+        dropped = "Files dropped on the window"
         if len(paths) == 2:
-            return self.open_tissue(paths, kind="probabilities")
+            return self.open_tissue(
+                paths, kind="probabilities", action=f"{dropped} (as grey/white probability maps)"
+            )
         if len(paths) != 1:
             self.w.notifier.error(
-                "Dropped files",
-                "drop one image, two probability maps, a session file or a run folder",
+                dropped,
+                f"{len(paths)} files: drop one image, two probability maps, a session file or "
+                "a run folder",
             )
             return False
         if self.doc.tissue is None:
-            return self.open_tissue(paths)
+            return self.open_tissue(paths, action=dropped)
         try:
             tissue = load_tissue(str(paths[0]), kind="labels")
         except SegmentationError:
             return self.open_angiogram(paths[0])
         except USER_ERRORS as e:
-            self.w.notifier.user_error("Opening the dropped file", e)
+            self._report(dropped, e)
             return False
         self.doc.set_tissue(tissue, {"kind": "labels", "paths": [str(paths[0])]})
         self.w.settings.add_recent("labels", [str(paths[0])])

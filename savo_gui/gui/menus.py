@@ -1,19 +1,24 @@
 """The window's menus: File, Edit, View, Run, Export, Help.
 
 Every action calls a method of the window's helpers; ``window.menu_actions`` maps a short
-name to each QAction so tests and the toolbar can find them.
+name to each QAction so tests and the toolbar can find them, and ``window.menu_words`` to
+the words a user sees ("File > Open angiogram"), with which messages name what they did.
 """
 
 from __future__ import annotations
 
 from functools import partial
+from pathlib import Path
 
 from PySide6.QtGui import QAction, QKeySequence
 from PySide6.QtWidgets import QMenu
 
 from savo_gui import __version__
+from savo_gui.io.rundir import read_status
 
+from .exports import EXPORTS
 from .inputs import TISSUE_KINDS
+from .runs_panel import STATE_WORDS
 
 __all__ = ["build_menus"]
 
@@ -28,11 +33,17 @@ def _act(window, menu: QMenu, key: str, text: str, slot, shortcut=None, tip: str
     a.triggered.connect(slot)
     menu.addAction(a)
     window.menu_actions[key] = a
+    window.menu_words[key] = f"{_plain(menu.title())} > {_plain(text)}"
     return a
 
 
+def _plain(text: str) -> str:
+    """A menu's or an action's words as shown: no '&' mnemonic, no trailing '...'."""
+    return text.replace("&&", "\0").replace("&", "").replace("\0", "&").removesuffix("...")
+
+
 def build_menus(w) -> None:
-    w.menu_actions = {}
+    w.menu_actions, w.menu_words = {}, {}
     mb = w.menuBar()
     inputs, exports = w.inputs, w.exports
 
@@ -119,6 +130,10 @@ def build_menus(w) -> None:
     v.addSeparator()
     v.addAction(w.run_dock.toggleViewAction())
     v.addAction(w.plots_dock.toggleViewAction())
+    runs = w.runs_dock.toggleViewAction()
+    runs.setStatusTip("Every run in the runs folder: reopen, resume, compare or delete")
+    v.addAction(runs)
+    w.menu_actions["runs"] = runs
 
     r = mb.addMenu("&Run")
     _act(w, r, "start", "&Start", w.start_run, "F5")
@@ -127,12 +142,27 @@ def build_menus(w) -> None:
     _act(w, r, "stop", "S&top", w.controller.stop, "F8")
 
     x = mb.addMenu("E&xport")
-    _act(w, x, "export_povray", "POV-Ray scene...", exports.povray_dialog)
-    _act(w, x, "export_csv", "Morphometry CSV...", exports.morphometry_csv_dialog)
-    _act(w, x, "export_vtp", "VTP (ParaView)...", exports.vtp_dialog)
-    _act(w, x, "export_swc", "SWC...", exports.swc_dialog)
-    _act(w, x, "export_nifti", "Territory NIfTI...", exports.territory_nifti_dialog)
-    _act(w, x, "export_png", "PNG screenshot...", exports.screenshot_dialog)
+    for kind, (text, _filter, _ending) in EXPORTS.items():
+        _act(w, x, f"export_{kind}", text + "...", partial(exports.dialog, kind))
+    x.addSeparator()
+    _act(
+        w,
+        x,
+        "export_all",
+        "Export all...",
+        exports.export_all_dialog,
+        "Ctrl+E",
+        "Every export above, and the tree.csv table, into one folder",
+    )
+    _act(
+        w,
+        x,
+        "export_render",
+        "Render with POV-Ray...",
+        exports.render_povray_dialog,
+        None,
+        "Write the POV-Ray scene, render it and show the picture",
+    )
 
     h = mb.addMenu("&Help")
     _act(w, h, "notices", "Demo data notices", partial(_show_notices, w))
@@ -148,10 +178,38 @@ def _fill_recent(w) -> None:
         a.setEnabled(False)
         return
     for entry in entries:
-        a = m.addAction(f"{entry['kind']}: " + " + ".join(entry["paths"]))
+        a = m.addAction(_recent_label(entry))
+        a.setToolTip(" + ".join(entry["paths"]))
         a.triggered.connect(partial(w.inputs.open_recent, entry))
     m.addSeparator()
     m.addAction("Clear", w.settings.clear_recent)
+
+
+#: how each kind of recent entry reads in File > Recent
+_RECENT_KINDS = {
+    "run": "Run",
+    "session": "Session",
+    "angiogram": "Angiogram",
+    "labels": "Label map",
+    "probabilities": "Probability maps",
+    "t1": "T1 + mask",
+    "auto": "Tissue",
+}
+
+
+def _recent_label(entry: dict) -> str:
+    """ "Run 20261217-0912-demo-256 (stopped at step 1,234 of 5,000)", "Label map
+    aseg.nii.gz": the kind in words, the file names (the full paths are the tooltip)."""
+    kind = _RECENT_KINDS.get(entry["kind"], entry["kind"])
+    names = " + ".join(Path(p).name for p in entry["paths"])
+    if entry["kind"] == "run" and entry["paths"]:
+        st = read_status(entry["paths"][0])
+        if st.get("state", "unknown") == "unknown":
+            return f"{kind} {names} (not found)"
+        state = STATE_WORDS.get(st["state"], st["state"]).lower()
+        step, steps = int(st.get("step", 0)), int(st.get("steps", 0))
+        return f"{kind} {names} ({state}, step {step:,} of {steps:,})"
+    return f"{kind} {names}"
 
 
 def _show_notices(w) -> None:
