@@ -542,6 +542,13 @@ class MainWindow(QMainWindow):
             return 0.0  # nothing shown to scale from: the coarsest level is always drawn
         return base + self.view3d.tree_render_ms * fill / self._shown_fill
 
+    def _within_still_budget(self, predicted_ms: float) -> bool:
+        """Whether a render predicted to take ``predicted_ms`` may be shown: within
+        :data:`STILL_BUDGET_MS`, or its tree part within half of it where the bare scene
+        alone takes more than half (a loaded machine: the tree still gets some detail)."""
+        base = self.view3d.base_render_ms or 0.0
+        return predicted_ms - base <= max(STILL_BUDGET_MS - base, 0.5 * STILL_BUDGET_MS)
+
     def _full_ms(self) -> float:
         """The predicted render time of the still tree with every vessel as a tube."""
         return self._predicted_ms(tree_fill_mm2(self._still_tree, self.recipe.radius_scale))
@@ -549,7 +556,7 @@ class MainWindow(QMainWindow):
     def _on_still_mesh(self, req: MeshRequest) -> None:
         fill = float(req.extras.get("fill_mm2", 0.0))
         predicted = self._predicted_ms(fill)
-        if predicted > STILL_BUDGET_MS and not self._still_forced:
+        if not self._within_still_budget(predicted) and not self._still_forced:
             hide = live_detail(self._shown_level)[1] if self._shown_level is not None else 0
             self.detail_note = (
                 f"3-D: vessels feeding more than {hide} terminals"

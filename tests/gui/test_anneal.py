@@ -42,6 +42,8 @@ def test_quick_preview_anneal_shows_the_tree_in_territory_colours(demo_window, q
     assert "Finished" in w.notifier.texts("status")
     # the picture, from the side (the paper's territories: front, side, rear): every
     # territory's colour is there, on that territory's vessels, and centred where they are
+    w.draw_every_vessel()  # whatever the machine's load makes the still view's budget allow
+    qtbot.waitUntil(lambda: w.detail_settled and w._shown_level is None, timeout=LONG)
     w.view3d.view_side()
     img = w.view3d.screenshot()
     terr, tree = w.tree_values["territory"], w.tree

@@ -18,6 +18,8 @@ from savo_gui.io.swc import read_swc
 @pytest.fixture
 def run_window(window, finished_run, qtbot):
     assert window.inputs.open_run_dir(finished_run), window.notifier.texts()
+    # the tree's mesh is built off the GUI thread and refined level by level
+    qtbot.waitUntil(lambda: window.detail_settled and window.view3d.n_updates > 0, timeout=60_000)
     return window
 
 

@@ -23,8 +23,10 @@ def _tree(w, steps=50_000):
     return ann.best_tree()
 
 
-def test_a_cheap_tree_is_refined_to_every_vessel_as_a_tube(demo_window, qtbot):
+def test_a_cheap_tree_is_refined_to_every_vessel_as_a_tube(demo_window, qtbot, monkeypatch):
     w = demo_window
+    # within any budget a loaded test machine leaves (the budget's own test is below)
+    monkeypatch.setattr(mw, "STILL_BUDGET_MS", 1e6)
     tree = _tree(w)
     w.show_tree(tree)
     qtbot.waitUntil(lambda: w.detail_settled, timeout=30_000)
