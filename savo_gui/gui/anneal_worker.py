@@ -81,6 +81,8 @@ class AnnealUpdate:
     notes: list[str] = field(default_factory=list)  # problems the user should hear about
     run_dir: object | None = None  # path of the run directory
     saved: bool = True  # whether the last checkpoint attempt succeeded
+    #: when the run ends: the final tree's cost.json (None if it could not be written)
+    cost: dict | None = None
 
 
 def anneal_updates(job: AnnealJob):
@@ -117,7 +119,7 @@ def _updates(job: AnnealJob):
 
 def _run(job: AnnealJob, annealer, rundir):
     """The run service (:func:`savo_gui.io.rundir.run_chunks`, the loop of ``savo run`` and
-    every ensemble member) with the GUI's yields: live meshes, notes, Stop."""
+    every ensemble member) with the GUI's yields: live trees, notes, Stop."""
     run_path = getattr(rundir, "path", None)
     gate = job.gate if job.gate is not None else RenderGate()
     last_tree = -1.0
@@ -161,6 +163,7 @@ def _run(job: AnnealJob, annealer, rundir):
             notes=result["notes"],
             run_dir=run_path,
             saved=result["saved"],
+            cost=result["cost"],
         )
         return annealer
     except RuntimeError as e:

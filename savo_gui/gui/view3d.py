@@ -1,4 +1,6 @@
-"""The embedded 3-D view: translucent tissue surface, the tree as tubes, the root marker.
+"""The embedded 3-D view: translucent tissue surface, the tree as tubes, the root marker, the
+outlines of the three slices the slice views show, and the anatomical directions (a cube in
+the corner, letters at the edges).
 
 The tree's mesh is built off the GUI thread (:mod:`.tree_geometry`);
 :meth:`TreeView3D.set_tree_mesh` only shallow-copies it into the one polydata the actors
@@ -29,7 +31,10 @@ from PySide6.QtWidgets import (
 )
 from vtkmodules.vtkCommonCore import vtkLookupTable
 from vtkmodules.vtkCommonMath import vtkMatrix4x4
+from vtkmodules.vtkRenderingAnnotation import vtkCornerAnnotation
+from vtkmodules.vtkRenderingFreeType import vtkVectorText
 
+from .slicing import PLANE_COLOURS, direction_letter
 from .threads import RenderGate
 from .tree_colours import MIRROR_TERRITORY_RGB, TERRITORY_RGB, UNASSIGNED_RGB
 from .tree_geometry import (
@@ -92,6 +97,98 @@ CAMERA_VIEWS = {
 _BACKGROUND = (0.97, 0.97, 0.98)  # light, as the paper's POV-Ray figures
 #: the translucent tissue surface is decimated to about this many triangles (render cost)
 SURFACE_TRIANGLES = 12_000
+#: the orientation cube's corner of the view (x0, y0, x1, y1 as fractions of the view)
+MARKER_VIEWPORT = (0.0, 0.0, 0.17, 0.17)
+
+
+#: the letter on each face of the orientation cube: (axis, sign of the face's outward normal)
+#: -> letter, and the direction that is up on that face as read (world RAS: +x right, +y
+#: anterior, +z superior; S and I upright with anterior up, as the Bottom and Top views show)
+CUBE_FACES = {
+    (0, +1): ("R", (0, 0, 1)),
+    (0, -1): ("L", (0, 0, 1)),
+    (1, +1): ("A", (0, 0, 1)),
+    (1, -1): ("P", (0, 0, 1)),
+    (2, +1): ("S", (0, 1, 0)),
+    (2, -1): ("I", (0, 1, 0)),
+}
+_FACE_GREYS = (225, 205, 185)  # x, y, z faces: shades enough to see the cube's corners
+
+
+def orientation_cube_mesh() -> pv.PolyData:
+    """The orientation cube as one mesh: a unit cube with light grey faces and each face's
+    letter (:data:`CUBE_FACES`) flat on it in dark grey, readable from outside. Cell arrays:
+    "rgb" (colours) and "letter" (the letter's code point, 0 on the cube's faces).
+
+    One mesh is one draw call: VTK's vtkAnnotatedCubeActor (a cube and six text actors, lit)
+    added 3.6 ms of CPU to every render on llvmpipe, this 0.4 ms (docs/gui.md)."""
+    parts, letters = [pv.Cube()], [0] * 6
+    rgb = [(_FACE_GREYS[a],) * 3 for a in (0, 0, 1, 1, 2, 2)]  # pv.Cube's faces: -x +x -y ...
+    for (axis, sign), (letter, up) in CUBE_FACES.items():
+        text = vtkVectorText()
+        text.SetText(letter)
+        text.Update()
+        glyph = pv.wrap(text.GetOutput()).triangulate()
+        pts = glyph.points - (glyph.bounds[0] + glyph.bounds[1]) / 2 * np.array([1, 0, 0])
+        pts[:, 1] -= (glyph.bounds[2] + glyph.bounds[3]) / 2
+        pts *= 0.6 / max(glyph.bounds[3] - glyph.bounds[2], 1e-9)  # 0.6 of the face high
+        n = np.zeros(3)
+        n[axis] = sign
+        u = np.asarray(up, dtype=float)
+        x = np.cross(u, n)  # the text's left-to-right, seen from outside
+        glyph.points = np.outer(pts[:, 0], x) + np.outer(pts[:, 1], u) + 0.505 * n
+        parts.append(glyph)
+        letters += [ord(letter)] * glyph.n_cells
+        rgb += [(40, 40, 50)] * glyph.n_cells
+    mesh = pv.merge(parts, merge_points=False)
+    mesh.clear_data()
+    mesh.cell_data["rgb"] = np.array(rgb, dtype=np.uint8)
+    mesh.cell_data["letter"] = np.array(letters, dtype=np.int32)
+    return mesh
+
+
+def orientation_cube() -> pv.Actor:
+    """:func:`orientation_cube_mesh` as an actor with flat colours (no lighting)."""
+    mapper = pv.DataSetMapper(orientation_cube_mesh())
+    mapper.SetScalarModeToUseCellFieldData()
+    mapper.SelectColorArray("rgb")
+    mapper.SetColorModeToDirectScalars()
+    mapper.ScalarVisibilityOn()
+    actor = pv.Actor(mapper=mapper)
+    actor.prop.lighting = False
+    return actor
+
+
+#: vtkCornerAnnotation's slots for the left, right, upper and lower edges
+_EDGE_SLOTS = {"left": 6, "right": 5, "top": 7, "bottom": 4}
+
+
+def edge_letters(direction_of_projection, view_up) -> dict[str, str]:
+    """The anatomical letters at the view's edges for a camera looking along
+    ``direction_of_projection`` with ``view_up`` up (as the slice views' edge letters)."""
+    dop = np.asarray(direction_of_projection, dtype=float)
+    up = np.asarray(view_up, dtype=float)
+    up = up - dop * np.dot(up, dop) / np.dot(dop, dop)  # the part of view-up on the screen
+    right = np.cross(dop, up)
+    return {
+        "left": direction_letter(-right),
+        "right": direction_letter(right),
+        "top": direction_letter(up),
+        "bottom": direction_letter(-up),
+    }
+
+
+def slice_outlines(outlines: dict) -> pv.PolyData:
+    """One polydata of closed lines, one per slice ({view name: (4, 3) corners in mm}),
+    coloured by :data:`~.slicing.PLANE_COLOURS` (cell array "rgb")."""
+    names = list(outlines)
+    points = np.concatenate([np.asarray(outlines[n], dtype=float) for n in names])
+    lines = np.concatenate(
+        [[5, 4 * i, 4 * i + 1, 4 * i + 2, 4 * i + 3, 4 * i] for i in range(len(names))]
+    )
+    mesh = pv.PolyData(points, lines=lines)
+    mesh.cell_data["rgb"] = np.array([PLANE_COLOURS[n] for n in names], dtype=np.uint8)
+    return mesh
 
 
 def _territory_lut(rgb: np.ndarray) -> vtkLookupTable:
@@ -137,6 +234,8 @@ class TreeView3D(QWidget):
 
     screenshotRequested = Signal()
     radiusScaleChanged = Signal(float)
+    markerShownChanged = Signal(bool)
+    slicesShownChanged = Signal(bool)
 
     def __init__(self, parent=None, gate: RenderGate | None = None):
         super().__init__(parent)
@@ -202,6 +301,27 @@ class TreeView3D(QWidget):
         # transparency costs extra full-screen passes, several times the render on llvmpipe
         self.plotter.renderer.SetUseOIT(False)
         lay.addWidget(self.plotter.interactor, 1)
+        # drawn in a small renderer of its own in the corner, turning with the camera
+        self.marker = self.plotter.add_orientation_widget(
+            orientation_cube(), interactive=False, viewport=MARKER_VIEWPORT
+        )
+        # and the letters at the edges, as in the slice views (the paper's views look straight
+        # at one face of the cube: it alone cannot say which way is up)
+        self.edge_annotation = vtkCornerAnnotation()
+        self.edge_annotation.SetMaximumFontSize(18)
+        self.edge_annotation.SetMinimumFontSize(11)
+        tp = self.edge_annotation.GetTextProperty()
+        tp.SetColor(0.3, 0.3, 0.36)
+        tp.SetBold(True)
+        self.edge_annotation.SetPickable(False)
+        self.plotter.renderer.AddViewProp(self.edge_annotation)
+        self._edge_text: dict[str, str] = {}
+        # before every render, the interactor's own (a mouse drag) included
+        self.plotter.renderer.AddObserver("StartEvent", self._update_edge_letters)
+        self._outlines: dict | None = None
+        self._slices = pv.PolyData()
+        self._slices_actor = None
+        self.slices_shown = True
         self._surface_actor = None
         self._mirror_surface_actor = None
         self._tree = pv.PolyData()
@@ -274,6 +394,66 @@ class TreeView3D(QWidget):
                 sphere, color="black", name="root", render=False
             )
         self.request_render()
+
+    # --- the slices and the orientation cube ---
+    def set_slice_planes(self, outlines: dict | None) -> None:
+        """Outline the slices shown ({view name: (4, 3) corners in world mm}; None: none).
+        Renders only when they are shown (the slice views send only moves of a slice)."""
+        self._outlines = outlines
+        if self.slices_shown:
+            self._show_outlines()
+
+    def _show_outlines(self) -> None:
+        if self._outlines is None:
+            self._slices.shallow_copy(pv.PolyData())
+        else:
+            self._slices.shallow_copy(slice_outlines(self._outlines))
+            if self._slices_actor is None:
+                self._slices_actor = self.plotter.add_mesh(
+                    self._slices,
+                    scalars="rgb",
+                    rgb=True,
+                    line_width=2.0,
+                    lighting=False,
+                    pickable=False,
+                    show_scalar_bar=False,
+                    name="slices",
+                    render=False,
+                )
+                # the camera frames the tissue and the tree, not the (larger) image box
+                self._slices_actor.SetUseBounds(False)
+        self._slices.Modified()
+        self.request_render()
+
+    def set_slices_shown(self, on: bool) -> None:
+        """Show or hide the outlines of the slices (View > Slices in the 3-D view)."""
+        self.slices_shown = bool(on)
+        self.slicesShownChanged.emit(self.slices_shown)
+        if self._slices_actor is not None:
+            self._slices_actor.SetVisibility(self.slices_shown)
+        if self.slices_shown:
+            self._show_outlines()
+        else:
+            self.request_render()
+
+    def set_marker_shown(self, on: bool) -> None:
+        """Show or hide the orientation cube."""
+        self.marker.SetEnabled(bool(on))
+        self.edge_annotation.SetVisibility(bool(on))
+        self.markerShownChanged.emit(bool(on))
+        self.request_render()
+
+    @property
+    def marker_shown(self) -> bool:
+        return bool(self.marker.GetEnabled())
+
+    def _update_edge_letters(self, *_args) -> None:
+        cam = self.plotter.renderer.GetActiveCamera()
+        letters = edge_letters(cam.GetDirectionOfProjection(), cam.GetViewUp())
+        if letters != self._edge_text:
+            self._edge_text = letters
+            for edge, letter in letters.items():
+                self.edge_annotation.SetText(_EDGE_SLOTS[edge], letter)
 
     # --- the tree ---
     def clear_tree(self) -> None:
@@ -411,6 +591,8 @@ class TreeView3D(QWidget):
             "colour_by": self.colour_mode,
             "mirrored": self.mirrored,
             "radius_scale": self.radius_spin.value(),
+            "slice_planes": self.slices_shown,
+            "orientation_marker": self.marker_shown,
             "camera": {
                 "position": list(cam.position),
                 "focal_point": list(cam.focal_point),
@@ -425,6 +607,10 @@ class TreeView3D(QWidget):
             self.set_mirrored(bool(state["mirrored"]))
         if "radius_scale" in state:
             self.radius_spin.setValue(float(state["radius_scale"]))
+        if "slice_planes" in state:
+            self.set_slices_shown(bool(state["slice_planes"]))
+        if "orientation_marker" in state:
+            self.set_marker_shown(bool(state["orientation_marker"]))
         cam = state.get("camera")
         if cam:
             self.plotter.camera.position = cam["position"]
