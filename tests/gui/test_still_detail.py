@@ -42,8 +42,8 @@ def test_refinement_stops_where_the_next_render_would_exceed_the_budget(
     demo_window, qtbot, monkeypatch
 ):
     w = demo_window
-    # a budget so small that nothing finer than the first (coarsest) level may be drawn
-    monkeypatch.setattr(mw, "STILL_BUDGET_MS", 1e-6)
+    # a budget no render fits: nothing finer than the first (coarsest) level may be drawn
+    monkeypatch.setattr(mw, "STILL_BUDGET_MS", -1.0)
     tree = _tree(w)
     w.show_tree(tree)
     qtbot.waitUntil(lambda: w.detail_settled and w.detail_note != "", timeout=30_000)
