@@ -131,6 +131,16 @@ def build_menus(w) -> None:
     marker.setCheckable(True)
     marker.setChecked(w.view3d.marker_shown)
     w.view3d.markerShownChanged.connect(marker.setChecked)
+    _act(
+        w,
+        v,
+        "draw_every_vessel",
+        "Draw every vessel",
+        w.draw_every_vessel,
+        None,
+        "Every vessel as a tube, however long it takes to draw (a stopped random tree can "
+        "take a second a frame)",
+    )
     v.addSeparator()
     v.addAction(w.run_dock.toggleViewAction())
     v.addAction(w.plots_dock.toggleViewAction())

@@ -49,6 +49,8 @@ def test_quick_preview_anneal_shows_the_tree_in_territory_colours(demo_window, q
     assert all(p.ax.get_xlim() == (0.0, 400_000) for p in w.plots.canvases)
     # the picture, from the side (the paper's territories: front, side, rear): every
     # territory's colour is there, on that territory's vessels, and centred where they are
+    w.draw_every_vessel()  # whatever the machine's load makes the still view's budget allow
+    qtbot.waitUntil(lambda: w.detail_settled and w._shown_level is None, timeout=LONG)
     w.view3d.view_side()
     img = w.view3d.screenshot()
     terr, tree = w.tree_values["territory"], w.tree
@@ -111,7 +113,9 @@ def test_reopening_a_stopped_run_resumes_where_it_stopped(demo_window, make_wind
     stopped_at, run = _step(w), w.doc.run_dir
     w2 = make_window()
     assert w2.inputs.open_run_dir(run), w2.notifier.texts()
-    assert w2.tree is not None and w2.view3d.n_updates == 1
+    assert w2.tree is not None
+    # its mesh is built off the GUI thread and refined one level at a time
+    qtbot.waitUntil(lambda: w2.detail_settled and w2.view3d.n_updates >= 1, timeout=LONG)
     assert w2.resumable() and w2.run_panel.start_button.text() == "Resume run"
     w2.run_panel.start_button.click()
     qtbot.waitUntil(lambda: w2.controller.last_report is not None, timeout=LONG)
