@@ -163,6 +163,7 @@ def main(argv=None) -> int:
         poll.stop()
 
     def run_once(k: int) -> dict:
+        timer.start()  # stopped at the end of the last run
         spin(lambda: False, 1.0)  # settle
         sampler = _StackSampler(threading.main_thread().ident) if args.profile else None
         # the tick clock (QElapsedTimer: CLOCK_MONOTONIC) minus time.monotonic()

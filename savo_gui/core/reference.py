@@ -81,11 +81,15 @@ def segment_voxels(p_idx: np.ndarray, q_idx: np.ndarray, shape) -> np.ndarray:
     return g[ok]
 
 
-def segments_voxels(p_idx: np.ndarray, q_idx: np.ndarray, shape, max_candidates=2_000_000):
+def segments_voxels(p_idx: np.ndarray, q_idx: np.ndarray, shape, max_candidates=250_000):
     """:func:`segment_voxels` for many segments at once: (segment index, voxel ijk) pairs.
 
     Candidates are each segment's bounding box of voxels; each is kept when the slab test
-    finds the segment meeting its cube. Segments are processed in groups of bounded size.
+    finds the segment meeting its cube. Segments are processed in groups of bounded size
+    (the same pairs in the same order for any size): 250,000 candidates keep each numpy call,
+    which holds the GIL, to a few milliseconds (groups of 2 million held it 150 ms at a time,
+    stalling the desktop application's window while a stopped run wrote its cost.json) and
+    were faster too (6.0 s against 9.0 s for a random 4096-terminal tree).
     """
     p_idx = np.atleast_2d(np.asarray(p_idx, float))
     q_idx = np.atleast_2d(np.asarray(q_idx, float))

@@ -198,11 +198,12 @@ class ExportActions(QObject):
 
     def scene_writer(self, path, **size_and_view):
         """A call that writes the current tree's POV-Ray scene at ``path`` (a ``.pov`` name)
-        and returns it, with the 3-D view's radius scale and mirror read now."""
+        and returns it, with the 3-D view's radius scale and mirror read now; with the legend
+        (colour key, directions, scale bar), as ``savo export --render`` draws it."""
         return partial(
             tree_exports.write_povray, self.w.tree, path,
             radius_scale=self.w.view3d.radius_spin.value(),
-            mirror_plane_x_mm=self._mirror_plane(), **size_and_view,
+            mirror_plane_x_mm=self._mirror_plane(), legend=True, **size_and_view,
         )  # fmt: skip
 
     # --- runs ---

@@ -57,7 +57,11 @@ __all__ = ["MainWindow", "STILL_BUDGET_MS"]
 #: a tree that stays on screen (stopped, paused, finished, opened) is drawn in more detail, one
 #: level at a time, only while a render is predicted to take at most this long: every render
 #: holds the window (and a rotation renders every frame). Beyond it, View > Draw every vessel.
-STILL_BUDGET_MS = 80.0
+STILL_BUDGET_MS = 60.0
+
+#: at most one live tree every this many seconds: each render holds the anneal back (the chunks
+#: wait at the render gate), and 5 a second kept it at 79 % of its headless speed, 3 at 8x %
+LIVE_INTERVAL_S = 0.3
 
 
 class MainWindow(QMainWindow):
@@ -515,7 +519,7 @@ class MainWindow(QMainWindow):
                 max_live_level(self.doc.params.n_end),
                 self._level_costs,
             )
-            self.recipe.min_interval_s = max(0.2, 4e-3 * self.view3d.last_render_ms)
+            self.recipe.min_interval_s = max(LIVE_INTERVAL_S, 4e-3 * self.view3d.last_render_ms)
         self._show_mesh(req)
 
     def _show_mesh(self, req: MeshRequest, on_drawn=None) -> None:

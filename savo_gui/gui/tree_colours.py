@@ -79,7 +79,7 @@ class MeshRecipe:
         self.live_level = 0
         #: the worker builds live meshes at most this often; the window sets it from the
         #: render time so that rendering takes at most a quarter of the GUI thread's time
-        self.min_interval_s = 0.2
+        self.min_interval_s = 0.3
 
     def __call__(self, tree: VascularTree, live: bool = False):
         return self.build(tree, self.live_level if live else None)

@@ -94,12 +94,15 @@ def write_povray(
     view: str = "inferior",
     width: int | None = None,
     height: int | None = None,
+    legend: bool = False,
 ) -> PovScene:
-    """``<stem>.pov`` and ``<stem>.ini`` (``povray <stem>.ini`` renders ``<stem>.png``)."""
+    """``<stem>.pov`` and ``<stem>.ini`` (``povray <stem>.ini`` renders ``<stem>.png``);
+    ``legend`` adds the colour key, anatomical directions and scale bar (as
+    ``savo export --render``)."""
     res = export_tree(
         vt, _stem(path, ".pov"), ["pov"], territories=N_TERRITORIES, radius_scale=radius_scale,
         mirror_plane_x_mm=mirror_plane_x_mm, colour_by=colour_by, view=view, width=width,
-        height=height,
+        height=height, legend=legend,
     )  # fmt: skip
     return res.scene
 
