@@ -166,10 +166,12 @@ class InputActions(QObject):
             for report in info.history:
                 self.w.plots.append(report)
             self.w.plots.redraw_all()
+            if info.history:  # the progress bar where the run stopped, not at 0 %
+                self.w.run_panel.show_report(info.history[-1])
             self.w.settings.add_recent("run", [str(info.path)])
             self.w.notifier.status(
                 f"Run {info.path.name}: {info.state} at step {info.step:,} of {info.steps:,}"
-                + ("" if info.state == "finished" else "; Start resumes it")
+                + ("" if info.state == "finished" else "; Resume run continues it")
             )
             ok = True
         if ok and info.angiogram:

@@ -311,6 +311,13 @@ class MainWindow(QMainWindow):
         self.run_panel.set_state(
             self.controller.state, can_start=not why, why=why, resumable=self.resumable()
         )
+        # the parameters of a run under way cannot change: the form waits for the next run
+        self.form.setEnabled(not self.controller.active)
+        self.form.setToolTip(
+            "The parameters of the run under way; stop it to change them for the next run"
+            if self.controller.active
+            else ""
+        )
         # the Run menu is enabled as the buttons are, in every state
         panel = self.run_panel
         for key, button in (

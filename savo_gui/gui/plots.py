@@ -430,7 +430,7 @@ class LivePlots(QWidget):
         self.summary = RunSummary()
         lay.addWidget(self.summary)
         self.uncovered = _Plot("Unsupplied tissue", "voxels", percent=True)
-        self.overlap = _Plot("Tissue supplied twice or more", "voxels", percent=True)
+        self.overlap = _Plot("Supply overlap (2+ spheres)", "voxels", percent=True)
         self.power = _Plot("Power the tree costs", "mW")
         self.temperature = _Plot("Temperature", "cost units", log=True)
         self.acceptance = _Plot("Changes accepted", "% of tries", ylim=(-3.0, 103.0))
@@ -509,8 +509,13 @@ class LivePlots(QWidget):
         if cost is not None:
             found = cost.get("step")
             at = f", found at step {found:,}" if found is not None else ""
+            title = (
+                f"Final tree (the best{at})"
+                if step >= total
+                else f"Best tree so far (run stopped at {100 * step / max(total, 1):.0f} %{at})"
+            )
             self.summary.show_values(
-                f"Final tree (the best{at})",
+                title,
                 uncovered=cost.get("uncovered_voxels"),
                 overlap=cost.get("overlap_voxels"),
                 tissue=cost.get("n_tissue_voxels"),
@@ -522,7 +527,7 @@ class LivePlots(QWidget):
             )
         elif rep is not None:  # nothing saved: the best tree's costs from the last report
             self.summary.show_values(
-                "Final tree (the best; not saved)",
+                "Best tree (not saved)",
                 uncovered=None,
                 overlap=None,
                 tissue=None,

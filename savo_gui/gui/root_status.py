@@ -82,8 +82,16 @@ def root_status(tissue: Tissue | None, root_mm, angiogram: Volume | None = None)
         )
     else:
         text = f"Root {where}: {check.depth_mm:.1f} mm deep inside {check.label} matter"
+    off_vessel = False
     if angiogram is not None:
-        text += "; " + _vessel_note(angiogram, np.asarray(root_mm, dtype=float))
+        note, off_vessel = _vessel_note(angiogram, np.asarray(root_mm, dtype=float))
+        text += "; " + note
+    if off_vessel and not check.warning:
+        return RootStatus(
+            "warning",
+            f"{text}. The root is not on a bright vessel of the angiogram: an inlet is where "
+            "an artery enters (is this the root you meant? Start is allowed.)",
+        )
     if check.warning:
         return RootStatus(
             "warning",
@@ -93,15 +101,21 @@ def root_status(tissue: Tissue | None, root_mm, angiogram: Volume | None = None)
     return RootStatus("ok", text + ".")
 
 
-def _vessel_note(angiogram: Volume, root_mm: np.ndarray) -> str:
-    """The angiogram's value at the root and its brightest voxel within VESSEL_SEARCH_MM."""
+#: a root whose angiogram value is below this fraction of the brightest within
+#: VESSEL_SEARCH_MM is "not on a bright vessel" (an amber line, never a refusal)
+OFF_VESSEL_FRACTION = 0.5
+
+
+def _vessel_note(angiogram: Volume, root_mm: np.ndarray) -> tuple[str, bool]:
+    """The angiogram's value at the root and its brightest voxel within VESSEL_SEARCH_MM, and
+    whether the root is off the vessel (:data:`OFF_VESSEL_FRACTION`)."""
     data = angiogram.data
     aff = np.asarray(angiogram.affine, dtype=float)
     ijk = np.linalg.solve(aff[:3, :3], root_mm - aff[:3, 3])
     shape = np.asarray(data.shape)
     at = np.floor(ijk + 0.5).astype(int)
     if np.any(at < 0) or np.any(at >= shape):
-        return "the angiogram does not reach the root"
+        return "the angiogram does not reach the root", False
     here = float(data[tuple(at)])
     step = np.abs(aff[:3, :3]).max(axis=0)  # voxel size along each index axis, mm
     reach = np.ceil(VESSEL_SEARCH_MM / np.maximum(step, 1e-9)).astype(int)
@@ -117,4 +131,5 @@ def _vessel_note(angiogram: Volume, root_mm: np.ndarray) -> str:
     note = f"angiogram {here:.2f} here"
     if np.isfinite(best) and best > here:
         note += f", brightest within {VESSEL_SEARCH_MM:g} mm {best:.2f} at {d:.1f} mm"
-    return note
+    off = bool(np.isfinite(best) and best > 0 and here < OFF_VESSEL_FRACTION * best)
+    return note, off

@@ -32,7 +32,7 @@ STATE_TEXT = {
     "pausing": "Pausing...",
     "paused": "Paused: Resume continues, Stop saves the run",
     "stopping": "Stopping: saving the run directory...",
-    "stopped": "Stopped: the run directory holds a checkpoint; Start resumes it",
+    "stopped": "Stopped: the run directory holds a checkpoint; Resume run continues it",
     "finished": "Finished",
     "failed": "The run failed (see the message)",
 }
@@ -138,8 +138,12 @@ class RunPanel(QWidget):
             self.rate_label.setText("")
         if state != self._state:
             self._state = state
-            self.state_label.setText(STATE_TEXT.get(state, ""))
             self._show_progress_line()
+        text = STATE_TEXT.get(state, "")
+        if state in ("stopped", "failed") and not resumable and can_start:
+            # the settings differ from the stopped run's (or it cannot resume): Start begins anew
+            text = "Start begins a new run with these settings (the stopped run stays in Runs)"
+        self.state_label.setText(text)
 
     def show_report(self, report) -> None:
         """A chunk's progress (``ChunkReport``): the bar, the percentage and the line."""

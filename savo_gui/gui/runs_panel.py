@@ -67,7 +67,7 @@ COLUMNS = (
     ("Run", "The run's folder"),
     ("State", "Stopped and interrupted runs can be resumed from their last checkpoint"),
     ("Steps done", "Annealing steps done of the steps planned"),
-    ("Uncovered tissue", "Tissue voxels no terminal supplies, in the best tree (known once "
+    ("Unsupplied tissue", "Tissue voxels no terminal supplies, in the best tree (known once "
      "the run has stopped or finished)"),
     ("Terminals", "Number of terminal vessels (N_end)"),
     ("Supply score", "C_s: 10 for every unsupplied voxel plus the overlap of the terminals' "
@@ -115,17 +115,17 @@ def run_cells(run: RunSummary) -> dict[str, tuple[str, object]]:
         ),
     }
     if t is None:
-        for key in ("Uncovered tissue", "Supply score", "Pumping power", "Blood volume"):
+        for key in ("Unsupplied tissue", "Supply score", "Pumping power", "Blood volume"):
             out[key] = ("-", float("inf"))
         for key in ("Volume cost", "Exclusion penalty", "Total cost"):
             out[key] = ("-", float("inf"))
         return out
     n, frac = t.uncovered_voxels, t.uncovered_fraction
     if n is None:
-        out["Uncovered tissue"] = ("-", float("inf"))
+        out["Unsupplied tissue"] = ("-", float("inf"))
     else:
         share = "" if frac is None else f" ({100 * frac:.1f} %)"
-        out["Uncovered tissue"] = (f"{n:,} voxels{share}", n)
+        out["Unsupplied tissue"] = (f"{n:,} voxels{share}", n)
     out["Supply score"] = (f"{t.supply:,}", t.supply)
     out["Pumping power"] = (_power(t.pumping_w), t.pumping_w)
     out["Blood volume"] = (f"{t.volume_ml:.3g} ml", t.volume_ml)

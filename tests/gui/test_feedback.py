@@ -153,7 +153,10 @@ def test_a_click_in_csf_next_to_a_vessel_says_what_it_landed_on(demo_window, qtb
     assert w.doc.root_mm is not None
     check = check_root(t, w.doc.root_mm, warn=False)
     level, text = _state(w)
-    assert level == "ok" and check.label == "outside"
+    # dark here, a bright vessel a few mm away: amber, saying the root missed the vessel
+    # (the usability pass: a green line had reassured a user who had missed it)
+    assert level == "warning" and check.label == "outside"
+    assert "not on a bright vessel" in text
     assert "outside grey and white matter" in text
     assert f"{check.distance_mm:.1f} mm from the nearest" in text, text
     here = data[tuple(np.floor(g.world_mm_to_voxel(w.doc.root_mm) + 0.5).astype(int))]

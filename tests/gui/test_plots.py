@@ -196,12 +196,14 @@ def test_no_label_is_cut_off_at_the_docks_default_width_or_a_narrow_one(
         (123_456, 1_234_567, 1_456_789, 0.123456, 12.3456, 65_536, 174_080_000, 174_080_000),
     ):
         keys = ("uncovered", "overlap", "tissue", "pumping_w", "volume_ml", "terminals", "step")
-        plots.summary.show_values(
+        for title in (
             "Final tree (the best, found at step 174,079,999)",
-            **dict(zip(keys, values[:-1], strict=True)),
-            steps_total=values[-1],
-        )
-        _summary_fits(plots, width, qtbot)
+            "Best tree so far (run stopped at 49 %, found at step 174,079,999)",
+        ):
+            plots.summary.show_values(
+                title, **dict(zip(keys, values[:-1], strict=True)), steps_total=values[-1]
+            )
+            _summary_fits(plots, width, qtbot)
 
 
 def _summary_fits(plots, width, qtbot):

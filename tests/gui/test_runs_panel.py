@@ -203,13 +203,13 @@ def test_the_runs_panel_lists_every_run_with_state_size_steps_and_best_terms(
     assert r["Terminals"] == "256"
     assert r["Steps done"] == f"{STOP_AT:,} / 2,000,000"
     n, total = cost["uncovered_voxels"], cost["n_tissue_voxels"]
-    assert r["Uncovered tissue"] == f"{n:,} voxels ({100 * n / total:.1f} %)"
+    assert r["Unsupplied tissue"] == f"{n:,} voxels ({100 * n / total:.1f} %)"
     assert r["Supply score"] == f"{cost['C_s']:,}"
     assert r["Pumping power"] == f"{cost['C_w'] * 1e3:.3g} mW"
     params = tomllib.loads((stopped_template / "params.toml").read_text())["params"]
     assert r["Blood volume"] == f"{cost['C_v'] / params['m_b_w_per_m3'] * 1e6:.3g} ml"
     # a running (or killed) run: the best terms so far, from the last progress row
-    assert rows["run-04"]["Supply score"] != "-" and rows["run-04"]["Uncovered tissue"] == "-"
+    assert rows["run-04"]["Supply score"] != "-" and rows["run-04"]["Unsupplied tissue"] == "-"
     resumable = sum(s in ("stopped", "interrupted") for s in states)
     assert f"50 runs, {resumable} can be resumed" in w.runs_panel.note_label.text()
     # the View menu lists the panel
@@ -266,7 +266,7 @@ def test_compare_shows_the_runs_terms_side_by_side_and_their_history_overlaid(
     assert dlg.isVisible()
     col_b = dlg.column("run-b")
     assert col_b["Supply score"] == "1,234" and col_b["Pumping power"] == "500 mW"
-    assert col_b["Uncovered tissue"].startswith("100 voxels")
+    assert col_b["Unsupplied tissue"].startswith("100 voxels")
     assert dlg.column("run-a")["Supply score"] != "1,234"
     assert col_b["Tissue"] == load_demo().tissue.name
     qtbot.waitUntil(lambda: dlg.image is not None, timeout=LONG)
