@@ -64,7 +64,9 @@ def main(argv=None) -> int:
     w.grab_window().save(str(args.out / "main-window-annealing.png"))
     _spin(app, lambda: w.controller.state == "finished", 600)
     w.tabs.setCurrentWidget(w.inspect)
-    w.resizeDocks([w.plots_dock, w.run_dock], [600, 260], Qt.Orientation.Horizontal)
+    w.resize(1700, 1000)  # room for the figures without squeezing the parameters
+    _spin(app, lambda: False, 0.3)
+    w.resizeDocks([w.plots_dock, w.run_dock], [520, 300], Qt.Orientation.Horizontal)
     _spin(app, lambda: w.inspect.result is not None and not w.inspect.busy, 300)
     w.inspect.tabs.setCurrentIndex(2)  # the paper's figures
     _spin(app, lambda: False, 1.0)
