@@ -43,7 +43,7 @@ from .notifier import USER_ERRORS, Notifier
 from .ortho_view import OrthoViewer
 from .param_form import ParamForm
 from .plots import LivePlots
-from .run_panel import RunPanel
+from .run_panel import RunPanel, format_duration
 from .runs import create_run, new_run_path, offer_key, resume_candidate, resume_run, run_source
 from .runs_panel import ResumeOffer, RunsPanel
 from .settings import AppSettings
@@ -309,7 +309,11 @@ class MainWindow(QMainWindow):
     def _update_start(self, *_args) -> None:
         why = self._why_not()
         self.run_panel.set_state(
-            self.controller.state, can_start=not why, why=why, resumable=self.resumable()
+            self.controller.state,
+            can_start=not why,
+            why=why,
+            resumable=self.resumable(),
+            estimate=self._estimate(),
         )
         # the parameters of a run under way cannot change: the form waits for the next run
         self.form.setEnabled(not self.controller.active)
@@ -327,6 +331,20 @@ class MainWindow(QMainWindow):
             ("stop", panel.stop_button),
         ):
             self.menu_actions[key].setEnabled(button.isEnabled())
+
+    def _estimate(self) -> str:
+        """How long a new run of the form's parameters would take at the steps/s of the last
+        run here (a rough guide: the rate depends on the terminals, the preset and the
+        machine's load; the last run's terminal count is named)."""
+        last = self.settings.last_rate()
+        if last is None or last[0] <= 0:
+            return ""
+        rate, n_end = last
+        seconds = self.doc.params.steps / rate
+        return (
+            f"About {format_duration(seconds)} for {self.doc.params.steps:,} steps at the last "
+            f"run's {rate:,.0f} steps/s ({n_end:,} terminals)"
+        )
 
     def start_run(self) -> None:
         why = self._why_not()
@@ -454,6 +472,10 @@ class MainWindow(QMainWindow):
 
     # --- the running anneal ---
     def _on_state(self, state: str) -> None:
+        rep = self.controller.last_report
+        if state in ("stopped", "finished") and rep is not None and rep.steps_per_second > 0:
+            n_end = int(getattr(rep, "n_end", 0) or self.doc.params.n_end)
+            self.settings.set_last_rate(self.run_panel.rate or rep.steps_per_second, n_end)
         self._update_start()
         self.runs_panel.refresh_soon()
         if state == "paused":

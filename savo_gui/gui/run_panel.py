@@ -118,8 +118,16 @@ class RunPanel(QWidget):
         self._state = "idle"
         self.set_state("idle", can_start=False, why="open a tissue and set the root")
 
-    def set_state(self, state: str, can_start: bool, why: str = "", resumable: bool = False):
-        """Enable the buttons for ``state``; Start only when ``can_start`` (else say ``why``)."""
+    def set_state(
+        self,
+        state: str,
+        can_start: bool,
+        why: str = "",
+        resumable: bool = False,
+        estimate: str = "",
+    ):
+        """Enable the buttons for ``state``; Start only when ``can_start`` (else say ``why``);
+        ``estimate`` (how long a new run would take) is shown when Start would begin one."""
         active = state in ("starting", "running", "pausing", "paused", "stopping")
         self.start_button.setEnabled(can_start and not active)
         self.start_button.setText("Resume run" if resumable and not active else "Start")
@@ -143,7 +151,14 @@ class RunPanel(QWidget):
         if state in ("stopped", "failed") and not resumable and can_start:
             # the settings differ from the stopped run's (or it cannot resume): Start begins anew
             text = "Start begins a new run with these settings (the stopped run stays in Runs)"
+        if estimate and can_start and not active and not resumable:
+            text = f"{text}\n{estimate}" if text else estimate
         self.state_label.setText(text)
+
+    @property
+    def rate(self) -> float | None:
+        """The smoothed steps/s of the run shown (None before its first report)."""
+        return self._rate
 
     def show_report(self, report) -> None:
         """A chunk's progress (``ChunkReport``): the bar, the percentage and the line."""

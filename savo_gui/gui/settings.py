@@ -71,6 +71,19 @@ class AppSettings:
     def set_last_run(self, path) -> None:
         self.q.setValue("last_run", str(path))
 
+    def last_rate(self) -> tuple[float, int] | None:
+        """(steps/s, terminals) of the last run that ran here, for the estimate of the next
+        run's duration (None before the first run)."""
+        rate, n = self.q.value("last_rate", None), self.q.value("last_rate_n_end", None)
+        try:
+            return (float(rate), int(n)) if rate is not None and n is not None else None
+        except (TypeError, ValueError):
+            return None
+
+    def set_last_rate(self, steps_per_second: float, n_end: int) -> None:
+        self.q.setValue("last_rate", float(steps_per_second))
+        self.q.setValue("last_rate_n_end", int(n_end))
+
     def declined_offer(self) -> str:
         """The offer to resume a run the user declined (``runs.offer_key``), not made again."""
         return str(self.q.value("declined_resume_offer", "") or "")
