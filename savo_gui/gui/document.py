@@ -32,12 +32,17 @@ class SetRootCommand(QUndoCommand):
         self._doc = doc
         self._old = None if old is None else np.array(old, dtype=float)
         self._new = None if new is None else np.array(new, dtype=float)
+        self._done_once = False
 
     def redo(self):
         self._doc.set_root(self._new)
+        if self._done_once:  # a redo (the first call is the push: the user is there already)
+            self._doc.rootRestored.emit()
+        self._done_once = True
 
     def undo(self):
         self._doc.set_root(self._old)
+        self._doc.rootRestored.emit()
 
 
 class SetParamsCommand(QUndoCommand):
@@ -60,6 +65,8 @@ class Document(QObject):
     tissueChanged = Signal()
     angiogramChanged = Signal()
     rootChanged = Signal()
+    #: the root moved by undo or redo: the slice views go to it (the user is elsewhere)
+    rootRestored = Signal()
     paramsChanged = Signal()
     runDirChanged = Signal()
 

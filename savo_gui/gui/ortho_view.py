@@ -93,6 +93,7 @@ class OrthoViewer(QWidget):
         doc.tissueChanged.connect(self._on_tissue)
         doc.angiogramChanged.connect(self._on_angiogram)
         doc.rootChanged.connect(self._refresh_marks)
+        doc.rootRestored.connect(self._follow_root)
         for sig in (doc.rootChanged, doc.tissueChanged, doc.angiogramChanged):
             sig.connect(self._show_root_status)
         self._show_root_status()
@@ -439,6 +440,11 @@ class OrthoViewer(QWidget):
             return
         self.goto_edit.setStyleSheet("")
         self.set_cursor_world(xyz)
+
+    def _follow_root(self) -> None:
+        """Undo or redo moved the root: show it (the crosshair on it, its slices)."""
+        if self.doc.root_mm is not None:
+            self.set_cursor_world(self.doc.root_mm)
 
     # --- clicks and drags ---
     def _on_clicked(self, ijk, navigate_only: bool) -> None:

@@ -77,8 +77,11 @@ def test_root_changes_undo_and_redo(demo_window, qtbot):
     assert not np.allclose(clicked, start)
     w.menu_actions["undo"].trigger()
     np.testing.assert_allclose(w.doc.root_mm, start)
+    # the slices follow the restored root (the usability pass: it had looked off-slice)
+    np.testing.assert_allclose(w.slices.cursor_world_mm, start, atol=1e-6)
     w.menu_actions["redo"].trigger()
     np.testing.assert_allclose(w.doc.root_mm, clicked)
+    np.testing.assert_allclose(w.slices.cursor_world_mm, clicked, atol=1e-6)
 
 
 def test_dragging_the_root_marker_moves_it_as_one_undo_step(demo_window, qtbot):
