@@ -46,6 +46,26 @@ _LABELS = {**{k: v[0] for k, v in EXPORTS.items()}, "treecsv": "Tree table (tree
 _ENDINGS = {**{k: v[2] for k, v in EXPORTS.items()}, "treecsv": ".tree.csv"}
 
 
+class _ExportTask(QObject):
+    """One menu export in a worker; its slots (bound methods of this GUI-thread object) get
+    the worker's result in the GUI thread."""
+
+    def __init__(self, actions, kind: str, job):
+        super().__init__(actions)
+        self.actions, self.kind = actions, kind
+        self.worker = create_worker(job, _start_thread=False, _ignore_errors=True)
+        self.worker.returned.connect(self._returned)
+        self.worker.errored.connect(self._errored)
+
+    def _returned(self, written) -> None:
+        self.actions._exported(self, written)
+        self.deleteLater()
+
+    def _errored(self, exc) -> None:
+        self.actions._export_failed(self, exc)
+        self.deleteLater()
+
+
 class ExportActions(QObject):
     def __init__(self, window):
         super().__init__(window)
@@ -53,6 +73,7 @@ class ExportActions(QObject):
         #: the Export all running (None when none)
         self.batch: ExportAll | None = None
         self.render_dialog = None  # povray_render.RenderDialog, made when first asked for
+        self._running: set = set()  # the workers writing the menus' single exports
 
     # --- names and folders ---
     def title(self, key: str) -> str:
@@ -102,6 +123,33 @@ class ExportActions(QObject):
         }
         return jobs[kind]
 
+    @property
+    def busy(self) -> bool:
+        """Whether an export from a dialog is still being written (in a worker)."""
+        return bool(self._running)
+
+    def export_in_background(self, kind: str, path) -> None:
+        """:meth:`export` in a worker thread (the menus' exports: a territory NIfTI of a
+        large tissue takes seconds, which must not hold the window); the result is told in
+        the status bar, a failure in the menu's words."""
+        if kind != "png" and self.w.tree is None:
+            self.w.notifier.status("No tree yet: start an anneal or open a run directory")
+            return
+        task = _ExportTask(self, kind, self._job(kind, path))  # the window read now
+        self._running.add(task)
+        self.w.notifier.status(f"Writing {Path(path).name}...")
+        task.worker.start()
+
+    def _exported(self, task, written) -> None:
+        self._running.discard(task)
+        self.w.notifier.status("Wrote " + ", ".join(str(p) for p in written))
+        if written:
+            self.w.settings.set_last_export_folder(Path(written[0]).parent)
+
+    def _export_failed(self, task, exc: Exception) -> None:
+        self._running.discard(task)
+        self.w.notifier.user_error(self.title(f"export_{task.kind}"), exc)
+
     def export(self, kind: str, path) -> list[Path]:
         """Write export ``kind`` (a key of :data:`EXPORTS`) to ``path``; [] on failure."""
         if kind != "png" and self.w.tree is None:
@@ -125,7 +173,7 @@ class ExportActions(QObject):
         start = str(self.start_folder() / self.default_name(kind))
         path, _ = QFileDialog.getSaveFileName(self.w, f"Export {title}", start, filt)
         if path:
-            self.export(kind, path)
+            self.export_in_background(kind, path)
 
     def povray_dialog(self) -> None:
         self.dialog("povray")

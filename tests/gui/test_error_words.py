@@ -82,7 +82,7 @@ def test_bad_tissue_files_are_answered_in_the_menus_words(
 
 
 def test_a_bad_angiogram_and_an_unwritable_export_are_answered_in_the_menus_words(
-    demo_window, finished_run, files, tmp_path, monkeypatch
+    demo_window, finished_run, files, tmp_path, monkeypatch, qtbot
 ):
     w = demo_window
     _answer(monkeypatch, files["series"])
@@ -93,4 +93,5 @@ def test_a_bad_angiogram_and_an_unwritable_export_are_answered_in_the_menus_word
         QFileDialog, "getSaveFileName", lambda *a, **k: ("/sys/savo-export/tree.swc", "")
     )
     w.menu_actions["export_swc"].trigger()
+    qtbot.waitUntil(lambda: not w.exports.busy, timeout=60_000)  # written in a worker
     _check(w, "export_swc", tmp_path, "/sys/savo-export", "choose a folder you can write to")

@@ -6,6 +6,7 @@ export that fails loses none of the others."""
 from __future__ import annotations
 
 import os
+import time
 from pathlib import Path
 
 import nibabel as nib
@@ -57,19 +58,20 @@ class SaveDialog:
 
 
 def test_export_dialogs_open_in_the_run_folder_with_the_runs_name(
-    run_window, finished_run, tmp_path, monkeypatch
+    run_window, finished_run, tmp_path, monkeypatch, qtbot
 ):
     w = run_window
     dialog = SaveDialog(monkeypatch)
     dialog.typed = [tmp_path / "elsewhere" / "a.swc", tmp_path / "elsewhere" / "b.vtp"]
     w.menu_actions["export_swc"].trigger()
+    qtbot.waitUntil(lambda: not w.exports.busy, timeout=LONG)  # written in a worker
     assert (tmp_path / "elsewhere" / "a.swc").is_file(), w.notifier.texts("error")
     w.menu_actions["export_vtp"].trigger()  # after an export elsewhere: still the run's folder
     assert dialog.proposed == [finished_run / "demo-run.swc", finished_run / "demo-run.vtp"]
 
 
 def test_without_a_run_dialogs_open_where_the_last_export_went(
-    demo_window, finished_run, tmp_path, monkeypatch
+    demo_window, finished_run, tmp_path, monkeypatch, qtbot
 ):
     w = demo_window
     w.show_tree(RunDirectory.open(finished_run).read_tree())
@@ -77,6 +79,7 @@ def test_without_a_run_dialogs_open_where_the_last_export_went(
     dialog = SaveDialog(monkeypatch)
     dialog.typed = [tmp_path / "exports" / "x.swc", tmp_path / "exports" / "y.pov"]
     w.menu_actions["export_swc"].trigger()
+    qtbot.waitUntil(lambda: not w.exports.busy, timeout=LONG)
     # opening a file elsewhere moves the open dialogs' folder, not the export dialogs'
     angio = tmp_path / "elsewhere" / "angio.nii.gz"
     angio.parent.mkdir()
@@ -84,6 +87,7 @@ def test_without_a_run_dialogs_open_where_the_last_export_went(
     w.inputs.open_angiogram(angio)
     assert Path(w.settings.last_folder()) == angio.parent
     w.menu_actions["export_povray"].trigger()
+    qtbot.waitUntil(lambda: not w.exports.busy, timeout=LONG)
     assert dialog.proposed[1].parent == tmp_path / "exports"
     assert (tmp_path / "exports" / "y.pov").is_file()
 
@@ -102,13 +106,14 @@ def test_without_a_run_dialogs_open_where_the_last_export_went(
     ],
 )
 def test_export_dialogs_keep_the_file_name_typed(
-    run_window, tmp_path, monkeypatch, key, typed, written
+    run_window, tmp_path, monkeypatch, qtbot, key, typed, written
 ):
     w = run_window
     out = tmp_path / "out"
     out.mkdir()
     SaveDialog(monkeypatch).typed = [out / typed]
     w.menu_actions[key].trigger()
+    qtbot.waitUntil(lambda: not w.exports.busy, timeout=LONG)
     assert sorted(os.listdir(out)) == written, w.notifier.texts("error")  # no temporary left
     path = out / written[0]
     if key == "export_nifti":
@@ -189,3 +194,30 @@ def test_export_all_can_be_cancelled_and_says_what_it_did_not_write(run_window, 
     msg = w.notifier.messages("info")[-1]
     assert "Cancelled before:" in msg.text and "PNG screenshot" in msg.text
     assert not (folder / "demo-run_3d-view.png").exists()
+
+
+def test_a_menu_export_is_written_off_the_gui_thread(run_window, tmp_path, monkeypatch, qtbot):
+    """A territory NIfTI of a large tissue takes seconds: the window must not wait for it."""
+    import threading
+
+    from savo_gui.gui import tree_exports
+
+    w = run_window
+    seen = []
+    real = tree_exports.export_swc
+
+    def slow_swc(*args, **kw):
+        seen.append(threading.get_ident())
+        time.sleep(0.5)
+        return real(*args, **kw)
+
+    monkeypatch.setattr(tree_exports, "export_swc", slow_swc)
+    SaveDialog(monkeypatch).typed = [tmp_path / "t.swc"]
+    t0 = time.perf_counter()
+    w.menu_actions["export_swc"].trigger()
+    assert time.perf_counter() - t0 < 0.4  # the menu returned at once
+    assert w.exports.busy
+    qtbot.waitUntil(lambda: not w.exports.busy, timeout=LONG)
+    assert seen and seen[0] != threading.get_ident()
+    assert (tmp_path / "t.swc").is_file()
+    assert f"Wrote {tmp_path / 't.swc'}" in w.notifier.texts("status")

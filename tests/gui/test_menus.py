@@ -35,7 +35,7 @@ def test_file_menu_opens_tissue_angiogram_and_run(window, finished_run, monkeypa
     w.about_dialog.close()
 
 
-def test_export_and_session_menus_write_files(window, finished_run, tmp_path, monkeypatch):
+def test_export_and_session_menus_write_files(window, finished_run, tmp_path, monkeypatch, qtbot):
     w = window
     assert w.inputs.open_run_dir(finished_run)
     target = {}
@@ -50,9 +50,11 @@ def test_export_and_session_menus_write_files(window, finished_run, tmp_path, mo
     ]:
         target["path"] = tmp_path / name
         w.menu_actions[key].trigger()
+        qtbot.waitUntil(lambda: not w.exports.busy, timeout=60_000)  # exports: in a worker
         assert (tmp_path / name).is_file(), (key, w.notifier.texts("error"))
     target["path"] = tmp_path / "m.csv"
     w.menu_actions["export_csv"].trigger()
+    qtbot.waitUntil(lambda: not w.exports.busy, timeout=60_000)
     assert (tmp_path / "m_segments.csv").is_file() and (tmp_path / "m_orders.csv").is_file()
 
 
