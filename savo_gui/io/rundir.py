@@ -29,7 +29,7 @@ import tomli_w
 import tomllib
 
 from .. import __version__
-from ..core.annealer import Annealer, CheckpointError, ChunkReport, Costs
+from ..core.annealer import Annealer, CheckpointError, ChunkReport, Costs, Supply
 from ..core.atomic import atomic_write_text
 from ..core.params import Params
 from ..core.reference import full_cost
@@ -210,9 +210,12 @@ class RecordedReport(ChunkReport):
         return dict(self.rates)
 
 
-def _report(row: dict, params: Params, previous_step: int, best_step: int) -> ChunkReport:
+def _report(
+    row: dict, params: Params, previous_step: int, best_step: int, tissue_voxels: int | None
+) -> ChunkReport:
     """A :class:`ChunkReport` from one progress.csv row (as :meth:`RunDirectory.record`
-    wrote it): the same costs, temperature, step, seconds and acceptance rates."""
+    wrote it): the same costs, temperature, step, seconds, acceptance rates and, where the
+    row counted it and ``tissue_voxels`` is given, the supply."""
     w = (params.a_wv, params.a_o, params.a_s)
 
     def costs(prefix: str) -> Costs:
@@ -230,6 +233,10 @@ def _report(row: dict, params: Params, previous_step: int, best_step: int) -> Ch
     # with a weight
     shown = [m.name for m, wk in zip(MOVES, params.kind_weights) if m.paper or wk > 0]
     rates = {name: _num(row.get(f"acc_{name}")) for name in shown}
+    uncovered, overlap = _num(row.get("uncovered_voxels")), _num(row.get("overlap_voxels"))
+    supply = None
+    if tissue_voxels is not None and uncovered is not None and overlap is not None:
+        supply = Supply(int(tissue_voxels), int(uncovered), int(overlap))
     return RecordedReport(
         step=step,
         steps_total=int(params.steps),
@@ -242,16 +249,21 @@ def _report(row: dict, params: Params, previous_step: int, best_step: int) -> Ch
         seconds=seconds,
         steps_per_second=(step - previous_step) / seconds if seconds > 0 else 0.0,
         done=step >= params.steps,
+        supply=supply,
+        n_end=int(params.n_end),
         rates=rates,
     )
 
 
-def read_progress(path, params: Params, upto_step: int | None = None) -> list[ChunkReport]:
+def read_progress(
+    path, params: Params, upto_step: int | None = None, tissue_voxels: int | None = None
+) -> list[ChunkReport]:
     """The rows of progress.csv in the run directory ``path`` as :class:`ChunkReport` objects
     (what the anneal yielded for each chunk, so a reader can replay them), up to ``upto_step``
     (the resumable checkpoint's step: rows past it are dropped on resume). A row that cannot
     be read ends the list there; no file gives []. ``best_step`` is the first step at which
-    the best total reached its value (progress.csv does not record it)."""
+    the best total reached its value (progress.csv does not record it). With the tissue's
+    voxel count, the rows that counted the supply carry it (:attr:`ChunkReport.supply`)."""
     out: list[ChunkReport] = []
     try:
         fh = open(Path(path) / "progress.csv", newline="")
@@ -266,7 +278,7 @@ def read_progress(path, params: Params, upto_step: int | None = None) -> list[Ch
                     break
                 if row["best_total"] != best:
                     best, best_step = row["best_total"], step
-                out.append(_report(row, params, previous, best_step))
+                out.append(_report(row, params, previous, best_step, tissue_voxels))
             except (KeyError, TypeError, ValueError):
                 break
             previous = step
@@ -543,8 +555,8 @@ class RunDirectory:
         return read_status(self.path, self.params.steps)
 
     def read_progress(self, upto_step: int | None = None) -> list[ChunkReport]:
-        """progress.csv as chunk reports (:func:`read_progress`)."""
-        return read_progress(self.path, self.params, upto_step)
+        """progress.csv as chunk reports (:func:`read_progress`), with the supply."""
+        return read_progress(self.path, self.params, upto_step, self.tissue.n_tissue_voxels)
 
     def write_best(self, ann: Annealer) -> dict:
         """Write tree.csv and cost.json for the best tree so far."""

@@ -62,6 +62,20 @@ def test_progress_csv_reads_back_as_the_chunk_reports_the_anneal_yielded(small_r
     assert [r.step for r in read_progress(path, params, upto_step=10_000)] == [5_000, 10_000]
 
 
+def test_a_reopened_runs_history_carries_the_supply_the_anneal_counted(small_run):
+    """The live plots' first two lines (unsupplied tissue, overlap) are the supply: a reopened
+    run's replayed history must carry it where the anneal counted it."""
+    path, reports = small_run
+    rd = RunDirectory.open(path)
+    back = rd.read_progress()
+    counted = [(g, w) for g, w in zip(back, reports, strict=True) if w.supply is not None]
+    assert counted
+    for got, want in counted:
+        assert got.supply == want.supply
+    assert all(g.n_end == 16 for g in back)
+    assert all(r.supply is None for r in read_progress(path, rd.params))  # no voxel count given
+
+
 def test_the_last_progress_row_is_read_from_the_end_and_a_row_being_written_is_ignored(
     tmp_path,
 ):
