@@ -21,7 +21,7 @@ from savo_gui.io.export import safe_stem
 from savo_gui.io.povray import PovRayError, find_povray
 
 from . import tree_exports
-from .notifier import USER_ERRORS, describe_error
+from .notifier import NO_TREE, USER_ERRORS, describe_error
 from .tree_exports import ExportStep, run_exports, typed_path
 from .tree_geometry import mirror_plane_x
 from .view3d import save_png
@@ -133,7 +133,7 @@ class ExportActions(QObject):
         large tissue takes seconds, which must not hold the window); the result is told in
         the status bar, a failure in the menu's words."""
         if kind != "png" and self.w.tree is None:
-            self.w.notifier.status("No tree yet: start an anneal or open a run directory")
+            self.w.notifier.status(NO_TREE)
             return
         task = _ExportTask(self, kind, self._job(kind, path))  # the window read now
         self._running.add(task)
@@ -142,6 +142,9 @@ class ExportActions(QObject):
 
     def _exported(self, task, written) -> None:
         self._running.discard(task)
+        self._tell_written(written)
+
+    def _tell_written(self, written) -> None:
         self.w.notifier.status("Wrote " + ", ".join(str(p) for p in written))
         if written:
             self.w.settings.set_last_export_folder(Path(written[0]).parent)
@@ -153,7 +156,7 @@ class ExportActions(QObject):
     def export(self, kind: str, path) -> list[Path]:
         """Write export ``kind`` (a key of :data:`EXPORTS`) to ``path``; [] on failure."""
         if kind != "png" and self.w.tree is None:
-            self.w.notifier.status("No tree yet: start an anneal or open a run directory")
+            self.w.notifier.status(NO_TREE)
             return []
         QApplication.setOverrideCursor(Qt.CursorShape.WaitCursor)
         try:
@@ -163,9 +166,7 @@ class ExportActions(QObject):
             return []
         finally:
             QApplication.restoreOverrideCursor()
-        self.w.notifier.status("Wrote " + ", ".join(str(p) for p in written))
-        if written:
-            self.w.settings.set_last_export_folder(Path(written[0]).parent)
+        self._tell_written(written)
         return written
 
     def dialog(self, kind: str) -> None:
@@ -222,7 +223,7 @@ class ExportActions(QObject):
 
     def _no_tree(self) -> bool:
         if self.w.tree is None:
-            self.w.notifier.status("No tree yet: start an anneal or open a run directory")
+            self.w.notifier.status(NO_TREE)
             return True
         return False
 

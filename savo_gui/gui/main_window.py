@@ -39,7 +39,7 @@ from .inputs import InputActions
 from .inspect_panel import InspectPanel
 from .menus import build_menus
 from .mesh_builder import MeshBuilder, MeshRequest
-from .notifier import USER_ERRORS, Notifier
+from .notifier import NO_TREE, USER_ERRORS, Notifier
 from .ortho_view import OrthoViewer
 from .param_form import ParamForm
 from .plots import LivePlots
@@ -48,7 +48,7 @@ from .runs import create_run, new_run_path, offer_key, resume_candidate, resume_
 from .runs_panel import ResumeOffer, RunsPanel
 from .settings import AppSettings
 from .threads import RenderGate
-from .tree_colours import MeshRecipe
+from .tree_colours import LIVE_INTERVAL_S, MeshRecipe
 from .tree_geometry import live_detail, max_live_level, tree_fill_mm2
 from .view3d import TreeView3D, next_live_level
 
@@ -58,10 +58,6 @@ __all__ = ["MainWindow", "STILL_BUDGET_MS"]
 #: level at a time, only while a render is predicted to take at most this long: every render
 #: holds the window (and a rotation renders every frame). Beyond it, View > Draw every vessel.
 STILL_BUDGET_MS = 60.0
-
-#: at most one live tree every this many seconds: each render holds the anneal back (the chunks
-#: wait at the render gate), and 5 a second kept it at 79 % of its headless speed, 3 at 8x %
-LIVE_INTERVAL_S = 0.3
 
 
 class MainWindow(QMainWindow):
@@ -565,10 +561,9 @@ class MainWindow(QMainWindow):
         as a tube."""
         self._still_tree = tree
         self.detail_note = ""
-        n = int(np.asarray(tree.n_terminals)[tree.parent < 0].sum()) if tree.n_nodes else 0
         if self._shown_level is None or self.view3d._tree.n_cells == 0:
-            start = max_live_level(max(n, 1))  # nothing measured yet: the coarsest first
-            self._request_still(start)
+            # nothing measured yet: the coarsest first
+            self._request_still(max_live_level(max(tree.n_terminals_total, 1)))
         else:
             self._request_still(_finer(self._shown_level))
 
@@ -624,7 +619,7 @@ class MainWindow(QMainWindow):
     def draw_every_vessel(self) -> None:
         """View > Draw every vessel: every vessel as a tube, however long it takes to draw."""
         if self.tree is None:
-            self.notifier.status("No tree yet: start an anneal or open a run directory")
+            self.notifier.status(NO_TREE)
             return
         if self.controller.state == "running":
             self.notifier.status("Pause or stop the anneal first (the live view draws less)")
@@ -685,7 +680,7 @@ class MainWindow(QMainWindow):
     def analyse_current_tree(self) -> None:
         """Fill the Inspect tab for the tree shown (in a worker thread)."""
         if self.tree is None:
-            self.notifier.status("No tree yet: start an anneal or open a run directory")
+            self.notifier.status(NO_TREE)
             return
         self._inspect_stale = False
         self.inspect.show_tree(self.tree, self.doc.tissue, self.doc.params, self.doc.seed)

@@ -26,7 +26,14 @@ from PySide6.QtWidgets import QMessageBox, QWidget
 from savo_gui.core.annealer import CheckpointError
 from savo_gui.io.rundir import RunDirError
 
-__all__ = ["Notifier", "Message", "USER_ERRORS", "install_excepthook", "default_log_path"]
+__all__ = [
+    "NO_TREE",
+    "Notifier",
+    "Message",
+    "USER_ERRORS",
+    "install_excepthook",
+    "default_log_path",
+]
 
 log = logging.getLogger("savo_gui.gui")
 
@@ -36,6 +43,9 @@ log = logging.getLogger("savo_gui.gui")
 #: OSError covers full disks, read-only folders and missing files; CheckpointError and
 #: RunDirError (corrupt checkpoints, unusable run folders) are RuntimeErrors.
 USER_ERRORS: tuple[type[BaseException], ...] = (ValueError, OSError, CheckpointError, RunDirError)
+
+#: the status line for an action that needs a tree when there is none
+NO_TREE = "No tree yet: start an anneal or open a run directory"
 
 
 @dataclass

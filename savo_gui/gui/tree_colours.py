@@ -27,6 +27,7 @@ __all__ = [
     "UNASSIGNED_RGB",
     "TERRITORY_COLOUR_NAMES",
     "territory_name",
+    "LIVE_INTERVAL_S",
 ]
 
 N_TERRITORIES = 3
@@ -47,6 +48,12 @@ def territory_name(label: int) -> str:
     if 1 <= label <= min(len(_RANKS), len(TERRITORY_COLOUR_NAMES)):
         return f"{_RANKS[label - 1]} ({TERRITORY_COLOUR_NAMES[label - 1]})"
     return "trunk above the split (grey)" if label == 0 else f"territory {label}"
+
+
+#: at most one live tree every this many seconds: each render holds the anneal back (the chunks
+#: wait at the render gate); 5 a second kept it at 79 % of its headless speed, 3 at 86-90 %
+#: (docs/gui.md)
+LIVE_INTERVAL_S = 0.3
 
 
 def node_colour_values(tree: VascularTree, k: int = N_TERRITORIES) -> dict[str, np.ndarray]:
@@ -79,7 +86,7 @@ class MeshRecipe:
         self.live_level = 0
         #: the worker builds live meshes at most this often; the window sets it from the
         #: render time so that rendering takes at most a quarter of the GUI thread's time
-        self.min_interval_s = 0.3
+        self.min_interval_s = LIVE_INTERVAL_S
 
     def __call__(self, tree: VascularTree, live: bool = False):
         return self.build(tree, self.live_level if live else None)

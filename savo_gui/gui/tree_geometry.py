@@ -17,6 +17,7 @@ __all__ = [
     "tube_mesh",
     "tree_mesh",
     "tree_fill_mm2",
+    "detail_masks",
     "live_detail",
     "max_live_level",
     "tissue_surface",
@@ -107,8 +108,7 @@ def tree_mesh(
     if lines_up_to <= 0 and hide_up_to <= 0:
         lines = segment_lines(tree.xyz_mm, parent, tree.radius_mm, arrays)
         return tube_mesh(lines, radius_scale=radius_scale, n_sides=n_sides)
-    as_tube = nterm > max(lines_up_to, hide_up_to)
-    as_line = ~as_tube & (nterm > hide_up_to)
+    as_tube, as_line = detail_masks(nterm, lines_up_to, hide_up_to)
     tubes = tube_mesh(
         segment_lines(tree.xyz_mm, np.where(as_tube, parent, -1), tree.radius_mm, arrays),
         radius_scale=radius_scale,
@@ -123,6 +123,15 @@ def tree_mesh(
         if name not in hair.point_data:
             tubes.point_data.remove(name)
     return tubes.merge(hair, merge_points=False)
+
+
+def detail_masks(n_terminals, lines_up_to: int, hide_up_to: int):
+    """(drawn as a tube, drawn as a line) per node for a level of detail: the segments feeding
+    at most ``hide_up_to`` terminals are left out, those feeding at most ``lines_up_to`` are
+    lines (both 0: every segment a tube)."""
+    nterm = np.asarray(n_terminals)
+    as_tube = nterm > max(lines_up_to, hide_up_to)
+    return as_tube, ~as_tube & (nterm > hide_up_to)
 
 
 #: the width (mm) a vessel drawn as a line counts for in :func:`tree_fill_mm2`: about a pixel
@@ -147,8 +156,7 @@ def tree_fill_mm2(
     length = np.zeros(len(parent))
     length[seg] = np.linalg.norm(xyz[seg] - xyz[parent[seg]], axis=1)
     r = np.asarray(tree.radius_mm, dtype=float) * float(radius_scale)
-    tube = nterm > max(lines_up_to, hide_up_to) if (lines_up_to or hide_up_to) else seg
-    line = ~tube & (nterm > hide_up_to)
+    tube, line = detail_masks(nterm, lines_up_to, hide_up_to)
     tubes = np.sum((2.0 * r * length)[seg & tube])
     return float(tubes + LINE_WIDTH_MM * np.sum(length[seg & line]))
 
