@@ -23,12 +23,14 @@ from pathlib import Path
 import numpy as np
 from scipy.spatial import cKDTree
 
+from ..model.forest import ROOT_NAME, Forest, Inlet, check_inlets
 from ..model.tree import VascularTree
+from . import forest as F
 from . import kernels as K
 from . import loop as L
 from .atomic import atomic_write
-from .cco import constructive_tree
-from .params import Params
+from .cco import constructive_tree, grow_tree, supply_centres
+from .params import ParamError, Params
 from .registry import MOVE_NAMES as REGISTRY_MOVE_NAMES
 from .registry import MOVES, N_KINDS, PAPER_MOVE_NAMES
 from .rng import new_state
@@ -169,22 +171,49 @@ class Annealer:
     Parameters
     ----------
     tissue : Tissue
-    root_mm : (3,) world RAS position of the fixed inlet, mm
+    root_mm : (3,) world RAS position of the fixed inlet, mm (None when ``inlets`` are given)
     params : Params
     seed : int
         Seeds everything random (initial tree and anneal).
+    inlets : sequence of :class:`~savo_gui.model.forest.Inlet`, optional
+        Several inlets, one tree each (a forest, :mod:`savo_gui.core.forest`); ``root_mm`` is
+        the one inlet named ``"root"``, the paper's tree.
     """
 
     def __init__(
-        self, tissue: Tissue, root_mm, params: Params, seed: int = 0, *, _state: dict | None = None
+        self,
+        tissue: Tissue,
+        root_mm,
+        params: Params,
+        seed: int = 0,
+        *,
+        inlets=None,
+        _state: dict | None = None,
     ):
         self.tissue = tissue
         self.params = params.validate()
         self.seed = int(seed)
-        self.root_mm = np.asarray(root_mm, dtype=np.float64).reshape(3)
+        if inlets is None:
+            if root_mm is None:
+                raise RootError("give a root or at least one inlet")
+            inlets = (Inlet(ROOT_NAME, np.asarray(root_mm, dtype=np.float64).reshape(3)),)
+        #: the inlets, in engine order (inlet k is node k)
+        self.inlets: tuple[Inlet, ...] = check_inlets(inlets)
+        self.n_inlets = len(self.inlets)
+        #: the first inlet's position (the root of a one-inlet run), mm
+        self.root_mm = np.asarray(self.inlets[0].xyz_mm, dtype=np.float64)
         self.grid = make_grid(tissue)
-        self.phys = make_physics(tissue, params)
         self.n_end = params.n_end
+        if self.n_end < 2 * self.n_inlets:
+            raise ParamError(
+                f"{self.n_inlets} inlets need at least {2 * self.n_inlets} terminals "
+                f"(N_end is {self.n_end})"
+            )
+        self.phys = make_physics(tissue, params, self.n_inlets, [i.prescribed for i in self.inlets])
+        #: terminal count of each inlet's tree kept by the anneal (-1: free)
+        self.prescribed_counts = F.prescribed_counts(
+            self.inlets, self.n_end, self.phys.f_term * 6e7
+        )
         self._check_root()
         if _state is not None:
             self._restore(_state)
@@ -196,14 +225,16 @@ class Annealer:
 
     # ------------------------------------------------------------------ setup
     def _check_root(self):
-        ijk = self.tissue.world_mm_to_voxel(self.root_mm)
-        if not self.tissue.contains_index(ijk):
-            lo, hi = self.tissue.bounds_mm
-            raise RootError(
-                f"root ({', '.join(f'{v:g}' for v in self.root_mm)}) mm lies outside the "
-                f"tissue volume, which spans x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}.."
-                f"{hi[1]:.1f}, z {lo[2]:.1f}..{hi[2]:.1f} mm; pick a point inside it"
-            )
+        for inlet in self.inlets:
+            ijk = self.tissue.world_mm_to_voxel(np.asarray(inlet.xyz_mm))
+            if not self.tissue.contains_index(ijk):
+                lo, hi = self.tissue.bounds_mm
+                what = "root" if self.n_inlets == 1 else f"inlet {inlet.name}"
+                raise RootError(
+                    f"{what} ({', '.join(f'{v:g}' for v in inlet.xyz_mm)}) mm lies outside the "
+                    f"tissue volume, which spans x {lo[0]:.1f}..{hi[0]:.1f}, y {lo[1]:.1f}.."
+                    f"{hi[1]:.1f}, z {lo[2]:.1f}..{hi[2]:.1f} mm; pick a point inside it"
+                )
 
     def _initialise(self):
         p = self.params
@@ -213,6 +244,9 @@ class Annealer:
         from .cco import check_terminals_fit
 
         check_terminals_fit(self.tissue, n_end)  # either initial tree: a ParamError
+        if self.n_inlets > 1:
+            self._initialise_forest(rng, gen)
+            return
         if p.init_tree == "constructive":
             self._initialise_constructive(rng, gen)
             return
@@ -258,6 +292,75 @@ class Annealer:
         self.init_seconds = time.perf_counter() - t0
         self._start(tree, rng)
 
+    def _initialise_forest(self, rng, gen):
+        """Several inlets: the terminals placed as for one tree, split between the inlets
+        (:func:`core.forest.assign_terminals`: prescribed inlets their share, nearest first;
+        the rest to the nearest free inlet), one tree grown per inlet by the chosen initial
+        tree's method, assembled into one forest (docs/engine.md, "Several inlets")."""
+        p = self.params
+        n_end = self.n_end
+        t0 = time.perf_counter()
+        tis = np.argwhere(self.tissue.labels > 0).astype(np.float64)
+        if p.init_tree == "constructive":
+            terms = supply_centres(self.tissue, p, n_end, gen)
+        else:
+            pick = gen.integers(0, len(tis), size=n_end)
+            jitter = gen.random((n_end, 3)) - 0.5
+            terms = self.tissue.voxel_to_world_mm(tis[pick] + jitter * 0.999999) * 1e-3
+        inlet_m = np.array([i.xyz_mm for i in self.inlets]) * 1e-3
+        owner = F.assign_terminals(terms, inlet_m, self.prescribed_counts)
+        centres = self.tissue.voxel_to_world_mm(tis)
+        lo = centres.min(axis=0) * 1e-3
+        hi = centres.max(axis=0) * 1e-3
+        trees = []
+        for k in range(self.n_inlets):
+            mine = terms[owner == k]
+            m = len(mine)
+            if m == 1:
+                t = TreeArrays(
+                    np.array([-1, 0], np.int32),
+                    np.array([[1, -1], [-1, -1]], np.int32),
+                    np.vstack([inlet_m[k], mine]),
+                    np.array([1, 1], np.int32),
+                )
+            elif p.init_tree == "constructive":
+                t = TreeArrays(
+                    np.full(2 * m, -1, np.int32),
+                    np.full((2 * m, 2), -1, np.int32),
+                    np.zeros((2 * m, 3)),
+                    np.zeros(2 * m, np.int32),
+                )
+                t.pos[0] = inlet_m[k]
+                t.pos[m:] = mine
+                order = (m + gen.permutation(m)).astype(np.int64)
+                grow_tree(t, self.grid, self.phys.tables, p.a_wv, p.a_o, order,
+                          int(p.cco_candidates))  # fmt: skip
+            else:
+                if p.init_topology == "swaps":
+                    t = maximally_asymmetric_tree(m)
+                    K.random_swaps(t, rng, int(round(p.init_swaps_per_node * (2 * m - 1))))
+                else:
+                    t = stationary_topology(m, rng)
+                t.pos[0] = inlet_m[k]
+                t.pos[1:m] = self._random_points_in_box(gen, lo, hi, m - 1)
+                t.pos[m:] = mine
+            trees.append(t)
+        tree = F.assemble(trees)
+        self.init_seconds = time.perf_counter() - t0
+        self._start(tree, rng)
+
+    def _random_points_in_box(self, gen, lo, hi, count):
+        """``count`` points uniform in the world box [lo, hi] (m) that lie inside the grid."""
+        pts = np.empty((0, 3))
+        while len(pts) < count:
+            cand = lo + (hi - lo) * gen.random((2 * (count - len(pts)) + 8, 3))
+            idx = self.tissue.world_mm_to_voxel(cand * 1e3)
+            ok = np.all(idx >= -0.5, axis=1) & np.all(
+                idx <= np.asarray(self.tissue.shape) - 0.5, axis=1
+            )
+            pts = np.vstack([pts, cand[ok]])
+        return pts[:count]
+
     def _start(self, tree: TreeArrays, rng):
         """Set up the caches, sums, neighbour table and schedule of a new run at step 0."""
         p = self.params
@@ -288,15 +391,16 @@ class Annealer:
         """Each node's ``knn_k`` nearest other nodes (not the inlet), from the current positions.
 
         Row 0 (the inlet) is unused. Ties are broken by scipy's kd-tree deterministically."""
-        k = min(self.params.knn_k, self.tree.parent.size - 2)
-        pts = self.tree.pos[1:]
+        n_in = self.n_inlets
+        k = min(self.params.knn_k, self.tree.parent.size - n_in - 1)
+        pts = self.tree.pos[n_in:]
         _, idx = cKDTree(pts).query(pts, k=k + 1)
         idx = np.asarray(idx).reshape(len(pts), k + 1)
         table = np.zeros((self.tree.parent.size, k), np.int32)
         own = np.arange(len(pts))[:, None]
         for r in range(len(pts)):  # drop the node itself wherever the kd-tree listed it
             row = idx[r][idx[r] != own[r]][:k]
-            table[r + 1] = row + 1
+            table[r + n_in] = row + n_in
         return table
 
     @property
@@ -497,6 +601,27 @@ class Annealer:
         L.snapshot_best(self.tree, self.best, self.dirty, self.xs)
         K.recount_nterm(self.best.parent, self.best.child, self.best.nterm)
 
+    def _model_forest(self, t: TreeArrays) -> Forest:
+        """``t`` as one model tree per inlet (mm, ml/min; ids = engine node numbers)."""
+        if self.n_inlets == 1:
+            return Forest.single(self._model_tree(t), self.inlets[0])
+        nterm = t.nterm.astype(np.int64)
+        f = nterm * self.phys.f_term
+        r = (f / self.phys.eps) ** (1.0 / self.params.gamma)
+        return Forest.from_node_table(
+            self.inlets, t.parent, t.pos * 1e3, r * 1e3, f * 6e7, name="SAVO forest",
+            meta={"format": "engine"},
+        )  # fmt: skip
+
+    def best_forest(self) -> Forest:
+        """The best forest so far: one model tree per inlet (see :meth:`best_tree`)."""
+        self._sync_best()
+        return self._model_forest(self.best)
+
+    def current_forest(self) -> Forest:
+        """The forest the anneal is at now."""
+        return self._model_forest(self.tree)
+
     def best_tree(self) -> VascularTree:
         """The best tree so far as the model tree (positions and radii in mm, flows in
         ml/min). Its nodes are in topological order; ``ids`` are the engine's node numbers
@@ -539,6 +664,11 @@ class Annealer:
             "seed": np.int64(self.seed),
             "n_end": np.int64(self.n_end),
             "root_mm": self.root_mm,
+            "inlet_names": np.array([i.name for i in self.inlets]),
+            "inlets_mm": np.array([i.xyz_mm for i in self.inlets], np.float64),
+            "inlet_flow_ml_per_min": np.array(
+                [i.flow_ml_per_min if i.prescribed else np.nan for i in self.inlets]
+            ),
             "rng": self.rng,
             "fs": self.fs,
             "fs_names": np.array(K.FS_NAMES),
@@ -658,25 +788,29 @@ class Annealer:
             raise CheckpointError(
                 f"{path}: checkpoint has n_end {int(d['n_end'])}, parameters say {params.n_end}"
             )
-        return cls(tissue, d["root_mm"], params, int(d["seed"]), _state=d)
+        return cls(tissue, None, params, int(d["seed"]), inlets=_checkpoint_inlets(d), _state=d)
 
     # ------------------------------------------------------------------ checks
     def check_invariants(self, t: TreeArrays | None = None) -> None:
         """Raise AssertionError unless the tree is a valid SAVO tree (binary, connected,
         terminal counts and flows consistent)."""
         t = t or self.tree
-        check_tree_invariants(t.parent, t.child, t.nterm, self.n_end)
+        check_tree_invariants(t.parent, t.child, t.nterm, self.n_end, self.n_inlets)
 
 
-def check_tree_invariants(parent, child, nterm, n_end) -> None:
+def check_tree_invariants(parent, child, nterm, n_end, n_inlets: int = 1) -> None:
+    """Assert that the arrays are a valid SAVO forest of ``n_inlets`` trees (one: the paper's
+    tree): binary, connected, terminal counts and flows consistent."""
     n = len(parent)
+    k = n_inlets
     assert n == 2 * n_end, "node count must be 2 N_end"
-    assert parent[0] == -1 and child[0, 1] == -1 and child[0, 0] >= 1, "inlet has one child"
-    for v in range(1, n):
+    for i in range(k):
+        assert parent[i] == -1 and child[i, 1] == -1 and child[i, 0] >= k, "inlet has one child"
+    for v in range(k, n):
         p = parent[v]
         assert 0 <= p < n, f"node {v} has no valid parent"
         assert child[p, 0] == v or child[p, 1] == v, f"parent of {v} does not list it"
-    bif = np.arange(1, n_end)
+    bif = np.arange(k, n_end)
     term = np.arange(n_end, n)
     assert np.all(child[bif] >= 0), "every bifurcation has two children"
     assert np.all(child[term] == -1), "terminals have no children"
@@ -692,6 +826,19 @@ def check_tree_invariants(parent, child, nterm, n_end) -> None:
     assert np.array_equal(cnt, nterm), "terminal counts (flows) inconsistent"
     ch = child[bif]
     assert np.array_equal(nterm[bif], nterm[ch[:, 0]] + nterm[ch[:, 1]]), "flow conservation"
+    assert int(nterm[:k].sum()) == n_end, "every terminal hangs from one inlet"
+
+
+def _checkpoint_inlets(d: dict) -> tuple[Inlet, ...]:
+    """The inlets a checkpoint was written with (one named "root" before inlets had names)."""
+    if "inlet_names" not in d:
+        return (Inlet(ROOT_NAME, np.asarray(d["root_mm"], dtype=np.float64)),)
+    out = []
+    for name, xyz, flow in zip(d["inlet_names"], d["inlets_mm"], d["inlet_flow_ml_per_min"]):
+        f = float(flow)
+        out.append(Inlet(str(name), xyz, "free" if np.isnan(f) else "prescribed",
+                         None if np.isnan(f) else f))  # fmt: skip
+    return tuple(out)
 
 
 def _by_name(values, names, want: tuple[str, ...], dtype, what: str) -> np.ndarray:

@@ -305,10 +305,13 @@ def recount_nterm(parent, child, nterm):
     """Recompute downstream terminal counts from the topology (children before parents)."""
     n = parent.shape[0]
     order = np.empty(n, np.int64)
-    order[0] = 0
-    head = 1
+    head = 0
+    for v in range(n):  # the inlets (one, node 0, in the paper's tree)
+        if parent[v] < 0:
+            order[head] = v
+            head += 1
     idx = 0
-    while idx < head:  # breadth-first from the inlet
+    while idx < head:  # breadth-first from the inlets
         v = order[idx]
         idx += 1
         for c in range(2):
@@ -341,8 +344,12 @@ def rebuild_cache(tree, grid, cache, phys, ps, n_end):
     cw = 0.0
     cv = 0.0
     co = 0.0
-    for i in range(1, n):
+    for i in range(n):
         p = tree.parent[i]
+        if p < 0:  # an inlet: no segment ends at it
+            cache.seg_len[i] = 0.0
+            cache.seg_d6[i] = 0.0
+            continue
         cache.seg_len[i] = node_len(tree.pos, p, i)
         if phys.over_of_n[tree.nterm[i]]:
             cache.seg_d6[i] = node_d6(grid, tree.pos, p, i)
@@ -350,6 +357,8 @@ def rebuild_cache(tree, grid, cache, phys, ps, n_end):
             cache.seg_d6[i] = np.nan  # computed lazily if the segment ever widens
     # sums in node order (pairwise-free, but identical wherever recomputed this way)
     for i in range(1, n):
+        if tree.parent[i] < 0:
+            continue
         nt = tree.nterm[i]
         cw += cache.seg_len[i] * phys.w_of_n[nt]
         cv += cache.seg_len[i] * phys.v_of_n[nt]
@@ -396,12 +405,56 @@ def supply_counts(labels, bcount):
 # ---------------------------------------------------------------------------------------------
 # topology helpers
 # ---------------------------------------------------------------------------------------------
+#: the terminal count of "above an inlet" (the virtual node -1 joining a forest's trees): more
+#: than any node holds, so the climbs below stop there whichever tree they started in
+ABOVE_INLETS = 2**31 - 1
+
+
+@njit_helper
+def n_inlets(phys):
+    """The number of inlets K (nodes 0..K-1; one in the paper's tree)."""
+    return phys.inlet_fixed.shape[0]
+
+
+@njit_helper
+def nterm_of(nterm, x):
+    """Terminals downstream of node x; ABOVE_INLETS for x = -1 (above the inlets)."""
+    return nterm[x] if x >= 0 else ABOVE_INLETS
+
+
+@njit_helper
+def inlet_of(parent, v):
+    """The inlet whose tree holds node v."""
+    while parent[v] >= 0:
+        v = parent[v]
+    return v
+
+
+@njit_helper
+def swap_keeps_prescribed(tree, phys, a, b):
+    """Whether swapping the parents of a and b leaves every prescribed inlet's terminal count
+    as it is (always, unless the swap moves terminals between two trees)."""
+    fixed = phys.inlet_fixed
+    if fixed.shape[0] == 1 or tree.nterm[a] == tree.nterm[b]:
+        return True
+    some = False
+    for k in range(fixed.shape[0]):
+        some = some or fixed[k] != 0
+    if not some:
+        return True
+    ia = inlet_of(tree.parent, a)
+    ib = inlet_of(tree.parent, b)
+    if ia == ib:
+        return True
+    return fixed[ia] == 0 and fixed[ib] == 0
+
+
 @njit_helper
 def is_ancestor(parent, nterm, u, v):
     """Whether u is upstream of v (u != v). Ancestors hold strictly more terminals."""
     nu = nterm[u]
     x = v
-    while nterm[x] < nu:
+    while x >= 0 and nterm[x] < nu:
         x = parent[x]
     return x == u
 
@@ -419,10 +472,13 @@ def valid_pair(parent, nterm, a, b):
 
 @njit_helper
 def lca(parent, nterm, x, y):
+    """The lowest common ancestor of x and y; -1 when they lie in two inlets' trees."""
     while x != y:
-        if nterm[x] < nterm[y]:
+        nx = nterm_of(nterm, x)
+        ny = nterm_of(nterm, y)
+        if nx < ny:
             x = parent[x]
-        elif nterm[y] < nterm[x]:
+        elif ny < nx:
             y = parent[y]
         else:
             x = parent[x]
@@ -459,9 +515,9 @@ def apply_swap_topology(tree, a, b):
     # node is compared before it is changed)
     x = pa
     y = pb
-    while x != y:
-        nx = nterm[x]
-        ny = nterm[y]
+    while x != y:  # in two trees, both climbs end above their inlets (-1)
+        nx = nterm_of(nterm, x)
+        ny = nterm_of(nterm, y)
         if nx < ny:
             nterm[x] = nx + dn
             x = parent[x]
@@ -478,7 +534,8 @@ def apply_swap_topology(tree, a, b):
 
 @njit_kernel
 def random_swaps(tree, rng, n_swaps):
-    """Randomise the topology with n_swaps valid swap moves (initialisation, step 4)."""
+    """Randomise the topology with n_swaps valid swap moves (initialisation, step 4) of the
+    tree of the inlet node 0."""
     n = tree.parent.shape[0]
     for _ in range(n_swaps):
         while True:
@@ -572,9 +629,9 @@ def eval_swap(tree, grid, cache, phys, a, b, out):
     # fewer terminals cannot be the ancestor); the counts on the way change by -+dn
     x = pa
     y = pb
-    while x != y:
-        nx_ = nterm[x]
-        ny_ = nterm[y]
+    while x != y:  # in two trees, both climbs end above their inlets (-1)
+        nx_ = nterm_of(nterm, x)
+        ny_ = nterm_of(nterm, y)
         for side in range(2):
             if side == 0:
                 if nx_ > ny_:

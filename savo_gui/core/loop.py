@@ -48,8 +48,10 @@ from .kernels import (
     eval_swap,
     in_box,
     label_at,
+    n_inlets,
     sphere_add,
     sphere_move_delta,
+    swap_keeps_prescribed,
     terminal_radius,
     valid_pair,
 )
@@ -120,7 +122,8 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n
     number of steps done.
     """
     n = tree.parent.shape[0]
-    n_bif = n_end - 1
+    n_in = n_inlets(phys)  # nodes 0..n_in-1 are the inlets (one in the paper's tree)
+    n_bif = n_end - n_in
     out = np.empty(9)
     sav = np.empty(N_SAVE)
     nodes = np.zeros(4, np.int64)
@@ -152,13 +155,15 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n
         if is_swap:
             if KIND_PROPOSAL[kind] == RANDOM_PAIR:  # the paper's swap, drawn here
                 while True:
-                    a = 1 + randbelow(rng, n - 1)
-                    b = 1 + randbelow(rng, n - 1)
+                    a = n_in + randbelow(rng, n - n_in)
+                    b = n_in + randbelow(rng, n - n_in)
                     if valid_pair(tree.parent, tree.nterm, a, b):
                         break
             else:
-                a, b = propose_pair(KIND_PROPOSAL[kind], tree, knn, rng, n)
-                feasible = a > 0
+                a, b = propose_pair(KIND_PROPOSAL[kind], tree, phys, knn, rng, n)
+                feasible = a >= 0
+            if feasible and n_in > 1:
+                feasible = swap_keeps_prescribed(tree, phys, a, b)
             if feasible:
                 if relax and tree.parent[a] != tree.parent[b]:
                     # compound move, applied now and undone below if rejected; the best state
@@ -178,7 +183,7 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n
             if is_term:
                 v = n_end + randbelow(rng, n_end)
             else:
-                v = 1 + randbelow(rng, n_bif)
+                v = n_in + randbelow(rng, n_bif)
             a = v
             proposal = KIND_PROPOSAL[kind]
             if proposal == CUBE:  # the paper's move, drawn here: no call on the hot path
@@ -293,6 +298,7 @@ def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
     initial temperature from the run itself (see ``Params.t_schedule``).
     """
     n = tree.parent.shape[0]
+    n_in = n_inlets(phys)
     out = np.empty(9)
     sav = np.empty(N_SAVE)
     nodes = np.zeros(4, np.int64)
@@ -308,8 +314,8 @@ def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
         out_dc[it, 0] = np.nan
         out_dc[it, 1] = np.nan
         if KIND_TARGET[kind] == PAIR:
-            a, b = propose_pair(KIND_PROPOSAL[kind], tree, knn, rng, n)
-            if a < 0:
+            a, b = propose_pair(KIND_PROPOSAL[kind], tree, phys, knn, rng, n)
+            if a < 0 or (n_in > 1 and not swap_keeps_prescribed(tree, phys, a, b)):
                 continue
             if relax and tree.parent[a] != tree.parent[b]:
                 dcw, dcv, dco = swap_relax_apply(
@@ -320,7 +326,7 @@ def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
                 eval_swap(tree, grid, cache, phys, a, b, out)
                 dcw, dcv, dco = out[0], out[1], out[2]
         else:  # a probed node move moves a bifurcation
-            v = 1 + randbelow(rng, n_end - 1)
+            v = n_in + randbelow(rng, n_end - n_in)
             ok, nx, ny, nz = propose_position(
                 KIND_PROPOSAL[kind], kind, tree, grid, cache, phys, ps, rng, v
             )

@@ -45,6 +45,7 @@ from .kernels import (
     eval_node_move,
     eval_swap,
     in_box,
+    n_inlets,
     to_index,
     valid_pair,
 )
@@ -231,18 +232,19 @@ def fermat_point(tree, phys, v):
 
 
 @njit_helper
-def pick_local_pair(tree, knn, rng, n):
+def pick_local_pair(tree, knn, rng, n, n_in):
     """A valid swap pair (a, b) with b one of a's nearest nodes and a different parent.
 
-    Draws a uniformly from the non-inlet nodes and b uniformly from a's row of ``knn``;
+    Draws a uniformly from the non-inlet nodes (``n_in`` inlets, nodes 0..n_in-1) and b
+    uniformly from a's row of ``knn``;
     redraws both until the pair is valid (neither upstream of the other) and the parents
     differ (a sibling swap changes nothing). Returns (-1, -1) after 64 failed draws.
     """
     k = knn.shape[1]
     for _ in range(64):
-        a = 1 + randbelow(rng, n - 1)
+        a = n_in + randbelow(rng, n - n_in)
         b = knn[a, randbelow(rng, k)]
-        if b <= 0 or tree.parent[a] == tree.parent[b]:
+        if b < n_in or tree.parent[a] == tree.parent[b]:
             continue
         if valid_pair(tree.parent, tree.nterm, a, b):
             return a, b
@@ -318,7 +320,7 @@ def swap_relax_apply(tree, grid, cache, phys, a, b, n_end, out, sav, nodes):
     for k in range(4):
         u = nodes[k]
         base = 4 + k * _PER_NODE
-        if u < 1 or u >= n_end:
+        if u < n_inlets(phys) or u >= n_end:
             sav[base] = np.nan
             continue
         _moved, d0, d1, d2 = _relax_node(tree, grid, cache, phys, u, out, sav, base)

@@ -19,7 +19,7 @@ from __future__ import annotations
 import numpy as np
 
 from ._config import njit_helper
-from .kernels import P_AIM_REACH, P_STEP, valid_pair
+from .kernels import P_AIM_REACH, P_STEP, n_inlets, valid_pair
 from .moves import aim_at_uncovered, fermat_point, pick_local_pair
 from .registry import PROPOSALS
 from .rng import randbelow, uniform
@@ -78,20 +78,22 @@ def propose_position(proposal, kind, tree, grid, cache, phys, ps, rng, v):
 
 
 @njit_helper
-def _random_pair(tree, rng, n):
-    """The paper's swap: two nodes uniformly at random, redrawn until the swap is valid."""
+def _random_pair(tree, phys, rng, n):
+    """The paper's swap: two non-inlet nodes uniformly at random, redrawn until the swap is
+    valid."""
+    n_in = n_inlets(phys)
     while True:
-        a = 1 + randbelow(rng, n - 1)
-        b = 1 + randbelow(rng, n - 1)
+        a = n_in + randbelow(rng, n - n_in)
+        b = n_in + randbelow(rng, n - n_in)
         if valid_pair(tree.parent, tree.nterm, a, b):
             return a, b
 
 
 @njit_helper
-def propose_pair(proposal, tree, knn, rng, n):
+def propose_pair(proposal, tree, phys, knn, rng, n):
     """``(a, b)``: the nodes whose parents a pair move swaps (``a < 0``: none found)."""
     if proposal == NEAR_PAIR:
-        a, b = pick_local_pair(tree, knn, rng, n)
+        a, b = pick_local_pair(tree, knn, rng, n, n_inlets(phys))
         return np.int64(a), np.int64(b)
-    a, b = _random_pair(tree, rng, n)
+    a, b = _random_pair(tree, phys, rng, n)
     return np.int64(a), np.int64(b)

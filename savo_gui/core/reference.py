@@ -139,14 +139,14 @@ def full_cost(parent, pos_m, tissue: Tissue, params: Params) -> ReferenceCost:
 
     Parameters
     ----------
-    parent : (N,) int array, -1 for the inlet (node 0).
+    parent : (N,) int array, -1 for the inlet (node 0), or for each inlet of a forest.
     pos_m : (N, 3) float array, world positions in metres.
     """
     p = params
     parent = np.asarray(parent, dtype=np.int64)
     pos = np.asarray(pos_m, dtype=np.float64)
     counts = terminal_counts(parent)
-    n_end = int(counts[0])
+    n_end = int(counts[parent < 0].sum())  # every inlet's terminals (one inlet: node 0's)
     is_term = np.ones(len(parent), bool)
     is_term[parent[parent >= 0]] = False
     # flows and radii (f = eps r^gamma, eps = f_root / r_root^gamma)

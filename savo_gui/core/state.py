@@ -59,6 +59,7 @@ class PhysTables(NamedTuple):
     w_of_n: np.ndarray  # float64[N_end + 1], W per metre of a segment carrying n terminals
     v_of_n: np.ndarray  # float64[N_end + 1], m_b pi r^2 per metre
     over_of_n: np.ndarray  # bool[N_end + 1], r > R_ex
+    inlet_fixed: np.ndarray  # int8[K], 1 where inlet k's flow (its terminal count) is prescribed
 
 
 class Physics(NamedTuple):
@@ -94,8 +95,13 @@ def make_grid(tissue: Tissue) -> GridArrays:
     )
 
 
-def make_physics(tissue: Tissue, params: Params) -> Physics:
-    """Flows, radii law and per-length cost tables (paper, Cost Function)."""
+def make_physics(tissue: Tissue, params: Params, n_inlets: int = 1, prescribed=None) -> Physics:
+    """Flows, radii law and per-length cost tables (paper, Cost Function).
+
+    With several inlets (``n_inlets``; ``prescribed[k]`` true where inlet k's flow is given) the
+    law f = eps r^gamma and f_term are the one tree's: eps is set by the tissue's whole flow
+    through a vessel of radius ``r_root`` (docs/choices.md, "Several inlets"), so a tree's
+    inlet radius follows from its share of the terminals."""
     p = params
     f_root = tissue.root_flow_m3_per_s(p.q_grey_per_s, p.q_white_per_s)
     f_term = f_root / p.n_end
@@ -125,7 +131,10 @@ def make_physics(tissue: Tissue, params: Params) -> Physics:
         ps[K.P_STEP + i] = getattr(p, m.step) if m.step else 0.0
     ps[K.P_RELAX] = 1.0 if p.swap_relax == "fermat" else 0.0
     ps[K.P_AIM_REACH] = p.aim_reach
-    tables = PhysTables(np.ascontiguousarray(w), np.ascontiguousarray(v), over.copy())
+    fixed = np.zeros(max(1, n_inlets), np.int8)
+    if prescribed is not None:
+        fixed[: len(prescribed)] = np.asarray(prescribed, bool)
+    tables = PhysTables(np.ascontiguousarray(w), np.ascontiguousarray(v), over.copy(), fixed)
     return Physics(f_root, f_term, eps, r_grey, r_white, tables, ps)
 
 

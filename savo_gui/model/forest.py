@@ -38,6 +38,7 @@ __all__ = [
     "inlet_colour",
     "check_inlets",
     "InletError",
+    "inlet_of_nodes",
 ]
 
 FLOW_MODES = ("free", "prescribed")
@@ -59,6 +60,26 @@ INLET_COLOURS = (
 def inlet_colour(k: int) -> tuple[float, float, float]:
     """The default colour of the k-th inlet (cycling through ``INLET_COLOURS``)."""
     return INLET_COLOURS[k % len(INLET_COLOURS)]
+
+
+def inlet_of_nodes(parent) -> np.ndarray:
+    """The root (the row with parent -1) above every row of a forest's ``parent`` array.
+
+    Pointer jumping: each pass doubles how far every row looks up, so the passes are the log
+    of the depth. A cycle (no root above a row) raises :class:`TreeError`."""
+    parent = np.asarray(parent, dtype=np.int64)
+    n = parent.size
+    anc = np.where(parent < 0, np.arange(n), parent)
+    if n and (anc.max() >= n or anc.min() < 0):
+        raise TreeError("a parent number is out of range")
+    for _ in range(max(1, int(n).bit_length() + 1)):
+        nxt = anc[anc]
+        if np.array_equal(nxt, anc):
+            break
+        anc = nxt
+    if np.any(parent[anc] >= 0):
+        raise TreeError("the parents form a cycle")
+    return anc
 
 
 class InletError(ValueError):
@@ -294,18 +315,10 @@ class Forest:
             raise TreeError(
                 f"{name}: {roots.size} rows have parent -1 but {len(inlets)} inlets are named"
             )
-        # the inlet of every row: follow parents up (rows in any order)
-        owner = np.full(n, -1, np.int64)
-        owner[roots] = np.arange(roots.size)
-        for i in range(n):
-            path = []
-            j = i
-            while owner[j] < 0:
-                path.append(j)
-                j = prow[j]
-                if len(path) > n:
-                    raise TreeError(f"{name}: the parents form a cycle")
-            owner[path] = owner[j]
+        # the inlet of every row (its root's index among the roots)
+        root_rank = np.full(n, -1, np.int64)
+        root_rank[roots] = np.arange(roots.size)
+        owner = root_rank[inlet_of_nodes(prow)]
         trees = []
         for k in range(roots.size):
             rows = np.flatnonzero(owner == k)

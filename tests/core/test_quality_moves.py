@@ -122,7 +122,7 @@ def test_local_pairs_are_valid_neighbours_with_different_parents(small_tissue):
     ann = Annealer(small_tissue, ROOT, params, seed=2)
     rng = ann.rng.copy()
     for _ in range(500):
-        a, b = M.pick_local_pair(ann.tree, ann.knn, rng, 2 * params.n_end)
+        a, b = M.pick_local_pair(ann.tree, ann.knn, rng, 2 * params.n_end, 1)
         assert b in ann.knn[a]
         assert ann.tree.parent[a] != ann.tree.parent[b]
         assert K.valid_pair(ann.tree.parent, ann.tree.nterm, a, b)
