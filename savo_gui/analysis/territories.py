@@ -30,6 +30,7 @@ __all__ = [
     "TerritoryMap",
     "label_tissue",
     "supply_radius_mm",
+    "assign_tissue",
     "mirrored_labels",
     "mirror_label_volume",
     "Q_GREY_PER_S",
@@ -209,6 +210,47 @@ def _assign_voxels(centres, term_xyz, term_r, k0: int = 8) -> tuple[np.ndarray, 
     return out, covered
 
 
+def assign_tissue(
+    term_xyz_mm: np.ndarray,
+    f_term_ml_per_min: float,
+    tissue: Tissue,
+    *,
+    q_grey_per_s: float = Q_GREY_PER_S,
+    q_white_per_s: float = Q_WHITE_PER_S,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """The terminal supplying each tissue voxel (the rule of :func:`label_tissue`).
+
+    Parameters
+    ----------
+    term_xyz_mm : (t, 3) array
+        Terminal positions (world mm), of one tree or of every tree of a forest.
+    f_term_ml_per_min : float
+        The flow of each terminal (every terminal carries the same, f_root / N_end).
+    tissue : Tissue
+        The labels (1 grey, 2 white) and affine.
+
+    Returns
+    -------
+    ijk : (v, 3) int
+        The tissue voxels (``np.argwhere(tissue.mask)``).
+    which : (v,) int
+        Index into ``term_xyz_mm`` of each voxel's terminal.
+    covered : (v,) bool
+        Whether the voxel lies in a supply sphere.
+    radius_mm : (t,) float
+        Each terminal's supply-sphere radius (q of the label at the terminal).
+    """
+    term_xyz = np.asarray(term_xyz_mm, dtype=np.float64).reshape(-1, 3)
+    if term_xyz.shape[0] == 0:
+        raise ValueError("no terminals to supply the tissue")
+    term_lab = np.array([tissue.label_at_world_mm(x) for x in term_xyz], dtype=np.int64)
+    q = np.where(term_lab == WHITE, q_white_per_s, q_grey_per_s)
+    term_r = np.array([supply_radius_mm(f_term_ml_per_min, qq) for qq in q])
+    ijk = np.argwhere(tissue.mask)
+    which, cov = _assign_voxels(tissue.voxel_to_world_mm(ijk), term_xyz, term_r)
+    return ijk, which, cov, term_r
+
+
 def label_tissue(
     territories: Territories,
     tissue: Tissue,
@@ -245,13 +287,9 @@ def label_tissue(
         if not np.isfinite(root_flow_ml_per_min):
             root_flow_ml_per_min = tissue.root_flow_m3_per_s(q_grey_per_s, q_white_per_s) * 6e7
     f_term = float(root_flow_ml_per_min) / terms.size
-    term_xyz = tree.xyz_mm[terms]
-    term_lab = np.array([tissue.label_at_world_mm(x) for x in term_xyz], dtype=np.int64)
-    q = np.where(term_lab == WHITE, q_white_per_s, q_grey_per_s)
-    term_r = np.array([supply_radius_mm(f_term, qq) for qq in q])
-    ijk = np.argwhere(tissue.mask)
-    centres = tissue.voxel_to_world_mm(ijk)
-    which, cov = _assign_voxels(centres, term_xyz, term_r)
+    ijk, which, cov, term_r = assign_tissue(
+        tree.xyz_mm[terms], f_term, tissue, q_grey_per_s=q_grey_per_s, q_white_per_s=q_white_per_s
+    )
     labels = np.zeros(tissue.shape, dtype=np.int64)
     vox_term = np.full(tissue.shape, -1, dtype=np.int64)
     covered = np.zeros(tissue.shape, dtype=bool)

@@ -30,6 +30,7 @@ from pathlib import Path
 
 import numpy as np
 
+from savo_gui.analysis.territories_anatomy import MIRROR_COLOURS, TERRITORY_COLOURS, TRUNK_COLOUR
 from savo_gui.model.tree import VascularTree
 
 from ..core.atomic import atomic_write_text
@@ -63,28 +64,8 @@ VIEWS = {
     "inferior": ((0.0, 0.0, 1.0), (0.0, 1.0, 0.0)),  # from below (the paper's bottom view)
 }
 
-# the paper's territory colours: MCA yellow / blue, ACA green / cyan, PCA purple / red
-TERRITORY_COLOURS = np.array(
-    [
-        [1.00, 0.85, 0.00],  # 1: yellow
-        [0.00, 0.70, 0.00],  # 2: green
-        [0.55, 0.00, 0.80],  # 3: purple
-        [1.00, 0.45, 0.00],  # 4: orange
-        [0.60, 0.30, 0.10],  # 5: brown
-        [1.00, 0.40, 0.70],  # 6: pink
-    ]
-)
-MIRROR_COLOURS = np.array(
-    [
-        [0.00, 0.25, 1.00],  # 1: blue
-        [0.00, 0.85, 0.85],  # 2: cyan
-        [0.90, 0.00, 0.00],  # 3: red
-        [0.45, 0.45, 0.00],  # 4: olive
-        [0.30, 0.30, 0.60],  # 5: slate
-        [0.00, 0.45, 0.35],  # 6: teal
-    ]
-)
-TRUNK_COLOUR = np.array([0.55, 0.55, 0.55])
+# the paper's territory colours (MCA yellow / blue, ACA green / cyan, PCA purple / red), kept
+# with the territory names in analysis.territories_anatomy
 
 
 class PovRayError(RuntimeError):
