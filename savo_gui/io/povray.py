@@ -31,6 +31,7 @@ from pathlib import Path
 import numpy as np
 
 from savo_gui.analysis.territories_anatomy import MIRROR_COLOURS, TERRITORY_COLOURS, TRUNK_COLOUR
+from savo_gui.model.forest import Forest, inlet_colour
 from savo_gui.model.tree import VascularTree
 
 from ..core.atomic import atomic_write_text
@@ -379,9 +380,57 @@ def _colour_key(colour_by, node_rgb, lab, kk, mirrored, radius_mm) -> list:
     return rows
 
 
+def _tree_colours(tree, node_label, k, colour_by, node_rgb, mirrored):
+    """Colours per node of a tree and of its mirror copy, and the legend's key."""
+    n = tree.n_nodes
+    if node_rgb is not None:
+        rgb = np.asarray(node_rgb, dtype=np.float64)
+        if rgb.shape != (n, 3):
+            raise ValueError(f"node_rgb must have shape ({n}, 3)")
+        return rgb, rgb, _colour_key(colour_by, node_rgb, None, 0, False, tree.radius_mm)
+    if colour_by == "radius":
+        rgb = radius_colours(tree.radius_mm)
+        return rgb, rgb, _colour_key(colour_by, None, None, 0, False, tree.radius_mm)
+    if colour_by == "inlet":  # one tree, one inlet: the first inlet's colour
+        rgb = np.tile(inlet_colour(0), (n, 1))
+        return rgb, rgb, [(str(tree.meta.get("inlet", "root")), np.array(inlet_colour(0)))]
+    if colour_by == "territory":
+        lab = np.zeros(n, dtype=np.int64) if node_label is None else np.asarray(node_label)
+        kk = int(lab.max()) if k is None else int(k)
+        rgb = territory_colours(lab, kk)
+        rgb_m = territory_colours(np.where(lab > 0, lab + kk, 0), kk)
+        return rgb, rgb_m, _colour_key("territory", None, lab, kk, mirrored, tree.radius_mm)
+    raise ValueError(f"colour_by must be 'territory', 'radius' or 'inlet', got {colour_by!r}")
+
+
+def _forest_parts(forest: Forest, colour_by: str, node_rgb):
+    """(tree, colours, mirror colours) per tree of a forest, and the legend's key."""
+    trees = forest.trees
+    if node_rgb is not None:
+        rgbs = [np.asarray(c, dtype=np.float64) for c in node_rgb]
+        if len(rgbs) != len(trees) or any(c.shape != (t.n_nodes, 3) for c, t in zip(rgbs, trees)):
+            raise ValueError("node_rgb of a forest: one (n, 3) array per tree")
+        return [(t, c, c) for t, c in zip(trees, rgbs)], []
+    if colour_by == "radius":
+        allr = np.concatenate([t.radius_mm for t in trees])
+        cols = np.split(radius_colours(allr), np.cumsum([t.n_nodes for t in trees])[:-1])
+        return [(t, c, c) for t, c in zip(trees, cols)], _colour_key(
+            "radius", None, None, 0, False, allr
+        )
+    if colour_by not in ("inlet", "territory"):
+        raise ValueError(f"colour_by must be 'inlet', 'territory' or 'radius', got {colour_by!r}")
+    # a forest's own colours are its inlets' (territory colours come as node_rgb)
+    parts = [
+        (t, np.tile(inlet_colour(k), (t.n_nodes, 1)), np.tile(inlet_colour(k), (t.n_nodes, 1)))
+        for k, t in enumerate(trees)
+    ]
+    key = [(inl.name, np.array(inlet_colour(k))) for k, inl in enumerate(forest.inlets)]
+    return parts, key
+
+
 def write_povray_scene(
     path: str | os.PathLike,
-    tree: VascularTree,
+    tree: VascularTree | Forest,
     *,
     node_label: np.ndarray | None = None,
     k: int | None = None,
@@ -398,19 +447,23 @@ def write_povray_scene(
     background=(1.0, 1.0, 1.0),
     antialias: bool = True,
     legend: bool = False,
+    colour_key: list | None = None,
 ) -> PovScene:
     """Write ``<path>.pov`` and ``<path>.ini`` (``path`` without or with a ``.pov`` suffix).
 
     Parameters
     ----------
-    tree : VascularTree
-        The tree (positions and compartment radii in mm).
+    tree : VascularTree or Forest
+        The tree (positions and compartment radii in mm), or a forest: every tree drawn,
+        by default (``colour_by="inlet"``, or ``"territory"`` without ``node_rgb``) each in
+        its inlet's colour (:func:`~savo_gui.model.forest.inlet_colour`) with the inlets'
+        names in the legend; ``node_rgb`` then gives one (n, 3) array per tree.
     node_label, k :
         Territory of each node's compartment (0 trunk, 1..k) and the number of territories,
         for ``colour_by="territory"`` (without labels every vessel is drawn in the trunk
         colour).
-    colour_by : {"territory", "radius"}
-        Territory palettes, or a log-radius colormap (viridis).
+    colour_by : {"territory", "radius", "inlet"}
+        Territory palettes, or a log-radius colormap (viridis); ``"inlet"`` for a forest.
     node_rgb : (n, 3) array, optional
         Explicit colours per node (overrides ``colour_by``); the mirror copy uses them too.
     radius_scale : float
@@ -429,47 +482,43 @@ def write_povray_scene(
         steps) at the top left, the anatomical direction of each edge (RAS world coordinates,
         as the views), and a scale bar at the bottom left, true in the plane through the
         tree's centre facing the camera (nearer parts look larger: perspective).
+    colour_key : list of (label, rgb), optional
+        The legend's colour key, instead of the one ``colour_by`` gives (for ``node_rgb``).
     """
     path = Path(path)
     stem = path.with_suffix("") if path.suffix == ".pov" else path
     pov_path, ini_path, png_path = (stem.with_suffix(s) for s in (".pov", ".ini", ".png"))
-    n = tree.n_nodes
-    if node_rgb is not None:
-        rgb = np.asarray(node_rgb, dtype=np.float64)
-        if rgb.shape != (n, 3):
-            raise ValueError(f"node_rgb must have shape ({n}, 3)")
-        rgb_m = rgb
-    elif colour_by == "radius":
-        rgb = rgb_m = radius_colours(tree.radius_mm)
-    elif colour_by == "territory":
-        lab = np.zeros(n, dtype=np.int64) if node_label is None else np.asarray(node_label)
-        kk = int(lab.max()) if k is None else int(k)
-        rgb = territory_colours(lab, kk)
-        rgb_m = territory_colours(np.where(lab > 0, lab + kk, 0), kk)
+    if isinstance(tree, Forest):
+        parts, key_rows = _forest_parts(tree, colour_by, node_rgb)
+        title = f"{tree.name}, {tree.n_inlets} inlets ({', '.join(tree.names)})"
+        n_points = sum(t.n_nodes for t in tree.trees)
+        r_max = max(float(t.radius_mm.max()) for t in tree.trees)
     else:
-        raise ValueError(f"colour_by must be 'territory' or 'radius', got {colour_by!r}")
-    if colour_by == "territory" and node_rgb is None:
-        mirrored = mirror_plane_x_mm is not None
-        colour_key = _colour_key(colour_by, None, lab, kk, mirrored, tree.radius_mm)
-    else:
-        colour_key = _colour_key(colour_by, node_rgb, None, 0, False, tree.radius_mm)
-    copies = [(rgb, 1.0)]
-    if mirror_plane_x_mm is not None:
-        copies.append((rgb_m, -1.0))
+        rgb, rgb_m, key_rows = _tree_colours(
+            tree, node_label, k, colour_by, node_rgb, mirror_plane_x_mm is not None
+        )
+        parts = [(tree, rgb, rgb_m)]
+        title, n_points, r_max = tree.name, tree.n_nodes, float(tree.radius_mm.max())
+    if colour_key is not None:
+        key_rows = list(colour_key)
     plane = 0.0 if mirror_plane_x_mm is None else float(mirror_plane_x_mm)
     all_prims, all_pts = [], []
     palette: dict[tuple, int] = {}
-    for cols, sign in copies:
-        prims, xyz = _geometry(tree, cols, radius_scale, sign, plane)
-        all_pts.append(xyz)
-        for pr in prims:
-            key = tuple(np.round(cols[pr[5]], 4))
-            ci = palette.setdefault(key, len(palette))
-            all_prims.append((*pr[:5], ci))
+    for t, rgb, rgb_m in parts:
+        copies = [(rgb, 1.0)]
+        if mirror_plane_x_mm is not None:
+            copies.append((rgb_m, -1.0))
+        for cols, sign in copies:
+            prims, xyz = _geometry(t, cols, radius_scale, sign, plane)
+            all_pts.append(xyz)
+            for pr in prims:
+                key = tuple(np.round(cols[pr[5]], 4))
+                ci = palette.setdefault(key, len(palette))
+                all_prims.append((*pr[:5], ci))
     pts = np.vstack(all_pts)
     cam = frame_camera(
         pts,
-        float(tree.radius_mm.max() * radius_scale),
+        r_max * radius_scale,
         view=view,
         view_dir=view_dir,
         up=up,
@@ -484,7 +533,7 @@ def write_povray_scene(
     key_light = cam.location + cam_dist * (0.5 * upv - 0.3 * rightv)
     fill_light = cam.location + cam_dist * (-0.4 * upv + 0.5 * rightv)
     out = [
-        f"// SAVO Studio: {tree.name}, {tree.n_nodes} points",
+        f"// SAVO Studio: {title}, {n_points} points",
         f"// radius x{radius_scale:g}"
         + ("" if mirror_plane_x_mm is None else f", mirrored about x = {plane:g} mm"),
         "// world coordinates in mm (the tree's frame); camera vectors given explicitly",
@@ -512,7 +561,7 @@ def write_povray_scene(
     if legend:
         out.append("// legend: colour key, orientation, scale bar (in the plane of the centre)")
         centre_box = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
-        out += _legend_lines(cam, centre_box, colour_key, radius_scale)
+        out += _legend_lines(cam, centre_box, key_rows, radius_scale)
     atomic_write_text(pov_path, "\n".join(out) + "\n")
     ini = [
         f"Input_File_Name={pov_path.name}",
