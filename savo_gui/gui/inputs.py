@@ -18,7 +18,7 @@ from PySide6.QtWidgets import QApplication, QFileDialog
 
 from savo_gui.core.params import DEFAULT_PRESET, preset
 from savo_gui.io.angiogram import load_angiogram
-from savo_gui.io.demo import load_demo
+from savo_gui.io.demo import DEMO_NAMES, demo_name_for, load_demo
 from savo_gui.io.errors import SegmentationError
 from savo_gui.io.volumes import load_tissue
 
@@ -84,21 +84,27 @@ class InputActions(QObject):
         return False
 
     # --- the demo and tissue ---
-    def open_demo(self) -> bool:
+    def open_demo(self, name: str = DEMO_NAMES[0]) -> bool:
+        """Open the embedded demo ``name`` (one of :data:`~savo_gui.io.demo.DEMO_NAMES`); its
+        first inlet is the root (``self.w.demo_inlets`` holds them all)."""
         if self._busy("opening the demo"):
             return False
         ok = False
-        with self._guard(self.words("demo", "Opening the demo")):
-            demo = load_demo()
-            self.doc.set_tissue(demo.tissue, {"kind": "demo"}, root_mm=demo.root_mm)
+        key = "demo" if name == DEMO_NAMES[0] else "demo_" + name.replace("-", "_")
+        with self._guard(self.words(key, "Opening the demo")):
+            demo = load_demo(name)
+            source = {"kind": "demo"} if name == DEMO_NAMES[0] else {"kind": "demo", "name": name}
+            self.doc.set_tissue(demo.tissue, source, root_mm=demo.root_mm)
             self.doc.set_angiogram(demo.angiogram, None)  # comes with the demo: no path
             if self.doc.params.to_dict() == preset(DEFAULT_PRESET).to_dict():
                 self.w.form.select_preset("quick-preview")  # a first look within a minute
+            what = "Demo" if name == DEMO_NAMES[0] else "Demo, whole brain"
             self.w.notifier.status(
-                f"Demo: {demo.tissue.summary()}; root at the left ICA terminus. Data licences: "
-                "Help > Demo data notices"
+                f"{what}: {demo.tissue.summary()}; root at the left ICA terminus. Data "
+                "licences: Help > Demo data notices"
             )
             self.w.demo_notices = dict(demo.notices)
+            self.w.demo_inlets = demo.inlets
             ok = True
         return ok
 
@@ -182,7 +188,8 @@ class InputActions(QObject):
         """The angiogram a reopened run was made beside (params.toml's ``[source]``)."""
         if source == DEMO_ANGIOGRAM:
             with self._guard("Opening the demo's angiogram"):
-                self.doc.set_angiogram(load_demo().angiogram, None)
+                name = demo_name_for(self.doc.tissue) or DEMO_NAMES[0]
+                self.doc.set_angiogram(load_demo(name).angiogram, None)
         elif Path(source).is_file():
             self.open_angiogram(source, remember=False)
         else:
@@ -230,7 +237,7 @@ class InputActions(QObject):
         src = s.tissue or {}
         kind = src.get("kind")
         if kind == "demo":
-            if not self.open_demo():
+            if not self.open_demo(src.get("name", DEMO_NAMES[0])):
                 return
         elif kind == "run":
             if not self.open_run_dir(src["paths"][0]):

@@ -53,10 +53,20 @@ def build_menus(w) -> None:
         w,
         f,
         "demo",
-        "Open &demo",
-        inputs.open_demo,
+        "Open demo: &left hemisphere",
+        partial(inputs.open_demo, "left-hemisphere"),
         "Ctrl+D",
         "The embedded MNI left hemisphere with its vessel map and root",
+    )
+    _act(
+        w,
+        f,
+        "demo_whole_brain",
+        "Open demo: &whole brain",
+        partial(inputs.open_demo, "whole-brain"),
+        None,
+        "The embedded MNI whole brain (both hemispheres, cerebellum, brain stem) with its "
+        "vessel map; the tree starts at the left ICA terminus",
     )
     for kind, (text, _files) in TISSUE_KINDS.items():
         _act(
@@ -238,7 +248,10 @@ def _recent_label(entry: dict) -> str:
 def _show_notices(w) -> None:
     notices = getattr(w, "demo_notices", None)
     if not notices:
-        w.notifier.info("Demo data notices", "Open the demo first (File > Open demo).")
+        w.notifier.info(
+            "Demo data notices",
+            "Open a demo first (File > Open demo: left hemisphere, or whole brain).",
+        )
         return
     text = "\n\n".join(f"== {k} ==\n{v[:3000]}" for k, v in notices.items())
     w.notifier.info("Demo data notices", text)
