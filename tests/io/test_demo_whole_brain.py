@@ -68,12 +68,12 @@ def test_whole_brain_holds_both_hemispheres_at_2_mm(whole, hemi):
     # left of the midline it is the hemisphere demo, voxel for voxel (same grid, same rule)
     ijk = np.argwhere(t.mask)
     w = t.voxel_to_world_mm(ijk)
-    far = w[:, 0] < -2
+    far = w[:, 0] < 0
     h = hemi.tissue
     hijk = np.floor(h.world_mm_to_voxel(w[far]) + 0.5).astype(int)
     np.testing.assert_array_equal(h.labels[tuple(hijk.T)], t.labels[tuple(ijk[far].T)])
     hw = _world(h, h.mask)
-    assert np.count_nonzero(hw[:, 0] < -2) == np.count_nonzero(far)
+    assert len(hw) == np.count_nonzero(far)  # and the hemisphere has nothing else
 
 
 def test_whole_brain_holds_cerebellum_and_brain_stem_below_z_minus_30(whole):
