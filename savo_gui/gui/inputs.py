@@ -98,10 +98,9 @@ class InputActions(QObject):
             self.doc.set_angiogram(demo.angiogram, None)  # comes with the demo: no path
             if self.doc.params.to_dict() == preset(DEFAULT_PRESET).to_dict():
                 self.w.form.select_preset("quick-preview")  # a first look within a minute
-            what = "Demo" if name == DEMO_NAMES[0] else "Demo, whole brain"
             self.w.notifier.status(
-                f"{what}: {demo.tissue.summary()}; root at the left ICA terminus. Data "
-                "licences: Help > Demo data notices"
+                f"Demo: {demo.tissue.summary()}; root at the left ICA terminus. Data licences: "
+                "Help > Demo data notices"
             )
             self.w.demo_notices = dict(demo.notices)
             self.w.demo_inlets = demo.inlets
