@@ -12,10 +12,21 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from ..model.forest import inlet_of_nodes
 from .params import Params
 from .tissue import GREY, WHITE, Tissue
 
-__all__ = ["ReferenceCost", "full_cost", "terminal_counts", "segment_voxels"]
+__all__ = ["ReferenceCost", "InletCost", "full_cost", "terminal_counts", "segment_voxels"]
+
+
+@dataclass(frozen=True)
+class InletCost:
+    """One inlet's tree: its terminals and its segments' shares of C_w, C_v and C_o."""
+
+    n_terminals: int
+    c_w: float
+    c_v: float
+    c_o: float
 
 
 @dataclass
@@ -30,6 +41,8 @@ class ReferenceCost:
     overlap_voxels: int = 0
     #: the segments' blood volume, sum of pi r^2 L (m^3; C_v is m_b times it)
     blood_volume_m3: float = 0.0
+    #: per inlet (in node order of the inlets; one for the paper's tree)
+    per_inlet: tuple = ()
 
     def total(self, p: Params) -> float:
         return p.a_wv * (self.c_w + self.c_v) + p.a_o * self.c_o + p.a_s * self.c_s
@@ -168,7 +181,8 @@ def full_cost(parent, pos_m, tissue: Tissue, params: Params) -> ReferenceCost:
     dist = tissue.distance_m
     wide = seg[r > p.r_ex_m]
     seg_id, vox = segments_voxels(idx[parent[wide]], idx[wide], tissue.shape)
-    c_o = float(np.sum(dist[vox[:, 0], vox[:, 1], vox[:, 2]] ** 6))
+    d6 = dist[vox[:, 0], vox[:, 1], vox[:, 2]] ** 6
+    c_o = float(np.sum(d6))
     # supply penalty: count spheres holding each tissue voxel centre. Each terminal is tested
     # against the tissue voxels of its sphere's bounding box in index space (half-width R
     # times the norm of each row of the inverse affine, plus one voxel of margin)
@@ -195,6 +209,20 @@ def full_cost(parent, pos_m, tissue: Tissue, params: Params) -> ReferenceCost:
         count[hit[:, 0], hit[:, 1], hit[:, 2]] += 1
     b = count[tissue.labels > 0]
     s = np.where(b == 0, 10, (b - 1) ** 2)
+    # each inlet's share of the pumping and exclusion terms: the segments below it
+    roots = np.flatnonzero(parent < 0)
+    k = np.searchsorted(roots, inlet_of_nodes(parent)[seg])
+    k_wide = k[r > p.r_ex_m]
+    w_seg = 8.0 * p.mu_pa_s * length * f**2 / (math.pi * r**4)
+    per_inlet = tuple(
+        InletCost(
+            n_terminals=int(counts[root]),
+            c_w=float(np.sum(w_seg[k == j])),
+            c_v=float(p.m_b_w_per_m3 * np.sum((math.pi * r**2 * length)[k == j])),
+            c_o=float(np.sum(d6[k_wide[seg_id] == j])),
+        )
+        for j, root in enumerate(roots)
+    )
     return ReferenceCost(
         c_w=c_w,
         c_v=c_v,
@@ -204,4 +232,5 @@ def full_cost(parent, pos_m, tissue: Tissue, params: Params) -> ReferenceCost:
         terminals_outside_tissue=outside,
         overlap_voxels=int(np.count_nonzero(b > 1)),
         blood_volume_m3=volume,
+        per_inlet=per_inlet,
     )

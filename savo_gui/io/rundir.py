@@ -35,15 +35,19 @@ from ..core.params import Params
 from ..core.reference import full_cost
 from ..core.registry import MOVE_NAMES, MOVES
 from ..core.tissue import Tissue
+from ..model.forest import ROOT_NAME, Forest, Inlet, InletError, check_inlets
 from ..model.tree import VascularTree
 from .lock import DirectoryLock, LockHeld, LockOwner, read_lock
-from .treecsv import read_tree_csv, write_tree_csv
+from .territories import write_territories
+from .treecsv import read_forest, read_tree_csv, write_forest
 from .volumes import load_labels_nifti, save_labels_nifti
 
 __all__ = [
     "RunDirectory",
     "RunDirError",
     "score_tree",
+    "score_forest",
+    "read_run_inlets",
     "PROGRESS_HEADER",
     "read_run_params",
     "read_status",
@@ -115,13 +119,40 @@ def disk_error(e: OSError, path, need_bytes: int | None = None) -> RunDirError:
     return RunDirError(f"cannot write {path} ({e.strerror or e})")
 
 
-def score_tree(tree: VascularTree, tissue: Tissue, params: Params) -> dict:
-    """Every cost term of a tree by the full (reference) cost code, as written to cost.json.
-
-    The tree is scored in its node numbering (:meth:`VascularTree.node_table`: the engine's
-    for a tree from the annealer or a tree.csv), the order the reference sums run in."""
-    nodes = tree.node_table()
+def score_forest(forest: Forest, tissue: Tissue, params: Params) -> dict:
+    """:func:`score_tree` of a forest (every tree together, in the engine's node numbering),
+    plus ``per_inlet``: each inlet's name, terminals, flow (ml/min), inlet radius (mm) and its
+    segments' C_w, C_v, C_o with their weighted forms. C_s belongs to the forest as a whole
+    (the supply spheres of every tree meet in the same voxels)."""
+    nodes, _ = forest.node_table()
     rc = full_cost(nodes.parent, nodes.xyz_mm * 1e-3, tissue, params)
+    out = _cost_dict(rc, tissue, params)
+    per = []
+    for inlet, tree, ic in zip(forest.inlets, forest.trees, rc.per_inlet):
+        top = tree.children(0)
+        per.append(
+            {
+                "name": inlet.name,
+                "xyz_mm": list(inlet.xyz_mm),
+                "flow_mode": inlet.flow_mode,
+                "prescribed_flow_ml_per_min": inlet.flow_ml_per_min,
+                "n_terminals": ic.n_terminals,
+                "flow_ml_per_min": float(tree.root_flow_ml_per_min),
+                "inlet_radius_mm": float(tree.radius_mm[top[0]]) if top.size else 0.0,
+                "C_w": ic.c_w,
+                "C_v": ic.c_v,
+                "C_o": ic.c_o,
+                "weighted": {
+                    "A_wv(C_w+C_v)": params.a_wv * (ic.c_w + ic.c_v),
+                    "A_o C_o": params.a_o * ic.c_o,
+                },
+            }
+        )
+    out["per_inlet"] = per
+    return out
+
+
+def _cost_dict(rc, tissue: Tissue, params: Params) -> dict:
     c = Costs(rc.c_w, rc.c_v, rc.c_o, rc.c_s, params.a_wv, params.a_o, params.a_s)
     out = c.as_dict()
     out.update(
@@ -133,6 +164,16 @@ def score_tree(tree: VascularTree, tissue: Tissue, params: Params) -> dict:
         weighted={k: v for k, v in c.weighted().items()},
     )
     return out
+
+
+def score_tree(tree: VascularTree, tissue: Tissue, params: Params) -> dict:
+    """Every cost term of a tree by the full (reference) cost code, as written to cost.json.
+
+    The tree is scored in its node numbering (:meth:`VascularTree.node_table`: the engine's
+    for a tree from the annealer or a tree.csv), the order the reference sums run in."""
+    nodes = tree.node_table()
+    rc = full_cost(nodes.parent, nodes.xyz_mm * 1e-3, tissue, params)
+    return _cost_dict(rc, tissue, params)
 
 
 def _fmt(x):
@@ -169,6 +210,41 @@ def read_run_params(path) -> tuple[Params, dict, dict]:
         raise RunDirError(f"{pfile}: unreadable run parameters ({e})") from e
     source = doc.get("source")
     return params, run, _clean_source(source if isinstance(source, dict) else None)
+
+
+def read_run_inlets(path, run: dict | None = None) -> tuple[Inlet, ...]:
+    """The inlets of the run directory ``path`` (params.toml's ``[[inlets]]``; a run written
+    before inlets had names has one, "root", at ``[run] root_mm``)."""
+    pfile = Path(path) / "params.toml"
+    try:
+        doc = tomllib.loads(pfile.read_text())
+    except (OSError, UnicodeDecodeError, ValueError) as e:
+        raise RunDirError(f"{pfile}: unreadable run parameters ({e})") from e
+    run = run if run is not None else doc.get("run", {})
+    try:
+        if "inlets" in doc:
+            return check_inlets(Inlet.from_dict(d) for d in doc["inlets"])
+        return (Inlet(ROOT_NAME, run["root_mm"]),)
+    except (InletError, KeyError, TypeError) as e:
+        raise RunDirError(f"{pfile}: unreadable inlets ({e})") from e
+
+
+def _inlets_or_root(inlets, root_mm) -> tuple[Inlet, ...]:
+    if inlets is not None:
+        return check_inlets(inlets)
+    if root_mm is None:
+        raise RunDirError("a run needs a root or at least one inlet")
+    return (Inlet(ROOT_NAME, np.asarray(root_mm, dtype=np.float64).reshape(3)),)
+
+
+def _same_inlets(a, b) -> bool:
+    return len(a) == len(b) and all(
+        x.name == y.name
+        and x.flow_mode == y.flow_mode
+        and x.flow_ml_per_min == y.flow_ml_per_min
+        and np.allclose(x.xyz_mm, y.xyz_mm, atol=1e-9, rtol=0)
+        for x, y in zip(a, b)
+    )
 
 
 def read_status(path, steps: int = 0) -> dict:
@@ -310,11 +386,22 @@ class RunDirectory:
     """One run's folder (see docs/run-directory.md)."""
 
     def __init__(
-        self, path, tissue: Tissue, root_mm, params: Params, seed: int, source: dict | None = None
+        self,
+        path,
+        tissue: Tissue,
+        root_mm,
+        params: Params,
+        seed: int,
+        source: dict | None = None,
+        *,
+        inlets=None,
     ):
         self.path = Path(path)
         self.tissue = tissue
-        self.root_mm = np.asarray(root_mm, dtype=np.float64).reshape(3)
+        #: the inlets (one named "root" for a run given ``root_mm``)
+        self.inlets: tuple[Inlet, ...] = _inlets_or_root(inlets, root_mm)
+        #: the first inlet's position, mm (the root of a one-inlet run)
+        self.root_mm = np.asarray(self.inlets[0].xyz_mm, dtype=np.float64)
         self.params = params
         self.seed = int(seed)
         #: params.toml's ``[source]`` (:data:`SOURCE_KEYS`); empty when nothing was recorded
@@ -331,25 +418,28 @@ class RunDirectory:
         seed: int = 0,
         exist_ok: bool = True,
         source: dict | None = None,
+        *,
+        inlets=None,
     ) -> RunDirectory:
         """Create (or reuse, when it holds the same run) a run directory.
 
         ``source`` (keys :data:`SOURCE_KEYS`) records where the inputs came from, for a
         reader that reopens the run as it was made; it does not make a run another one."""
         path = Path(path)
+        inlets = _inlets_or_root(inlets, root_mm)
         if (path / "params.toml").exists():
             old = cls.open(path)
             same = (
                 old.params.to_dict() == params.to_dict()
                 and old.seed == int(seed)
-                and np.allclose(old.root_mm, root_mm, atol=1e-9, rtol=0)
+                and _same_inlets(old.inlets, inlets)
                 and old.tissue.shape == tissue.shape
                 and np.array_equal(old.tissue.labels, tissue.labels)
                 and np.allclose(old.tissue.affine, tissue.affine)
             )
             if not same:
                 raise RunDirError(
-                    f"{path} already holds a different run (other parameters, seed, root or "
+                    f"{path} already holds a different run (other parameters, seed, inlets or "
                     "tissue); choose another --out folder or delete it"
                 )
             if not exist_ok:
@@ -364,7 +454,7 @@ class RunDirectory:
             raise RunDirError(
                 f"{path}: cannot write here ({e.strerror}); choose a writable folder"
             ) from e
-        rd = cls(path, tissue, root_mm, params, seed, source)
+        rd = cls(path, tissue, None, params, seed, source, inlets=inlets)
         save_labels_nifti(tissue, path / "tissue.nii.gz")
         rd._write_params()
         rd.write_status("created", 0, "")
@@ -381,6 +471,7 @@ class RunDirectory:
                 "created_utc": _dt.datetime.now(_dt.timezone.utc).isoformat(timespec="seconds"),
             },
         }
+        doc["inlets"] = [i.to_dict() for i in self.inlets]
         if self.source:
             doc["source"] = dict(self.source)
         atomic_write_text(self.path / "params.toml", tomli_w.dumps(doc))
@@ -392,13 +483,14 @@ class RunDirectory:
         try:
             root = np.asarray(run["root_mm"], dtype=float)
             seed = int(run["seed"])
+            inlets = read_run_inlets(path, run)
         except (KeyError, TypeError, ValueError) as e:
             raise RunDirError(f"{path / 'params.toml'}: unreadable run parameters ({e})") from e
         # the tissue is named as it was when the run was made (not after tissue.nii.gz, whose
         # path says nothing about it)
         name = source.get("tissue_name") or _STAMP.sub("", path.name) or path.name
         tissue = load_labels_nifti(path / run.get("tissue_file", "tissue.nii.gz"), name=name)
-        return cls(path, tissue, root, params, seed, source)
+        return cls(path, tissue, root, params, seed, source, inlets=inlets)
 
     # ------------------------------------------------------------------ annealer
     @property
@@ -410,7 +502,7 @@ class RunDirectory:
         return self.path / "checkpoint.prev.npz"
 
     def new_annealer(self) -> Annealer:
-        return Annealer(self.tissue, self.root_mm, self.params, self.seed)
+        return Annealer(self.tissue, None, self.params, self.seed, inlets=self.inlets)
 
     def resume(self, *, from_previous: bool = False, notes: list[str] | None = None) -> Annealer:
         """The annealer from the latest checkpoint, or a fresh one if there is none.
@@ -559,12 +651,20 @@ class RunDirectory:
         return read_progress(self.path, self.params, upto_step, self.tissue.n_tissue_voxels)
 
     def write_best(self, ann: Annealer) -> dict:
-        """Write tree.csv and cost.json for the best tree so far."""
-        tree = ann.best_tree()
-        write_tree_csv(tree, self.path / "tree.csv")
-        cost = score_tree(tree, self.tissue, self.params)
+        """Write tree.csv, cost.json and territories.nii.gz (with its label tables) for the
+        best forest so far."""
+        forest = ann.best_forest()
+        write_forest(self.path / "tree.csv", forest)
+        cost = score_forest(forest, self.tissue, self.params)
         cost["step"] = ann.best_step
         atomic_write_text(self.path / "cost.json", json.dumps(cost, indent=1) + "\n")
+        write_territories(
+            self.path,
+            self.tissue,
+            forest,
+            q_grey_per_s=self.params.q_grey_per_s,
+            q_white_per_s=self.params.q_white_per_s,
+        )
         return cost
 
     def finish(self, ann: Annealer, state: str | None = None, message: str = "") -> dict:
@@ -584,6 +684,10 @@ class RunDirectory:
 
     def read_cost(self) -> dict:
         return json.loads((self.path / "cost.json").read_text())
+
+    def read_forest(self) -> Forest:
+        """The run's tree.csv as one tree per inlet."""
+        return read_forest(self.path / "tree.csv", name=self.path.name)
 
     def read_tree(self) -> VascularTree:
         """The run's tree.csv (ids = node numbers); :class:`~.treecsv.TreeCSVError` if bad."""
