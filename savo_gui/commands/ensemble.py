@@ -17,6 +17,7 @@ from .run import (
     add_param_arguments,
     add_tissue_arguments,
     params_from_args,
+    preparation_from_args,
     tissue_and_root,
 )
 
@@ -105,7 +106,10 @@ def spec_from_args(args):
     out = Path(args.out)
     given = any(
         getattr(args, k, None)
-        for k in ("demo", "tissue", "seeds", "sweep", "config", "preset", "n_end", "steps", "set")
+        for k in (
+            *("demo", "tissue", "grey", "white", "t1", "mask", "voxel_mm", "hemisphere"),
+            *("seeds", "sweep", "config", "preset", "n_end", "steps", "set"),
+        )
     )
     if not given and (out / SPEC_FILE).exists():
         return EnsembleSpec.read_toml(out / SPEC_FILE)
@@ -119,9 +123,15 @@ def spec_from_args(args):
         base=params,
         seeds=parse_seeds(args.seeds),
         sweep=parse_sweeps(args.sweep),
-        tissue_source="demo" if args.demo else str(args.tissue),
+        tissue_source=_described(args),
         command=shlex.join(["savo", *sys.argv[1:]]) if sys.argv else "",
     )
+
+
+def _described(args) -> str:
+    """ensemble.toml's ``tissue_source``: "demo", or the files and how they were prepared."""
+    prep = preparation_from_args(args)
+    return "demo" if prep is None else prep.describe()
 
 
 class _Terminated(KeyboardInterrupt):

@@ -9,8 +9,10 @@ from pathlib import Path
 from ..core.annealer import CheckpointError, RootError
 from ..core.cco import check_terminals_fit
 from ..core.params import DEFAULT_PRESET, PRESETS, ParamError, Params, parameter_list, preset
-from ..core.tissue import TissueError
+from ..core.tissue import Tissue, TissueError
+from ..io.errors import HemisphereError, InputError
 from ..io.lock import DirectoryLock, LockHeld, LockOwner
+from ..io.preparation import HEMISPHERES, TissuePreparation, tissue_facts
 from ..io.rundir import (
     SIGNAL_EXIT,
     RunDirectory,
@@ -25,7 +27,10 @@ __all__ = [
     "params_from_args",
     "add_param_arguments",
     "add_tissue_arguments",
+    "preparation_from_args",
+    "load_tissue_from_args",
     "tissue_and_root",
+    "tissue_source",
 ]
 
 
@@ -111,15 +116,77 @@ def _labels(text: str) -> list[int]:
         raise argparse.ArgumentTypeError(f"expected label values like 3 or 2,41: {text!r}") from e
 
 
+def _midline(text: str) -> float | str:
+    """``--midline``: an x position in mm, or ``estimate``."""
+    if text.strip().lower() == "estimate":
+        return "estimate"
+    try:
+        return float(text)
+    except ValueError as e:
+        raise argparse.ArgumentTypeError(
+            f"expected an x position in mm or 'estimate': {text!r}"
+        ) from e
+
+
+#: the tissue sources: the flags each needs, as ``savo run`` names them
+_SOURCES = {
+    "--tissue": ("tissue",),
+    "--grey with --white": ("grey", "white"),
+    "--t1 with --mask": ("t1", "mask"),
+    "--demo": ("demo",),
+}
+
+
 def add_tissue_arguments(p: argparse.ArgumentParser):
-    """--tissue / --demo, --root and the label lists (shared by savo run and savo ensemble)."""
-    src = p.add_mutually_exclusive_group()
-    src.add_argument(
+    """The tissue's source and preparation, --root and the label lists (shared by savo run
+    and savo ensemble; read by :func:`load_tissue_from_args`)."""
+    g = p.add_argument_group(
+        "tissue",
+        "one source (--tissue; --grey with --white; --t1 with --mask; or --demo), optionally "
+        "prepared as the paper does (--hemisphere left --voxel-mm 2)",
+    )
+    g.add_argument(
         "--tissue",
         metavar="LABELS.nii.gz",
         help="label map: 0 outside, 1 grey, 2 white (or a FreeSurfer aseg/SynthSeg map)",
     )
-    src.add_argument("--demo", action="store_true", help="the embedded MNI left hemisphere")
+    g.add_argument(
+        "--grey",
+        metavar="C1.nii.gz",
+        help="grey matter probability map (SPM c1, FSL FAST pve_1), with --white",
+    )
+    g.add_argument("--white", metavar="C2.nii.gz", help="white matter probability map, with --grey")
+    g.add_argument(
+        "--threshold",
+        type=float,
+        metavar="T",
+        help="with --grey/--white: a voxel is grey (white) where that probability is at least "
+        "T and the larger of the two (default 0.5)",
+    )
+    g.add_argument(
+        "--t1", metavar="T1.nii.gz", help="T1 image, segmented into grey and white in --mask"
+    )
+    g.add_argument("--mask", metavar="M.nii.gz", help="brain mask of --t1")
+    g.add_argument("--demo", action="store_true", help="the embedded MNI left hemisphere")
+    g.add_argument(
+        "--voxel-mm",
+        type=float,
+        metavar="MM",
+        help="downscale to MM voxels by majority vote, as the paper does (2); never finer "
+        "than the file's voxels (default: keep them)",
+    )
+    g.add_argument(
+        "--hemisphere",
+        choices=HEMISPHERES,
+        help="keep one hemisphere, cut at --midline before downscaling (default both)",
+    )
+    g.add_argument(
+        "--midline",
+        type=_midline,
+        metavar="X|estimate",
+        help="where --hemisphere cuts: world x in mm (default 0, the midline of MNI space), or "
+        "'estimate' (the plane of the image's best left-right symmetry)",
+    )
     p.add_argument(
         "--root",
         nargs=3,
@@ -139,27 +206,115 @@ def add_tissue_arguments(p: argparse.ArgumentParser):
     )
 
 
-def tissue_and_root(args):
-    """The tissue and root a command asked for (``--demo`` or ``--tissue`` + ``--root``)."""
-    from ..io.root import check_root
+def preparation_from_args(args) -> TissuePreparation | None:
+    """The tissue the arguments ask for, as a recipe (None for ``--demo``); nothing is read.
 
-    if args.demo:
+    Raises ParamError, one line naming the fix, for no source, two sources, half a pair, or
+    an option that does not fit the source."""
+
+    def given(dest):
+        return bool(getattr(args, dest, None))
+
+    chosen = [flag for flag, dests in _SOURCES.items() if any(given(d) for d in dests)]
+    if not chosen:
+        raise ParamError(
+            "give a tissue: --tissue LABELS.nii.gz, --grey C1.nii.gz --white C2.nii.gz, "
+            "--t1 T1.nii.gz --mask M.nii.gz, or --demo"
+        )
+    if len(chosen) > 1:
+        raise ParamError(
+            f"give one tissue source, not {' and '.join(chosen)}: keep one of them "
+            "(--tissue; --grey with --white; --t1 with --mask; --demo)"
+        )
+    for a, b in (("grey", "white"), ("t1", "mask")):
+        if given(a) != given(b):
+            have, miss = (a, b) if given(a) else (b, a)
+            raise ParamError(f"--{have} needs --{miss} too ({_NEEDS[miss]})")
+    grey, white = getattr(args, "grey_labels", None), getattr(args, "white_labels", None)
+    if (grey is None) != (white is None):
+        raise ParamError("give both --grey-labels and --white-labels, or neither")
+    if grey is not None and not given("tissue"):
+        raise ParamError("--grey-labels and --white-labels name values of a --tissue label map")
+    threshold = getattr(args, "threshold", None)
+    if threshold is not None and not given("grey"):
+        raise ParamError("--threshold applies to --grey/--white probability maps only")
+    hemisphere = getattr(args, "hemisphere", None) or "both"
+    midline = getattr(args, "midline", None)
+    if midline is not None and hemisphere == "both":
+        raise ParamError("--midline says where --hemisphere left|right cuts: give --hemisphere")
+    voxel_mm = getattr(args, "voxel_mm", None)
+    if given("demo"):
+        if voxel_mm is not None or hemisphere != "both":
+            raise ParamError(
+                "the demo is prepared already (left hemisphere, 2 mm voxels): drop --voxel-mm "
+                "and --hemisphere, or give the files to prepare with --tissue"
+            )
+        return None
+    if given("tissue"):
+        kind, paths = "labels", (args.tissue,)
+    elif given("grey"):
+        kind, paths = "probabilities", (args.grey, args.white)
+    else:
+        kind, paths = "t1", (args.t1, args.mask)
+    try:
+        return TissuePreparation(
+            kind,
+            paths,
+            grey_labels=grey,
+            white_labels=white,
+            threshold=0.5 if threshold is None else threshold,
+            voxel_mm=voxel_mm,
+            hemisphere=hemisphere,
+            midline=0.0 if midline is None else midline,
+        )
+    except InputError as e:
+        raise ParamError(str(e)) from e
+
+
+_NEEDS = {
+    "white": "the white matter probability map",
+    "grey": "the grey matter probability map",
+    "mask": "the brain mask of the T1 image",
+    "t1": "the T1 image the mask belongs to",
+}
+
+
+def load_tissue_from_args(args) -> Tissue:
+    """The tissue the arguments ask for: the demo's, or the files read and prepared
+    (:class:`~savo_gui.io.preparation.TissuePreparation`)."""
+    prep = preparation_from_args(args)
+    if prep is None:
         from ..io.demo import load_demo
 
-        demo = load_demo()
-        tissue = demo.tissue
-        root = args.root if args.root is not None else demo.root_mm
-    else:
-        if not args.tissue:
-            raise ParamError("give --tissue LABELS.nii.gz (or --demo)")
-        if args.root is None:
-            raise ParamError("give --root X Y Z (world mm) with --tissue")
-        from ..io.volumes import load_tissue
+        return load_demo().tissue
+    try:
+        return prep.load()
+    except HemisphereError as e:
+        raise ParamError(f"{e} (--midline estimate, --midline X, or no --hemisphere)") from e
 
-        grey, white = getattr(args, "grey_labels", None), getattr(args, "white_labels", None)
-        if (grey is None) != (white is None):
-            raise ParamError("give both --grey-labels and --white-labels, or neither")
-        tissue = load_tissue(args.tissue, grey_labels=grey, white_labels=white)
+
+def tissue_source(args, tissue: Tissue) -> dict:
+    """params.toml's ``[source]`` for the tissue the arguments gave: its name, its files and
+    how it was prepared (docs/run-directory.md)."""
+    prep = preparation_from_args(args)
+    if prep is None:
+        return {"tissue_name": tissue.name, "tissue_kind": "demo"}
+    return {"tissue_name": tissue.name, **prep.as_source()}
+
+
+def tissue_and_root(args):
+    """The tissue and root a command asked for (``--demo``, or a tissue + ``--root``)."""
+    from ..io.root import check_root
+
+    prep = preparation_from_args(args)  # a wrong choice of flags is told before any reading
+    if prep is not None and args.root is None:
+        raise ParamError("give --root X Y Z (world mm) with a tissue file")
+    tissue = load_tissue_from_args(args)
+    if prep is None:
+        from ..io.demo import load_demo
+
+        root = args.root if args.root is not None else load_demo().root_mm
+    else:
         root = args.root
     check = check_root(tissue, root, warn=False)
     if check.warning:
@@ -195,14 +350,15 @@ def cmd_run(args) -> int:
     try:
         params = params_from_args(args)
         tissue, root = tissue_and_root(args)
+        source = tissue_source(args, tissue)
+        print(f"savo: tissue {source['tissue_name']}: {tissue_facts(tissue)}", file=sys.stderr)
         check_terminals_fit(tissue, params.n_end)  # before anything is written
         out = Path(args.out)
         # one writer per run directory: taken before anything in it is written
         lock = DirectoryLock(out, LockOwner.current(f"savo run --out {out}"))
         for note in lock.acquire():
             print(f"savo: {note}", file=sys.stderr)
-        rd = RunDirectory.create(out, tissue, root, params, args.seed)
-        print(f"savo: {tissue.summary()}", file=sys.stderr)
+        rd = RunDirectory.create(out, tissue, root, params, args.seed, source=source)
         print(
             f"savo: N_end {params.n_end}, {params.steps:.3g} steps, seed {args.seed} -> {rd.path}",
             file=sys.stderr,

@@ -10,6 +10,7 @@ wrong and what to do, so no traceback need ever reach a user.
         ├── ImageReadError              not an image, truncated, unreadable, wrong dimensions
         ├── GeometryError               shapes/affines disagree, no overlap, root outside
         └── SegmentationError           labels/probabilities/intensities cannot give tissue
+            └── HemisphereError         no grey and white matter on the side kept
 
 :class:`InputWarning` flags input that is usable but probably not what was meant (a root
 deep inside tissue, a NIfTI header without orientation).
@@ -26,6 +27,7 @@ __all__ = [
     "ImageReadError",
     "GeometryError",
     "SegmentationError",
+    "HemisphereError",
     "InputWarning",
     "source_name",
 ]
@@ -65,6 +67,12 @@ class GeometryError(InputError):
 
 class SegmentationError(InputError):
     """Labels, probabilities or intensities that cannot be turned into grey/white tissue."""
+
+
+class HemisphereError(SegmentationError):
+    """Keeping one hemisphere leaves no tissue (or one class): the midline is elsewhere.
+
+    Front ends add how to give the midline in their own words (a flag, a dialog's choice)."""
 
 
 class InputWarning(UserWarning):

@@ -37,6 +37,7 @@ from ..core.registry import MOVE_NAMES, MOVES
 from ..core.tissue import Tissue
 from ..model.tree import VascularTree
 from .lock import DirectoryLock, LockHeld, LockOwner, read_lock
+from .preparation import PREPARATION_SOURCE_KEYS
 from .treecsv import read_tree_csv, write_tree_csv
 from .volumes import load_labels_nifti, save_labels_nifti
 
@@ -81,8 +82,9 @@ STATES = ("created", "running", "stopped", "finished", "failed")
 
 #: what params.toml's optional ``[source]`` table may say about the inputs a run was made
 #: from (docs/run-directory.md): the tissue's name, and the angiogram shown beside it (a
-#: file's absolute path, or "demo" for the embedded demo's vessel map)
-SOURCE_KEYS = ("tissue_name", "angiogram")
+#: file's absolute path, or "demo" for the embedded demo's vessel map), and how the tissue was
+#: prepared from which files (io.preparation.TissuePreparation.as_source)
+SOURCE_KEYS = ("tissue_name", "angiogram", *PREPARATION_SOURCE_KEYS)
 
 
 class RunDirError(RuntimeError):
@@ -148,8 +150,13 @@ _STAMP = re.compile(r"^\d{8}-\d{4,6}-")
 
 
 def _clean_source(source: dict | None) -> dict:
-    """The ``[source]`` keys that are set, as strings (TOML has no null)."""
-    return {k: str(source[k]) for k in SOURCE_KEYS if source and source.get(k)}
+    """The ``[source]`` keys that are set (TOML has no null): numbers and lists as they are,
+    anything else as a string."""
+
+    def value(v):
+        return v if isinstance(v, int | float | list) and not isinstance(v, bool) else str(v)
+
+    return {k: value(source[k]) for k in SOURCE_KEYS if source and source.get(k) not in (None, "")}
 
 
 def read_run_params(path) -> tuple[Params, dict, dict]:

@@ -21,8 +21,8 @@ import numpy as np
 from savo_gui.core.tissue import GREY, OUTSIDE, WHITE, Tissue
 
 from ..core.atomic import atomic_path
-from .errors import InputError, SegmentationError
-from .hemisphere import Plane, estimate_midsagittal_plane, split_hemisphere
+from .errors import HemisphereError, InputError, SegmentationError
+from .hemisphere import SIDES, Plane, estimate_midsagittal_plane, split_hemisphere
 from .image import Volume, read_volume
 from .resample import crop_to_tissue, describe_volume_change, downscale_labels
 from .segmentation import tissue_from_labels, tissue_from_probabilities, tissue_from_t1
@@ -31,6 +31,7 @@ __all__ = [
     "Volume",
     "read_volume",
     "load_tissue",
+    "prepare_tissue",
     "save_labels_nifti",
     "load_labels_nifti",
     "KINDS",
@@ -83,7 +84,8 @@ def load_tissue(
     threshold : float
         Probability threshold for probability maps (0.5).
     voxel_mm : float or 3 floats, optional
-        Downscale to this voxel size (:func:`~savo_gui.io.resample.downscale_labels`).
+        Downscale to this voxel size (:func:`~savo_gui.io.resample.downscale_labels`); never
+        finer than the input's (:func:`prepare_tissue`).
     hemisphere : {"left", "right"}, optional
         Keep one hemisphere (:func:`~savo_gui.io.hemisphere.split_hemisphere`); applied before
         downscaling, on the finest grid.
@@ -130,21 +132,81 @@ def load_tissue(
     else:
         tissue = tissue_from_t1(_vol(paths[0]), _vol(paths[1]), name=name)
     log.info("loaded %s", tissue.summary())
+    return prepare_tissue(tissue, voxel_mm=voxel_mm, hemisphere=hemisphere, plane=plane, crop=crop)
+
+
+def prepare_tissue(
+    tissue: Tissue,
+    *,
+    voxel_mm=None,
+    hemisphere: str | None = None,
+    plane: Plane | float | str | None = None,
+    crop: bool = False,
+) -> Tissue:
+    """The paper's preparation of a loaded tissue: keep one hemisphere, downscale, crop.
+
+    The hemisphere is cut first, on the finest grid; downscaling is by majority
+    (:func:`~savo_gui.io.resample.downscale_labels`) and only ever coarser: a ``voxel_mm``
+    finer than the tissue's coarsest voxel axis is refused, one equal to its voxels changes
+    nothing. Parameters as :func:`load_tissue`'s.
+
+    Raises
+    ------
+    InputError
+        A voxel size finer than the tissue's; no grey and white matter left on the side kept
+        (with what to do: the midline is probably elsewhere).
+    """
     if hemisphere is not None:
         if isinstance(plane, str):
             if plane != "estimate":
                 raise InputError(f"plane must be a Plane, a number, 'estimate' or None: {plane!r}")
             plane = estimate_midsagittal_plane(tissue)
             log.info("estimated mid-sagittal plane: %s", plane)
-        tissue = split_hemisphere(tissue, hemisphere, plane)
+        tissue = _one_hemisphere(tissue, hemisphere, plane)
         log.info("kept %s hemisphere: %s", hemisphere, tissue.summary())
     if voxel_mm is not None:
-        before = tissue
-        tissue = downscale_labels(tissue, voxel_mm)
-        log.info("downscaled: %s", describe_volume_change(before, tissue))
+        target = np.broadcast_to(np.asarray(voxel_mm, dtype=np.float64), (3,))
+        have = tissue.voxel_size_mm
+        if np.any(target < have - 1e-6):
+
+            def mm(v):
+                return " x ".join(f"{x:g}" for x in v)
+
+            raise InputError(
+                f"its voxels are {mm(have)} mm: {mm(target)} mm voxels would be finer, and "
+                f"preparation only makes them coarser; choose {float(have.max()):g} mm or "
+                "more, or keep the voxel size",
+                tissue.name,
+            )
+        if np.any(np.abs(target - have) > 1e-6):
+            before = tissue
+            tissue = downscale_labels(tissue, voxel_mm)
+            log.info("downscaled: %s", describe_volume_change(before, tissue))
     if crop:
         tissue = crop_to_tissue(tissue, 2)
     return tissue
+
+
+def _one_hemisphere(tissue: Tissue, side: str, plane) -> Tissue:
+    """:func:`~savo_gui.io.hemisphere.split_hemisphere`, its failure said in plain words."""
+    try:
+        return split_hemisphere(tissue, side, plane)
+    except SegmentationError as err:
+        if side not in SIDES:
+            raise
+        pl = plane if isinstance(plane, Plane) else Plane.at_x(0.0 if plane is None else plane)
+        where = (
+            f"x = {pl.offset_mm:g} mm"
+            if pl.normal == (1.0, 0.0, 0.0)
+            else f"the plane tilted {pl.tilt_deg():.1f} degrees at {pl.offset_mm:.1f} mm"
+        )
+        raise HemisphereError(
+            f"keeping the {side} hemisphere leaves no tissue, or only one of grey and white "
+            f"matter (the midline was taken at {where}): is the head centred elsewhere in "
+            "this image? Estimate the midline from the image's symmetry, give its position, "
+            "or keep both hemispheres",
+            tissue.name,
+        ) from err
 
 
 def _float32_exact(affine: np.ndarray) -> bool:
