@@ -9,24 +9,29 @@ answered with the menu items that open it so.
 
 from __future__ import annotations
 
+import logging
 from contextlib import contextmanager
 from pathlib import Path
 
 import numpy as np
 from PySide6.QtCore import QObject, Qt
-from PySide6.QtWidgets import QApplication, QFileDialog
+from PySide6.QtWidgets import QApplication, QDialog, QFileDialog
 
 from savo_gui.core.params import DEFAULT_PRESET, preset
 from savo_gui.io.angiogram import load_angiogram
 from savo_gui.io.demo import load_demo
 from savo_gui.io.errors import SegmentationError
+from savo_gui.io.preparation import KIND_FILES, TissuePreparation
 from savo_gui.io.volumes import load_tissue
 
 from .notifier import USER_ERRORS, describe_error
 from .runs import DEMO_ANGIOGRAM, is_run_dir, open_run
 from .session import SESSION_SUFFIX, Session, load_session, save_session
+from .tissue_prep import TissueLoad, TissuePrepDialog
 
 __all__ = ["InputActions", "IMAGE_FILTER", "TISSUE_KINDS"]
+
+log = logging.getLogger("savo_gui.gui")
 
 IMAGE_FILTER = "Images (*.nii *.nii.gz *.mgz *.mgh *.mha *.mhd *.nrrd *.nhdr);;All files (*)"
 #: tissue kinds offered in File > Open tissue, with the files each needs
@@ -51,6 +56,9 @@ class InputActions(QObject):
     def __init__(self, window):
         super().__init__(window)
         self.w = window
+        self._prep_dialog: TissuePrepDialog | None = None
+        self._load: TissueLoad | None = None  # the tissue being prepared in a worker
+        self._load_action = ""
 
     @property
     def doc(self):
@@ -81,6 +89,9 @@ class InputActions(QObject):
         if self.w.controller.active:
             self.w.notifier.status(f"Stop the anneal before {what}")
             return True
+        if self._load is not None:
+            self.w.notifier.status(f"A tissue is being opened: wait for it before {what}")
+            return True
         return False
 
     # --- the demo and tissue ---
@@ -102,20 +113,69 @@ class InputActions(QObject):
             ok = True
         return ok
 
-    def open_tissue(self, paths, kind: str = "auto", action: str | None = None) -> bool:
-        """Open ``paths`` as tissue of ``kind``; a failure is reported as ``action`` (default:
-        the File menu's item for ``kind``)."""
+    def open_tissue(self, paths, kind: str = "auto", action: str | None = None, prep=None) -> bool:
+        """Open ``paths`` as tissue of ``kind`` (prepared as ``prep`` says, a
+        :class:`~savo_gui.io.preparation.TissuePreparation`, when given); a failure is
+        reported as ``action`` (default: the File menu's item for ``kind``)."""
         if self._busy("opening a tissue"):
             return False
         paths = [str(p) for p in paths]
         ok = False
         name = Path(paths[0]).name if paths else "tissue"
         with self._guard(action or self.words(f"open_{kind}", f"Opening {name}")):
-            tissue = load_tissue(paths if len(paths) > 1 else paths[0], kind=kind)
-            self.doc.set_tissue(tissue, {"kind": kind, "paths": paths})
+            if prep is not None:
+                self.doc.set_tissue(prep.load(), prep.as_dict())
+            else:
+                tissue = load_tissue(paths if len(paths) > 1 else paths[0], kind=kind)
+                self.doc.set_tissue(tissue, {"kind": kind, "paths": paths})
             self.w.settings.add_recent(kind, paths)
             ok = True
         return ok
+
+    @property
+    def loading(self) -> bool:
+        """Whether a tissue is being read and prepared in a worker."""
+        return self._load is not None
+
+    def prep_dialog(self) -> TissuePrepDialog:
+        """The window's tissue preparation dialog (made once; it keeps the last choices)."""
+        if self._prep_dialog is None:
+            self._prep_dialog = TissuePrepDialog(self.w, self.w.settings.last_folder)
+        return self._prep_dialog
+
+    def open_prepared(self, prep, action: str) -> bool:
+        """Read and prepare ``prep`` in a worker; the document gets the tissue when it is
+        ready, a failure is reported as ``action``. False when it cannot start now."""
+        if self._busy("opening a tissue"):
+            return False
+        self._load = TissueLoad(prep, self)
+        self._load_action = action
+        self._load.done.connect(self._prepared)
+        self._load.failed.connect(self._prepare_failed)
+        self.w.tissue_label.show_opening(prep.describe())
+        self.w.notifier.status(f"Opening the tissue: {prep.describe()}...")
+        self._load.start()
+        return True
+
+    def _prepared(self, prep, tissue) -> None:
+        self._load = None
+        if self.w.controller.active:  # started while the tissue was read: it stays
+            self.w.tissue_label.refresh()
+            self.w.notifier.status("Stop the anneal before opening a tissue")
+            return
+        self.doc.set_tissue(tissue, prep.as_dict())
+        self.w.settings.add_recent(prep.kind, list(prep.paths))
+
+    def _prepare_failed(self, prep, exc) -> None:
+        self._load = None
+        self.w.tissue_label.refresh()
+        if isinstance(exc, USER_ERRORS):
+            self._report(self._load_action, exc)
+        else:  # a bug: logged and reported, the window carries on
+            log.error("preparing %s failed", prep, exc_info=exc)
+            self.w.notifier.error(
+                self._load_action, f"{type(exc).__name__}: {exc} (unexpected; see the log)"
+            )
 
     def open_angiogram(self, path, remember: bool = True) -> bool:
         """Open the angiogram ``path`` over the open tissue; ``remember`` it in File > Recent
@@ -236,7 +296,10 @@ class InputActions(QObject):
             if not self.open_run_dir(src["paths"][0]):
                 return
         elif kind is not None:
-            if not self.open_tissue(src.get("paths", []), kind=kind):
+            prep = None
+            if kind in KIND_FILES and any(k in src for k in ("voxel_mm", "hemisphere")):
+                prep = TissuePreparation.from_dict(src)  # opened prepared: again so
+            if not self.open_tissue(src.get("paths", []), kind=kind, prep=prep):
                 return
         if s.angiogram:
             self.open_angiogram(s.angiogram)
@@ -328,6 +391,9 @@ class InputActions(QObject):
         return out
 
     def open_tissue_dialog(self, kind: str) -> None:
+        """The File menu's open for ``kind``: its files, then how to prepare them
+        (:class:`~.tissue_prep.TissuePrepDialog`; a non-interactive window takes the dialog's
+        choices as they stand), read and prepared in a worker."""
         title, files = TISSUE_KINDS[kind]
         chosen = []
         for what in files:
@@ -335,7 +401,17 @@ class InputActions(QObject):
             if not got:
                 return
             chosen += got
-        self.open_tissue(chosen, kind=kind)
+        dialog = self.prep_dialog()
+        dialog.set_files(kind, chosen)
+        if self.w.notifier.interactive and dialog.exec() != QDialog.DialogCode.Accepted:
+            return
+        action = self.words(f"open_{dialog.kind()}", "Opening the tissue")
+        try:
+            prep = dialog.preparation()
+        except USER_ERRORS as e:
+            self._report(action, e)
+            return
+        self.open_prepared(prep, action)
 
     def open_angiogram_dialog(self) -> None:
         got = self._ask_files("Open angiogram (TOF MRA)", 1)

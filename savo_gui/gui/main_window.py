@@ -48,6 +48,7 @@ from .runs import create_run, new_run_path, offer_key, resume_candidate, resume_
 from .runs_panel import ResumeOffer, RunsPanel
 from .settings import AppSettings
 from .threads import RenderGate
+from .tissue_prep import TissueLabel
 from .tree_colours import LIVE_INTERVAL_S, MeshRecipe
 from .tree_geometry import live_detail, max_live_level, tree_fill_mm2
 from .view3d import TreeView3D, next_live_level
@@ -112,6 +113,7 @@ class MainWindow(QMainWindow):
         self.view3d = TreeView3D(gate=self.render_gate)
         self.form = ParamForm(self.doc.params)
         self.run_panel = RunPanel()
+        self.tissue_label = TissueLabel(self.doc)  # the tissue a run anneals, as prepared
         self.run_panel.folder_edit.setText(self.settings.runs_folder())
         self.plots = LivePlots(gate=self.render_gate)
         self.inspect = InspectPanel(self.notifier)
@@ -147,6 +149,7 @@ class MainWindow(QMainWindow):
         left = QWidget()
         col = QVBoxLayout(left)
         col.setContentsMargins(0, 0, 0, 0)
+        col.addWidget(self.tissue_label)
         col.addWidget(self.run_panel)
         col.addWidget(self.form, 1)
         # the progress line grows as a run goes (steps, rate, ETA, temperature): it wraps
@@ -374,7 +377,12 @@ class MainWindow(QMainWindow):
                     self.doc.root_mm,
                     self.doc.params,
                     self.doc.seed,
-                    run_source(self.doc.tissue, self.doc.angiogram, self.doc.angiogram_path),
+                    run_source(
+                        self.doc.tissue,
+                        self.doc.angiogram,
+                        self.doc.angiogram_path,
+                        self.doc.tissue_source,
+                    ),
                 ),  # fmt: skip
                 live=self.recipe,
                 gate=self.render_gate,
@@ -649,7 +657,9 @@ class MainWindow(QMainWindow):
             return None
         try:
             out = new_run_path(Path(folder), self.doc.tissue.name, ann.params.n_end)
-            source = run_source(self.doc.tissue, self.doc.angiogram, self.doc.angiogram_path)
+            source = run_source(
+                self.doc.tissue, self.doc.angiogram, self.doc.angiogram_path, self.doc.tissue_source
+            )
             rd = create_run(out, ann.tissue, ann.root_mm, ann.params, ann.seed, source)
             rd.finish(ann)
         except USER_ERRORS as e:

@@ -14,6 +14,7 @@ from pathlib import Path
 
 from savo_gui.core.annealer import CheckpointError
 from savo_gui.io.lock import read_lock
+from savo_gui.io.preparation import KIND_FILES, TissuePreparation
 from savo_gui.io.rundir import RunDirectory, RunDirError, open_annealer
 from savo_gui.io.runlist import RunSummary, is_run_dir
 
@@ -74,12 +75,17 @@ def new_run_path(folder, tissue_name: str, n_end: int | None = None) -> Path:
     return out
 
 
-def run_source(tissue, angiogram, angiogram_path) -> dict:
-    """params.toml's ``[source]`` for a run of the window's document: the tissue's name and
-    the angiogram shown, its file's absolute path, or :data:`DEMO_ANGIOGRAM` for the one
-    angiogram the window shows without a file (the demo's, also when a demo run is
-    reopened)."""
+def run_source(tissue, angiogram, angiogram_path, tissue_source: dict | None = None) -> dict:
+    """params.toml's ``[source]`` for a run of the window's document: the tissue's name, its
+    files and how they were prepared (``tissue_source``, the document's), and the angiogram
+    shown, its file's absolute path, or :data:`DEMO_ANGIOGRAM` for the one angiogram the
+    window shows without a file (the demo's, also when a demo run is reopened)."""
     source = {"tissue_name": tissue.name}
+    kind = (tissue_source or {}).get("kind")
+    if kind in KIND_FILES:
+        source.update(TissuePreparation.from_dict(tissue_source).as_source())
+    elif kind == "demo":
+        source["tissue_kind"] = "demo"
     if angiogram_path:
         source["angiogram"] = str(Path(angiogram_path).expanduser().resolve())
     elif angiogram is not None:

@@ -61,22 +61,26 @@ def _answer(monkeypatch, *paths):
 
 
 def test_bad_tissue_files_are_answered_in_the_menus_words(
-    demo_window, files, tmp_path, monkeypatch
+    demo_window, files, tmp_path, monkeypatch, qtbot
 ):
     w = demo_window
     _answer(monkeypatch, files["junk"])
     w.menu_actions["open_labels"].trigger()
+    qtbot.waitUntil(lambda: not w.inputs.loading, timeout=60_000)  # read in a worker
     assert "labels.nii.gz" in _check(w, "open_labels", tmp_path, "is it really an image file")
     _answer(monkeypatch, files["series"])
     w.menu_actions["open_labels"].trigger()
+    qtbot.waitUntil(lambda: not w.inputs.loading, timeout=60_000)  # read in a worker
     _check(w, "open_labels", tmp_path, "series of 3 volumes", "needs one 3-D volume", "extract")
     # a probability map opened as a label map: the message names the menu items that open it
     _answer(monkeypatch, files["grey"])
     w.menu_actions["open_labels"].trigger()
+    qtbot.waitUntil(lambda: not w.inputs.loading, timeout=60_000)  # read in a worker
     text = _check(w, "open_labels", tmp_path, "not a label map")
     assert _menu_text(w, "open_probabilities") in text and _menu_text(w, "open_t1") in text
     _answer(monkeypatch, files["grey"], files["white"])
     w.menu_actions["open_probabilities"].trigger()
+    qtbot.waitUntil(lambda: not w.inputs.loading, timeout=60_000)  # read in a worker
     _check(w, "open_probabilities", tmp_path, "different affines", "resample one onto the other")
     assert w.doc.tissue_source == {"kind": "demo"}  # nothing changed
 

@@ -8,7 +8,7 @@ from PySide6.QtWidgets import QFileDialog
 from savo_gui.io.demo import load_demo
 
 
-def test_file_menu_opens_tissue_angiogram_and_run(window, finished_run, monkeypatch):
+def test_file_menu_opens_tissue_angiogram_and_run(window, finished_run, monkeypatch, qtbot):
     w = window
     demo_dir = load_demo().directory
     answers = iter(
@@ -20,6 +20,7 @@ def test_file_menu_opens_tissue_angiogram_and_run(window, finished_run, monkeypa
     monkeypatch.setattr(QFileDialog, "getOpenFileName", lambda *a, **k: (next(answers), ""))
     monkeypatch.setattr(QFileDialog, "getExistingDirectory", lambda *a, **k: str(finished_run))
     w.menu_actions["open_labels"].trigger()
+    qtbot.waitUntil(lambda: not w.inputs.loading, timeout=60_000)  # read in a worker
     assert w.doc.tissue_source["kind"] == "labels", w.notifier.texts()
     w.menu_actions["open_angiogram"].trigger()
     assert w.doc.angiogram is not None and w.slices.grid.factor == 2
