@@ -6,10 +6,14 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from ..core.annealer import CheckpointError, RootError
 from ..core.cco import check_terminals_fit
+from ..core.forest import check_inlet_flows
 from ..core.params import DEFAULT_PRESET, PRESETS, ParamError, Params, parameter_list, preset
 from ..core.tissue import Tissue, TissueError
+from ..io.demo import DEMO_NAMES
 from ..io.errors import HemisphereError, InputError
 from ..io.lock import DirectoryLock, LockHeld, LockOwner
 from ..io.preparation import HEMISPHERES, TissuePreparation, tissue_facts
@@ -21,6 +25,7 @@ from ..io.rundir import (
     disk_error,
     execute,
 )
+from ..model.forest import ROOT_NAME, Inlet, InletError, check_inlets
 
 __all__ = [
     "register",
@@ -30,6 +35,8 @@ __all__ = [
     "preparation_from_args",
     "load_tissue_from_args",
     "tissue_and_root",
+    "tissue_and_inlets",
+    "inlets_from_args",
     "tissue_source",
 ]
 
@@ -167,7 +174,14 @@ def add_tissue_arguments(p: argparse.ArgumentParser):
         "--t1", metavar="T1.nii.gz", help="T1 image, segmented into grey and white in --mask"
     )
     g.add_argument("--mask", metavar="M.nii.gz", help="brain mask of --t1")
-    g.add_argument("--demo", action="store_true", help="the embedded MNI left hemisphere")
+    g.add_argument(
+        "--demo",
+        nargs="?",
+        const=DEMO_NAMES[0],
+        choices=DEMO_NAMES,
+        help="an embedded demo: the MNI left hemisphere (the default) or the whole brain "
+        "(--demo whole-brain, with three inlets: ICA-L, ICA-R, BA)",
+    )
     g.add_argument(
         "--voxel-mm",
         type=float,
@@ -192,7 +206,24 @@ def add_tissue_arguments(p: argparse.ArgumentParser):
         nargs=3,
         type=float,
         metavar=("X", "Y", "Z"),
-        help="arterial root, world RAS mm (default with --demo: left ICA terminus)",
+        help="arterial root, world RAS mm: one inlet named root (default with --demo: the "
+        "left ICA terminus)",
+    )
+    p.add_argument(
+        "--inlet",
+        nargs=4,
+        action="append",
+        metavar=("NAME", "X", "Y", "Z"),
+        help="an arterial inlet, world RAS mm, one tree each (repeat: --inlet ICA-L X Y Z "
+        "--inlet ICA-R X Y Z --inlet BA X Y Z); default with --demo: the demo's inlets",
+    )
+    p.add_argument(
+        "--inlet-flow",
+        nargs=2,
+        action="append",
+        metavar=("NAME", "ML_PER_MIN"),
+        help="prescribe an inlet's flow in ml/min (e.g. measured by phase-contrast MRI; the "
+        "anneal keeps its share of the terminals); the other inlets' flows are free",
     )
     p.add_argument(
         "--grey-labels",
@@ -286,7 +317,7 @@ def load_tissue_from_args(args) -> Tissue:
     if prep is None:
         from ..io.demo import load_demo
 
-        return load_demo().tissue
+        return load_demo(args.demo).tissue
     try:
         return prep.load()
     except HemisphereError as e:
@@ -302,24 +333,89 @@ def tissue_source(args, tissue: Tissue) -> dict:
     return {"tissue_name": tissue.name, **prep.as_source()}
 
 
-def tissue_and_root(args):
-    """The tissue and root a command asked for (``--demo``, or a tissue + ``--root``)."""
+def inlets_from_args(args, demo_inlets=None):
+    """The inlets the arguments name (``--inlet``, ``--inlet-flow``, or ``--root``), else the
+    demo's; ParamError naming the fix for a bad one."""
+    given = getattr(args, "inlet", None) or []
+    flows = getattr(args, "inlet_flow", None) or []
+    if given and args.root is not None:
+        raise ParamError(
+            "give either --root X Y Z (one inlet) or --inlet NAME X Y Z (one per inlet), not both"
+        )
+    try:
+        if given:
+            inlets = []
+            for name, *xyz in given:
+                try:
+                    pos = [float(v) for v in xyz]
+                except ValueError:
+                    raise ParamError(
+                        f"--inlet {name} {' '.join(xyz)}: the position must be three numbers "
+                        "in mm (X Y Z)"
+                    ) from None
+                inlets.append(Inlet(name, pos))
+        elif args.root is not None:
+            inlets = [Inlet(ROOT_NAME, args.root)]
+        elif demo_inlets is not None:
+            inlets = [Inlet(name, xyz) for name, xyz in demo_inlets]
+        else:
+            raise ParamError(
+                "give --root X Y Z or --inlet NAME X Y Z (world mm) with a tissue file"
+            )
+        names = [i.name for i in inlets]
+        for name, value in flows:
+            if name not in names:
+                raise ParamError(
+                    f"--inlet-flow {name}: there is no inlet named {name} (the inlets are "
+                    f"{', '.join(names)})"
+                )
+            try:
+                flow = float(value)
+            except ValueError:
+                raise ParamError(
+                    f"--inlet-flow {name} {value}: the flow must be a number of ml/min"
+                ) from None
+            k = names.index(name)
+            inlets[k] = Inlet(name, inlets[k].xyz_mm, "prescribed", flow)
+        return check_inlets(inlets)
+    except InletError as e:
+        raise ParamError(str(e)) from e
+
+
+def describe_inlets(inlets) -> str:
+    """``ICA-L (-14, 3, -21) mm free, BA (0, -20, -14) mm 150 ml/min``."""
+    return ", ".join(
+        f"{i.name} ({', '.join(f'{v:g}' for v in i.xyz_mm)}) mm "
+        + (f"{i.flow_ml_per_min:g} ml/min" if i.prescribed else "free")
+        for i in inlets
+    )
+
+
+def tissue_and_inlets(args):
+    """The tissue and inlets a command asked for (``--demo [NAME]``, or a tissue with
+    ``--root`` or ``--inlet``s)."""
     from ..io.root import check_root
 
     prep = preparation_from_args(args)  # a wrong choice of flags is told before any reading
-    if prep is not None and args.root is None:
-        raise ParamError("give --root X Y Z (world mm) with a tissue file")
-    tissue = load_tissue_from_args(args)
+    demo_inlets = None
     if prep is None:
         from ..io.demo import load_demo
 
-        root = args.root if args.root is not None else load_demo().root_mm
-    else:
-        root = args.root
-    check = check_root(tissue, root, warn=False)
-    if check.warning:
-        print(f"savo: warning: {check.warning}", file=sys.stderr)
-    return tissue, root
+        demo_inlets = load_demo(args.demo).inlets
+    inlets = inlets_from_args(args, demo_inlets)  # before the tissue is read, too
+    tissue = load_tissue_from_args(args)
+    for inlet in inlets:
+        check = check_root(tissue, inlet.xyz_mm, warn=False)
+        if check.warning:
+            what = "" if len(inlets) == 1 else f"inlet {inlet.name}: "
+            print(f"savo: warning: {what}{check.warning}", file=sys.stderr)
+    return tissue, inlets
+
+
+def tissue_and_root(args):
+    """The tissue and the first inlet's position (commands that take one root)."""
+    tissue, inlets = tissue_and_inlets(args)
+    return tissue, np.asarray(inlets[0].xyz_mm)
 
 
 def register(sub):
@@ -349,16 +445,19 @@ def cmd_run(args) -> int:
     lock = None
     try:
         params = params_from_args(args)
-        tissue, root = tissue_and_root(args)
+        tissue, inlets = tissue_and_inlets(args)
         source = tissue_source(args, tissue)
         print(f"savo: tissue {source['tissue_name']}: {tissue_facts(tissue)}", file=sys.stderr)
         check_terminals_fit(tissue, params.n_end)  # before anything is written
+        check_inlet_flows(tissue, params, inlets)
+        if len(inlets) > 1 or inlets[0].name != ROOT_NAME:
+            print(f"savo: inlets {describe_inlets(inlets)}", file=sys.stderr)
         out = Path(args.out)
         # one writer per run directory: taken before anything in it is written
         lock = DirectoryLock(out, LockOwner.current(f"savo run --out {out}"))
         for note in lock.acquire():
             print(f"savo: {note}", file=sys.stderr)
-        rd = RunDirectory.create(out, tissue, root, params, args.seed, source=source)
+        rd = RunDirectory.create(out, tissue, None, params, args.seed, source=source, inlets=inlets)
         print(
             f"savo: N_end {params.n_end}, {params.steps:.3g} steps, seed {args.seed} -> {rd.path}",
             file=sys.stderr,

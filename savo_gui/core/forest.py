@@ -21,7 +21,23 @@ from ..model.forest import inlet_of_nodes
 from .params import ParamError
 from .state import TreeArrays
 
-__all__ = ["prescribed_counts", "assign_terminals", "assemble", "split_sizes", "drop_inlet"]
+__all__ = [
+    "check_inlet_flows",
+    "prescribed_counts",
+    "assign_terminals",
+    "assemble",
+    "split_sizes",
+    "drop_inlet",
+]
+
+
+def check_inlet_flows(tissue, params, inlets) -> np.ndarray:
+    """:func:`prescribed_counts` for a run's tissue and parameters (before anything is
+    written): the ParamError it raises names the flows and the fix."""
+    from .state import make_physics
+
+    phys = make_physics(tissue, params)
+    return prescribed_counts(tuple(inlets), params.n_end, phys.f_term * 6e7)
 
 
 def prescribed_counts(inlets, n_end: int, f_term_ml_per_min: float) -> np.ndarray:
