@@ -18,7 +18,7 @@ from .run import (
     add_tissue_arguments,
     params_from_args,
     preparation_from_args,
-    tissue_and_root,
+    tissue_and_inlets,
 )
 
 __all__ = ["register", "cmd_ensemble"]
@@ -116,10 +116,11 @@ def spec_from_args(args):
     if not args.seeds:
         raise EnsembleError("give --seeds (e.g. 0-15)")
     params = params_from_args(args)
-    tissue, root = tissue_and_root(args)
+    tissue, inlets = tissue_and_inlets(args)
     return EnsembleSpec(
         tissue=tissue,
-        root_mm=root,
+        root_mm=inlets[0].xyz_mm,
+        inlets=inlets,
         base=params,
         seeds=parse_seeds(args.seeds),
         sweep=parse_sweeps(args.sweep),

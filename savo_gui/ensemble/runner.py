@@ -150,7 +150,9 @@ def _prepare(
         notes += lock.acquire()
         locks.append(lock)
         try:
-            rds[m.name] = RunDirectory.create(path, spec.tissue, spec.root_mm, m.params, m.seed)
+            rds[m.name] = RunDirectory.create(
+                path, spec.tissue, None, m.params, m.seed, inlets=spec.inlets
+            )
         except RunDirError as e:
             raise EnsembleError(f"member {m.name}: {e}") from e
     return rds

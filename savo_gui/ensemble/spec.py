@@ -29,6 +29,7 @@ import tomllib
 from .. import __version__
 from ..core.params import ParamError, Params
 from ..core.tissue import Tissue
+from ..model.forest import ROOT_NAME, Inlet, InletError, check_inlets
 
 __all__ = [
     "EnsembleSpec",
@@ -177,6 +178,7 @@ class EnsembleSpec:
     tissue : Tissue
         Annealed by every member.
     root_mm : (3,) world RAS mm
+        The first inlet's position (the root of a one-inlet ensemble).
     base : Params
         Every parameter that is not swept.
     seeds : list of int
@@ -187,6 +189,8 @@ class EnsembleSpec:
         Where the tissue came from (``"demo"`` or the file given), for people reading the file.
     command : str
         The command line, for people reading the file.
+    inlets : tuple of Inlet, optional
+        Every member's inlets (default: one named "root" at ``root_mm``).
     """
 
     tissue: Tissue
@@ -196,9 +200,17 @@ class EnsembleSpec:
     sweep: dict[str, list] = field(default_factory=dict)
     tissue_source: str = ""
     command: str = ""
+    inlets: tuple = ()
 
     def __post_init__(self):
-        self.root_mm = tuple(float(v) for v in np.asarray(self.root_mm, float).reshape(3))
+        if not self.inlets:
+            root = np.asarray(self.root_mm, float).reshape(3)
+            self.inlets = (Inlet(ROOT_NAME, root),)
+        try:
+            self.inlets = check_inlets(self.inlets)
+        except InletError as e:
+            raise EnsembleError(str(e)) from e
+        self.root_mm = tuple(float(v) for v in self.inlets[0].xyz_mm)
         self.seeds = [int(s) for s in self.seeds]
         if not self.seeds:
             raise EnsembleError("an ensemble needs at least one seed")
@@ -241,6 +253,7 @@ class EnsembleSpec:
         return {
             "seeds": list(self.seeds),
             "root_mm": list(self.root_mm),
+            "inlets": [i.to_dict() for i in self.inlets],
             "tissue_sha256": tissue_digest(self.tissue),
             "sweep": {k: list(v) for k, v in self.sweep.items()},
             "params": self.base.to_dict(),
@@ -261,6 +274,7 @@ class EnsembleSpec:
                 "tissue_sha256": ident["tissue_sha256"],
                 "members_dir": MEMBERS_DIR,
             },
+            "inlets": ident["inlets"],
             "sweep": ident["sweep"],
             "params": ident["params"],
             "members": [
@@ -301,6 +315,7 @@ class EnsembleSpec:
                 sweep=doc.get("sweep", {}),
                 tissue_source=ens.get("tissue_source", ""),
                 command=ens.get("command", ""),
+                inlets=tuple(Inlet.from_dict(d) for d in doc.get("inlets", ())),
             )
         except (OSError, tomllib.TOMLDecodeError, KeyError, ParamError, ValueError) as e:
             raise EnsembleError(f"{path}: unreadable ensemble specification ({e})") from e
@@ -318,6 +333,11 @@ class EnsembleSpec:
             out.append("the tissue differs")
         if not np.allclose(a["root_mm"], b["root_mm"], atol=1e-9, rtol=0):
             out.append(f"root {a['root_mm']} vs {b['root_mm']}")
+        elif a.get("inlets") != b.get("inlets"):
+            out.append(
+                f"inlets {', '.join(i['name'] for i in a['inlets'])} vs "
+                f"{', '.join(i['name'] for i in b['inlets'])}"
+            )
         if a["seeds"] != b["seeds"]:
             out.append(f"seeds {_short(a['seeds'])} vs {_short(b['seeds'])}")
         if a["sweep"] != b["sweep"]:
@@ -338,6 +358,8 @@ def recorded_identity(path) -> dict:
         return {
             "seeds": [int(s) for s in ens["seeds"]],
             "root_mm": [float(v) for v in ens["root_mm"]],
+            "inlets": doc.get("inlets")
+            or [Inlet(ROOT_NAME, [float(v) for v in ens["root_mm"]]).to_dict()],
             "tissue_sha256": str(ens["tissue_sha256"]),
             "sweep": {k: list(v) for k, v in doc.get("sweep", {}).items()},
             "params": Params.from_dict(doc["params"]).to_dict(),
