@@ -6,10 +6,13 @@ import argparse
 import sys
 from pathlib import Path
 
+import numpy as np
+
 from ..core.annealer import CheckpointError, RootError
 from ..core.cco import check_terminals_fit
 from ..core.params import DEFAULT_PRESET, PRESETS, ParamError, Params, parameter_list, preset
 from ..core.tissue import TissueError
+from ..core.warmstart import WarmStartError, check_initial
 from ..io.lock import DirectoryLock, LockHeld, LockOwner
 from ..io.rundir import (
     SIGNAL_EXIT,
@@ -19,6 +22,7 @@ from ..io.rundir import (
     disk_error,
     execute,
 )
+from ..io.trees import TreeInputError
 
 __all__ = [
     "register",
@@ -179,6 +183,20 @@ def register(sub):
     p.add_argument("--out", required=True, metavar="DIR", help="run directory")
     p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
     add_param_arguments(p)
+    p.add_argument(
+        "--init-tree",
+        metavar="TREE",
+        help="start from this tree instead of building one: a run directory, tree.csv, SWC or "
+        "VTP (a CCO tree, a previous run); its terminals and topology are kept, made binary "
+        "where they are not (docs/quality.md, warm starts); N_end is its terminal count and "
+        "the root its root",
+    )
+    p.add_argument(
+        "--fixed-terminals",
+        action="store_true",
+        help="terminals never move (terminal_positions=fixed): measured terminal positions, "
+        "or a fair comparison with another tree's",
+    )
     p.add_argument("--chunk", type=_count, help="steps per progress row")
     p.add_argument(
         "--resume-from-previous",
@@ -193,15 +211,23 @@ def register(sub):
 def cmd_run(args) -> int:
     lock = None
     try:
+        warm = _initial_tree(args)  # sets N_end and the root from the tree
         params = params_from_args(args)
+        if args.fixed_terminals:
+            params = params.replace(terminal_positions="fixed")
         tissue, root = tissue_and_root(args)
-        check_terminals_fit(tissue, params.n_end)  # before anything is written
+        if warm is not None:
+            check_initial(warm[0], params.n_end, np.asarray(root, float) * 1e-3)
+        else:
+            check_terminals_fit(tissue, params.n_end)  # before anything is written
         out = Path(args.out)
         # one writer per run directory: taken before anything in it is written
         lock = DirectoryLock(out, LockOwner.current(f"savo run --out {out}"))
         for note in lock.acquire():
             print(f"savo: {note}", file=sys.stderr)
         rd = RunDirectory.create(out, tissue, root, params, args.seed)
+        if warm is not None:
+            _keep_initial_tree(rd, warm, args.init_tree)
         print(f"savo: {tissue.summary()}", file=sys.stderr)
         print(
             f"savo: N_end {params.n_end}, {params.steps:.3g} steps, seed {args.seed} -> {rd.path}",
@@ -210,7 +236,10 @@ def cmd_run(args) -> int:
         return _run_with_progress(
             rd, args.chunk, lock, quiet=args.quiet, from_previous=args.resume_from_previous
         )
-    except (ParamError, TissueError, RootError, RunDirError, CheckpointError, LockHeld) as e:
+    except (
+        ParamError, TissueError, RootError, RunDirError, CheckpointError, LockHeld,
+        WarmStartError, TreeInputError, ValueError,
+    ) as e:  # fmt: skip
         print(f"savo: error: {e}", file=sys.stderr)
         return 2
     except OSError as e:
@@ -219,6 +248,46 @@ def cmd_run(args) -> int:
     finally:
         if lock is not None:
             lock.release()
+
+
+def _initial_tree(args):
+    """The warm start (``--init-tree``): ``(engine tree, report)``, or None; sets
+    ``args.n_end`` to its terminal count and ``args.root`` to its root where not given."""
+    if not getattr(args, "init_tree", None):
+        return None
+    from ..io.initial_tree import warm_start
+
+    tree, report = warm_start(args.init_tree, root_mm=args.root)
+    n = tree.parent.size // 2
+    if args.n_end is not None and args.n_end != n:
+        raise ParamError(f"--n-end {args.n_end}: the initial tree has {n} terminals")
+    args.n_end = n
+    if args.root is None:
+        args.root = [float(v) for v in tree.pos[0] * 1e3]
+    print(f"savo: initial tree {args.init_tree}: {report.summary()}", file=sys.stderr)
+    return tree, report
+
+
+def _keep_initial_tree(rd, warm, source):
+    """Write the warm start into the run directory; a rerun checks it is the same tree."""
+    from ..io.initial_tree import (
+        INIT_TREE_FILE,
+        read_initial_tree,
+        same_initial_tree,
+        write_initial_tree,
+    )  # fmt: skip
+
+    tree, report = warm
+    path = rd.path / INIT_TREE_FILE
+    if path.exists():
+        if not same_initial_tree(read_initial_tree(path), tree):
+            raise RunDirError(
+                f"{rd.path} was started from another initial tree; choose another --out folder"
+            )
+        return
+    if rd.checkpoint_path.exists():
+        raise RunDirError(f"{rd.path} already holds a run started without --init-tree")
+    write_initial_tree(path, tree, report, source)
 
 
 def _run_with_progress(rd: RunDirectory, chunk, lock, quiet=False, from_previous=False) -> int:

@@ -42,6 +42,7 @@ from .state import (
 )
 from .tissue import Tissue
 from .topology import stationary_topology
+from .warmstart import check_initial
 
 __all__ = [
     "Annealer",
@@ -173,10 +174,22 @@ class Annealer:
     params : Params
     seed : int
         Seeds everything random (initial tree and anneal).
+    initial : TreeArrays, optional
+        Start from this tree instead of building one (a warm start: engine order, metres, as
+        :func:`savo_gui.core.warmstart.engine_tree` makes it from any tree). ``params.n_end``
+        must be its terminal count and ``root_mm`` its inlet (a WarmStartError otherwise);
+        ``init_tree`` and the initial tree's parameters are then unused.
     """
 
     def __init__(
-        self, tissue: Tissue, root_mm, params: Params, seed: int = 0, *, _state: dict | None = None
+        self,
+        tissue: Tissue,
+        root_mm,
+        params: Params,
+        seed: int = 0,
+        *,
+        initial: TreeArrays | None = None,
+        _state: dict | None = None,
     ):
         self.tissue = tissue
         self.params = params.validate()
@@ -188,6 +201,8 @@ class Annealer:
         self._check_root()
         if _state is not None:
             self._restore(_state)
+        elif initial is not None:
+            self._initialise_from(initial)
         else:
             self._initialise()
         self._last_wall = None
@@ -248,6 +263,14 @@ class Annealer:
             K.random_swaps(tree, rng, n_swaps)
         self.init_seconds = time.perf_counter() - t0
         self._start(tree, rng)
+
+    def _initialise_from(self, tree: TreeArrays):
+        """A warm start from ``tree`` (a copy; the anneal's RNG as for any new run)."""
+        check_initial(tree, self.n_end, self.root_mm * 1e-3)
+        dtypes = (np.int32, np.int32, np.float64, np.int32)  # TreeArrays' fields
+        t = TreeArrays(*(np.array(a, dtype=d, order="C") for a, d in zip(tree, dtypes)))
+        self.init_seconds = 0.0
+        self._start(t, new_state(np.random.SeedSequence([self.seed, 0x5A70])))
 
     def _initialise_constructive(self, rng, gen):
         """Terminals at supply-sphere centres joined CCO-like (savo_gui.core.cco)."""

@@ -20,7 +20,7 @@ from pathlib import Path
 
 import tomllib
 
-from .registry import MOVES
+from .registry import MOVES, TERMINAL
 
 __all__ = [
     "Params",
@@ -361,6 +361,16 @@ class Params:
         section=_NEW_MOVES,
         used_if=((("w_term_aim", ">0"), "used only when aimed terminal moves have a weight"),),
     )
+    terminal_positions: str = _f(
+        "free",
+        "'free': terminals move (the paper); 'fixed': they never move: every move kind that "
+        "moves a terminal gets weight 0 (measured terminal positions; a fair comparison with "
+        "another tree's terminals). Swaps and the other moves still change the topology and "
+        "the bifurcations",
+        choices=("free", "fixed"),
+        label="Terminal positions",
+        section=_NEW_MOVES,
+    )
 
     # --- temperature schedule beyond the paper ---
     t_schedule: str = _f(
@@ -536,6 +546,10 @@ class Params:
             wsum = sum(self.kind_weights)
             if wsum <= 0:
                 out["w_swap"] = "the move weights must not all be zero"
+            elif sum(self.moving_kind_weights) <= 0:
+                out["terminal_positions"] = (
+                    "with fixed terminals some move of bifurcations or a swap needs a weight"
+                )
             if self.a_wv == 0 and self.a_o == 0 and self.a_s == 0:
                 out["a_wv"] = "the cost weights must not all be zero"
         return out
@@ -566,6 +580,14 @@ class Params:
         """Weights of every move kind as the kernels number them (the rows of
         :data:`savo_gui.core.registry.MOVES`: the paper's five, then the options')."""
         return tuple(float(getattr(self, m.weight)) for m in MOVES)
+
+    @property
+    def moving_kind_weights(self) -> tuple[float, ...]:
+        """:attr:`kind_weights` as the loop draws them: with ``terminal_positions = "fixed"``
+        the kinds that move a terminal (registry target TERMINAL) weigh 0."""
+        if self.terminal_positions != "fixed":
+            return self.kind_weights
+        return tuple(0.0 if m.target == TERMINAL else w for w, m in zip(self.kind_weights, MOVES))
 
     @property
     def alpha(self) -> float:

@@ -109,7 +109,7 @@ def make_physics(tissue: Tissue, params: Params) -> Physics:
     over = r > p.r_ex_m
     r_grey = (3.0 * f_term / (4.0 * math.pi * p.q_grey_per_s)) ** (1.0 / 3.0)
     r_white = (3.0 * f_term / (4.0 * math.pi * p.q_white_per_s)) ** (1.0 / 3.0)
-    wts = np.asarray(p.kind_weights, dtype=np.float64)
+    wts = np.asarray(p.moving_kind_weights, dtype=np.float64)  # fixed terminals: theirs 0
     cum = np.cumsum(wts)
     cum /= cum[-1]  # the paper's five alone: bit for bit the paper's table
     # a uniform draw in [0, 1) always lands in the bin of some kind with a weight above 0

@@ -410,7 +410,13 @@ class RunDirectory:
         return self.path / "checkpoint.prev.npz"
 
     def new_annealer(self) -> Annealer:
-        return Annealer(self.tissue, self.root_mm, self.params, self.seed)
+        """A new annealer at step 0: from the warm start's tree when the run has one
+        (``init-tree.npz``, :mod:`savo_gui.io.initial_tree`), else from its own."""
+        from .initial_tree import INIT_TREE_FILE, read_initial_tree
+
+        init = self.path / INIT_TREE_FILE
+        initial = read_initial_tree(init) if init.exists() else None
+        return Annealer(self.tissue, self.root_mm, self.params, self.seed, initial=initial)
 
     def resume(self, *, from_previous: bool = False, notes: list[str] | None = None) -> Annealer:
         """The annealer from the latest checkpoint, or a fresh one if there is none.

@@ -46,8 +46,9 @@ def is_run_directory(path: Path) -> bool:
     return path.is_dir() and (path / "tree.csv").is_file()
 
 
-def read_tree(path: str | os.PathLike, name: str | None = None) -> VascularTree:
-    """Read a tree from a run directory, a ``tree.csv`` or an ``.swc`` file."""
+def read_tree(path: str | os.PathLike, name: str | None = None, root_mm=None) -> VascularTree:
+    """Read a tree from a run directory, a ``tree.csv``, an ``.swc`` or a ``.vtp`` file
+    (``root_mm``: a VTP's root, :func:`savo_gui.io.vtp.read_vtp`)."""
     p = Path(path)
     if p.is_dir():
         if not is_run_directory(p):
@@ -57,9 +58,13 @@ def read_tree(path: str | os.PathLike, name: str | None = None) -> VascularTree:
         return read_swc(p, name=name)
     if p.suffix.lower() == ".csv":
         return read_tree_csv(p, name=name)
+    if p.suffix.lower() == ".vtp":
+        from .vtp import read_vtp
+
+        return read_vtp(p, root_mm=root_mm, name=name)
     if not p.exists():
         raise TreeInputError(f"{p}: no such file or directory")
-    raise TreeInputError(f"{p}: not a tree (expected a run directory, tree.csv or .swc file)")
+    raise TreeInputError(f"{p}: not a tree (expected a run directory, tree.csv, .swc or .vtp file)")
 
 
 def read_reference_trees(directory: str | os.PathLike | None = None) -> list[VascularTree]:

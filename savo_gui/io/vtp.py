@@ -28,7 +28,7 @@ from savo_gui.model.tree import Segments
 
 from ..core.atomic import atomic_write_text
 
-__all__ = ["write_vtp", "segment_polylines"]
+__all__ = ["write_vtp", "segment_polylines", "read_vtp", "VTPError"]
 
 _VTK_TYPES = {
     np.dtype("<f8"): "Float64",
@@ -169,3 +169,159 @@ def write_vtp(
     ]
     atomic_write_text(path, "\n".join(parts) + "\n")
     return path
+
+
+class VTPError(ValueError):
+    """The file is not a tree of polylines this reader understands; the message says why."""
+
+
+_NP_TYPES = {
+    "Float32": "<f4",
+    "Float64": "<f8",
+    "Int8": "<i1",
+    "UInt8": "<u1",
+    "Int16": "<i2",
+    "UInt16": "<u2",
+    "Int32": "<i4",
+    "UInt32": "<u4",
+    "Int64": "<i8",
+    "UInt64": "<u8",
+}
+
+
+def _decode_block(raw: bytes, header: str, compressed: bool, path) -> bytes:
+    """One binary array's bytes (VTK's layout: a header of sizes, then the data)."""
+    import zlib
+
+    h = np.dtype("<u8" if header == "UInt64" else "<u4")
+    if not compressed:
+        n = int(np.frombuffer(raw[: h.itemsize], h)[0])
+        return raw[h.itemsize : h.itemsize + n]
+    nblocks = int(np.frombuffer(raw[: h.itemsize], h)[0])
+    sizes = np.frombuffer(raw[: h.itemsize * (3 + nblocks)], h)[3:]
+    pos = h.itemsize * (3 + nblocks)
+    out = []
+    for s in sizes:
+        out.append(zlib.decompress(raw[pos : pos + int(s)]))
+        pos += int(s)
+    return b"".join(out)
+
+
+def read_vtp(path: str | os.PathLike, root_mm=None, name: str | None = None):
+    """A tree of polylines from a VTK XML PolyData file (centrelines from another tool, or
+    this module's own files), as a :class:`~savo_gui.model.tree.VascularTree`.
+
+    Polyline points at the same position (to 1e-9 mm) are one node; consecutive points of a
+    line are joined. The root is the node nearest ``root_mm`` (mm) when given, else the end
+    point (one neighbour) with the largest point radius (``radius_mm``, ``Radius`` or
+    ``radius``), else the first point of the first line. Radii come from that point array
+    (0 without one). ASCII, inline binary and appended (raw or base64) arrays are read, zlib
+    compressed or not. A graph with a loop or in several pieces raises :class:`VTPError`.
+    """
+    import base64
+    import xml.etree.ElementTree as ET
+
+    from savo_gui.model.tree import VascularTree
+
+    path = Path(path)
+    try:
+        text = path.read_bytes()
+    except OSError as e:
+        raise VTPError(f"{path}: cannot read it ({e.strerror or e})") from e
+    # appended raw data is not XML: cut it off before parsing
+    app = text.find(b"<AppendedData")
+    appended = b""
+    if app >= 0:
+        start = text.index(b">", app) + 1
+        end = text.rfind(b"</AppendedData>")
+        appended = text[start:end].strip()
+        if appended.startswith(b"_"):
+            appended = appended[1:]
+        text = text[:app] + b"</VTKFile>"
+    try:
+        root = ET.fromstring(text)
+    except ET.ParseError as e:
+        raise VTPError(f"{path}: not a VTK XML file ({e})") from e
+    if root.get("type") != "PolyData":
+        raise VTPError(f"{path}: a VTK {root.get('type')} file, not PolyData")
+    header = root.get("header_type", "UInt32")
+    compressed = root.get("compressor") is not None
+    app_enc = None
+    for el in root.iter("AppendedData"):
+        app_enc = el.get("encoding")
+    if app >= 0:
+        m = text[app:].split(b">")[0]
+        app_enc = "base64" if b'encoding="base64"' in m else "raw"
+
+    def array(el) -> np.ndarray:
+        dt = np.dtype(_NP_TYPES[el.get("type")])
+        fmt = el.get("format", "ascii")
+        if fmt == "ascii":
+            return np.array((el.text or "").split(), dtype=dt)
+        if fmt == "binary":
+            raw = base64.b64decode("".join((el.text or "").split()))
+            return np.frombuffer(_decode_block(raw, header, compressed, path), dt)
+        if fmt == "appended":
+            off = int(el.get("offset", "0"))
+            if app_enc == "base64":
+                raise VTPError(f"{path}: base64 appended data is not supported; save it raw")
+            return np.frombuffer(_decode_block(appended[off:], header, compressed, path), dt)
+        raise VTPError(f"{path}: unknown array format {fmt!r}")
+
+    piece = next(root.iter("Piece"), None)
+    if piece is None:
+        raise VTPError(f"{path}: no Piece")
+    pts_el = piece.find("Points/DataArray")
+    lines = piece.find("Lines")
+    if pts_el is None or lines is None:
+        raise VTPError(f"{path}: no points or no lines (a tree is written as polylines)")
+    pts = array(pts_el).astype(np.float64).reshape(-1, 3)
+    named = {el.get("Name"): el for el in lines.iter("DataArray")}
+    conn = array(named["connectivity"]).astype(np.int64)
+    offs = array(named["offsets"]).astype(np.int64)
+    rad_pt = np.zeros(len(pts))
+    pdata = piece.find("PointData")
+    if pdata is not None:
+        for el in pdata.iter("DataArray"):
+            if el.get("Name") in ("radius_mm", "Radius", "radius"):
+                rad_pt = array(el).astype(np.float64).reshape(len(pts), -1)[:, 0]
+                break
+    # one node per distinct position
+    key = np.round(pts, 9)
+    uniq, node_of = np.unique(key, axis=0, return_inverse=True)
+    node_of = node_of.reshape(-1)
+    n = len(uniq)
+    rad = np.zeros(n)
+    np.maximum.at(rad, node_of, rad_pt)
+    starts = np.concatenate(([0], offs[:-1]))
+    edges = set()
+    for a, b in zip(starts, offs):
+        ids = node_of[conn[a:b]]
+        for u, v in zip(ids[:-1], ids[1:]):
+            if u != v:
+                edges.add((min(u, v), max(u, v)))
+    adj: list[list[int]] = [[] for _ in range(n)]
+    for u, v in edges:
+        adj[u].append(v)
+        adj[v].append(u)
+    if root_mm is not None:
+        r = int(np.argmin(np.linalg.norm(uniq - np.asarray(root_mm, float), axis=1)))
+    else:
+        ends = [v for v in range(n) if len(adj[v]) == 1]
+        r = max(ends, key=lambda v: rad[v]) if ends and rad.max() > 0 else int(node_of[conn[0]])
+    parent = np.full(n, -2, np.int64)
+    parent[r] = -1
+    stack = [r]
+    while stack:
+        u = stack.pop()
+        for v in adj[u]:
+            if parent[v] == -2:
+                parent[v] = u
+                stack.append(v)
+    if np.any(parent == -2):
+        raise VTPError(f"{path}: the lines are not one connected tree")
+    if len(edges) != n - 1:
+        raise VTPError(f"{path}: the lines hold a loop ({len(edges)} joins of {n} points)")
+    tree = VascularTree(uniq, parent, rad, name=name or path.stem)
+    tree.meta["source"] = str(path)
+    return tree
