@@ -175,10 +175,12 @@ def run_method(
     n_points: int = 40,
     rescore: bool = True,
     tree_csv=None,
+    initial=None,
 ) -> dict:
     """Anneal under a time budget; return the curve of the best tree's terms and the final
     figures (``rescore``: the final best tree is also scored by the reference cost code;
-    ``tree_csv``: the final best tree is written there, as a run directory's tree.csv).
+    ``tree_csv``: the final best tree is written there, as a run directory's tree.csv;
+    ``initial``: a warm start's engine tree, :class:`~savo_gui.core.annealer.Annealer`).
 
     Points are taken about every ``budget_s / n_points`` seconds; the time spent measuring
     them (a from-scratch recount of the supply spheres) is left out of both clocks.
@@ -186,7 +188,7 @@ def run_method(
     w0 = time.perf_counter()
     c0 = time.process_time()
     paused = 0.0
-    ann = Annealer(tissue, root_mm, params, seed)
+    ann = Annealer(tissue, root_mm, params, seed, initial=initial)
     init_wall = time.perf_counter() - w0
     init_cpu = time.process_time() - c0
 
@@ -504,9 +506,51 @@ def add_quality_arguments(p: argparse.ArgumentParser):
     g.add_argument(
         "--save-trees", action="store_true", help="write each method's best tree-NAME.csv to --out"
     )
+    g.add_argument(
+        "--suite",
+        action="store_true",
+        help="the tissue suite (docs/quality.md): each tissue's svv CCO tree (cached under "
+        "bench/results/suite/, grown by bench/svv_suite.sh) against savo-fast from its own "
+        "start and from CCO's tree with its terminals fixed and free; writes suite.json and "
+        "suite.md to --out",
+    )
+    g.add_argument("--suite-tissues", help="comma-separated suite tissues (default: all of them)")
+    g.add_argument(
+        "--suite-results", help="folder of the cached svv trees (default bench/results/suite)"
+    )
+
+
+def cmd_suite(args: argparse.Namespace) -> int:
+    from .suite import SUITE, suite_benchmark, suite_tissue_table
+
+    names = args.suite_tissues.split(",") if args.suite_tissues else list(SUITE)
+    unknown = [n for n in names if n not in SUITE]
+    if unknown:
+        print(f"savo: error: unknown suite tissue(s) {', '.join(unknown)}", file=sys.stderr)
+        return 2
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    log = None if args.json else (lambda s: print(s, flush=True))
+    n_end = int(args.n_end) if args.n_end else None
+    steps = int(args.steps) if args.steps else None
+    res = suite_benchmark(names, budget_s=args.budget_s, seed=args.seed, clock=args.clock,
+                          n_end=n_end, steps=steps, n_points=args.points,
+                          results=args.suite_results, progress=log,
+                          tree_dir=out if args.save_trees else None)  # fmt: skip
+    res["load_average"] = list(_loadavg())
+    atomic_write_text(out / "suite.json", json.dumps(res, indent=1))
+    md = "\n\n".join(suite_tissue_table(n, r) for n, r in res["tissues"].items())
+    atomic_write_text(out / "suite.md", md + "\n")
+    if args.json:
+        print(json.dumps(res))
+    else:
+        print(f"wrote {out / 'suite.json'} and {out / 'suite.md'}")
+    return 0
 
 
 def cmd_quality(args: argparse.Namespace) -> int:
+    if getattr(args, "suite", False):
+        return cmd_suite(args)
     tissue, root, name, csv = _load_tissue(args)
     n_end = int(args.n_end) if args.n_end else 4000
     steps = int(args.steps) if args.steps else None
