@@ -12,7 +12,7 @@ import sys
 from . import __version__
 
 #: subcommand modules, in the order ``savo --help`` lists them
-COMMANDS = ("run", "bench", "analyse", "export", "ensemble")
+COMMANDS = ("run", "occlude", "bench", "analyse", "export", "ensemble")
 
 
 class _Parser(argparse.ArgumentParser):

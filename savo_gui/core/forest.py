@@ -28,6 +28,7 @@ __all__ = [
     "assemble",
     "split_sizes",
     "drop_inlet",
+    "rehang_terminals",
 ]
 
 
@@ -197,3 +198,50 @@ def drop_inlet(tree: TreeArrays, n_inlets: int, drop: int) -> TreeArrays:
         np.ascontiguousarray(pos[inv]),
         np.zeros(n, np.int32),
     )
+
+
+def rehang_terminals(tree: TreeArrays, n_inlets: int, k: int, count: int) -> TreeArrays:
+    """Move ``count`` terminals of inlet ``k``'s tree to the other trees (a new start for
+    an inlet whose flow is reduced or that is occluded).
+
+    The terminals nearest the other trees go first. Each is detached with its parent
+    bifurcation (its sibling takes the bifurcation's place) and the bifurcation re-inserted at
+    the middle of the nearest segment of another tree, as of the start (the node numbers and
+    the layout are unchanged). The tree keeps at least one terminal. Terminal counts are
+    recounted by the caller (``kernels.recount_nterm``).
+    """
+    parent = tree.parent.astype(np.int64).copy()
+    child = tree.child.astype(np.int64).copy()
+    pos = tree.pos.copy()
+    n = parent.size
+    n_end = n // 2
+    owner = inlet_of_nodes(parent)
+    mine = np.flatnonzero((owner == k) & (np.arange(n) >= n_end))
+    if count > mine.size - 1:
+        raise ParamError(
+            f"inlet {k}'s tree has {mine.size} terminals: it can give at most {mine.size - 1}"
+        )
+    if count <= 0:
+        return TreeArrays(tree.parent.copy(), tree.child.copy(), pos, tree.nterm.copy())
+    hosts = np.flatnonzero((parent >= 0) & (owner != k) & (np.arange(n) >= n_inlets))
+    if hosts.size == 0:
+        raise ParamError("no other tree to take the terminals over")
+    mid = 0.5 * (pos[hosts] + pos[parent[hosts]])
+    dist, near = cKDTree(mid).query(pos[mine])
+    order = np.argsort(dist, kind="stable")[:count]
+    for j in order:
+        t = int(mine[j])
+        p = int(parent[t])  # a bifurcation: the tree keeps another terminal
+        s = int(child[p, 0] if child[p, 1] == t else child[p, 1])
+        g = int(parent[p])
+        child[g, 0 if child[g, 0] == p else 1] = s
+        parent[s] = g
+        v = int(hosts[near[j]])
+        u = int(parent[v])
+        child[u, 0 if child[u, 0] == v else 1] = p
+        parent[p] = u
+        child[p] = (v, t)
+        parent[v] = p
+        parent[t] = p
+        pos[p] = 0.5 * (pos[u] + pos[v])
+    return TreeArrays(parent.astype(np.int32), child.astype(np.int32), pos, np.zeros(n, np.int32))
