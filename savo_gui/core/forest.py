@@ -151,14 +151,15 @@ def assemble(trees: list[TreeArrays]) -> TreeArrays:
     return TreeArrays(parent, child, pos, nterm)
 
 
-def drop_inlet(tree: TreeArrays, n_inlets: int, drop: int) -> TreeArrays:
+def drop_inlet(tree: TreeArrays, n_inlets: int, drop: int, hosts_of=None) -> TreeArrays:
     """The forest without inlet ``drop``: its tree hangs from the nearest other tree.
 
     The dropped tree's first node (the inlet's child) is joined to the segment of another tree
     whose middle is nearest it, by a new bifurcation at that middle; the old inlet's node
     number serves as the new bifurcation, so the arrays keep their size and the layout (inlets
     0..K-2 in their old order, then bifurcations, then terminals) holds after renumbering.
-    Terminal counts are recounted by the caller (``kernels.recount_nterm``).
+    Terminal counts are recounted by the caller (``kernels.recount_nterm``). ``hosts_of``
+    (bool per inlet) limits the trees that may take it (default: every other tree).
     """
     k = n_inlets
     if k < 2:
@@ -168,8 +169,12 @@ def drop_inlet(tree: TreeArrays, n_inlets: int, drop: int) -> TreeArrays:
     pos = tree.pos.copy()
     n = parent.size
     top = int(child[drop, 0])
-    mine = inlet_of_nodes(parent) == drop  # the dropped tree: not a host
-    hosts = np.flatnonzero((parent >= 0) & ~mine)  # segments parent -> v of the other trees
+    owner = inlet_of_nodes(parent)
+    allowed = np.ones(k, bool) if hosts_of is None else np.asarray(hosts_of, bool).copy()
+    allowed[drop] = False  # the dropped tree is no host
+    hosts = np.flatnonzero((parent >= 0) & allowed[owner])  # segments parent -> v
+    if hosts.size == 0:
+        raise ParamError("no other tree may take the blocked inlet's tissue")
     mid = 0.5 * (pos[hosts] + pos[parent[hosts]])
     v = int(hosts[cKDTree(mid).query(pos[top])[1]])
     u = int(parent[v])
@@ -200,7 +205,9 @@ def drop_inlet(tree: TreeArrays, n_inlets: int, drop: int) -> TreeArrays:
     )
 
 
-def rehang_terminals(tree: TreeArrays, n_inlets: int, k: int, count: int) -> TreeArrays:
+def rehang_terminals(
+    tree: TreeArrays, n_inlets: int, k: int, count: int, hosts_of=None
+) -> TreeArrays:
     """Move ``count`` terminals of inlet ``k``'s tree to the other trees (a new start for
     an inlet whose flow is reduced or that is occluded).
 
@@ -208,7 +215,8 @@ def rehang_terminals(tree: TreeArrays, n_inlets: int, k: int, count: int) -> Tre
     bifurcation (its sibling takes the bifurcation's place) and the bifurcation re-inserted at
     the middle of the nearest segment of another tree, as of the start (the node numbers and
     the layout are unchanged). The tree keeps at least one terminal. Terminal counts are
-    recounted by the caller (``kernels.recount_nterm``).
+    recounted by the caller (``kernels.recount_nterm``). ``hosts_of`` (bool per inlet) limits
+    the trees that may take them (default: every other tree).
     """
     parent = tree.parent.astype(np.int64).copy()
     child = tree.child.astype(np.int64).copy()
@@ -223,9 +231,11 @@ def rehang_terminals(tree: TreeArrays, n_inlets: int, k: int, count: int) -> Tre
         )
     if count <= 0:
         return TreeArrays(tree.parent.copy(), tree.child.copy(), pos, tree.nterm.copy())
-    hosts = np.flatnonzero((parent >= 0) & (owner != k) & (np.arange(n) >= n_inlets))
+    allowed = np.ones(n_inlets, bool) if hosts_of is None else np.asarray(hosts_of, bool).copy()
+    allowed[k] = False
+    hosts = np.flatnonzero((parent >= 0) & allowed[owner] & (np.arange(n) >= n_inlets))
     if hosts.size == 0:
-        raise ParamError("no other tree to take the terminals over")
+        raise ParamError("no other tree may take the terminals over")
     mid = 0.5 * (pos[hosts] + pos[parent[hosts]])
     dist, near = cKDTree(mid).query(pos[mine])
     order = np.argsort(dist, kind="stable")[:count]

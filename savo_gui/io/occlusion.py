@@ -6,7 +6,8 @@ inlet is blocked* both come here:
 1. :func:`occluded_start` takes RUN's best forest (its checkpoint's engine arrays, exactly)
    and makes the new start: the blocked inlet's terminals, nearest the other trees first, are
    re-hung one by one on the nearest segment of another tree
-   (:func:`savo_gui.core.forest.rehang_terminals`); for a full occlusion the last one goes
+   (:func:`savo_gui.core.forest.rehang_terminals`; only on trees of free inlets: a
+   prescribed inlet keeps its terminal count); for a full occlusion the last one goes
    with the inlet (:func:`savo_gui.core.forest.drop_inlet`), for a reduced flow the inlet
    keeps the terminals of its new flow and becomes *prescribed* at it.
 2. :func:`prepare` makes RUN2 a run directory of its own: the remaining inlets, RUN's tissue,
@@ -66,6 +67,14 @@ def occluded_start(ann, name: str, flow_ml_per_min: float | None = None):
     if name not in names:
         raise ParamError(f"no inlet named {name!r} in this run (its inlets: {', '.join(names)})")
     k = names.index(name)
+    # a prescribed inlet keeps its terminal count: only free inlets take the tissue over
+    free = np.array([not i.prescribed for i in ann.inlets])
+    free[k] = False
+    if ann.n_inlets > 1 and not free.any():
+        raise ParamError(
+            f"every other inlet's flow is prescribed: none can take over {name}'s tissue; make "
+            "one of them free (a new run) first"
+        )
     best = ann.best_arrays()
     n_k = int(best.nterm[k])
     f_term = ann.phys.f_term * 6e7
@@ -74,8 +83,8 @@ def occluded_start(ann, name: str, flow_ml_per_min: float | None = None):
             raise ParamError(
                 f"{name} is the run's only inlet: blocking it leaves nothing to feed the tissue"
             )
-        tree = rehang_terminals(best, ann.n_inlets, k, n_k - 1)
-        tree = drop_inlet(tree, ann.n_inlets, k)
+        tree = rehang_terminals(best, ann.n_inlets, k, n_k - 1, free)
+        tree = drop_inlet(tree, ann.n_inlets, k, free)
         inlets = tuple(i for i in ann.inlets if i.name != name)
     else:
         keep = int(round(flow_ml_per_min / f_term))
@@ -91,7 +100,7 @@ def occluded_start(ann, name: str, flow_ml_per_min: float | None = None):
             )
         if ann.n_inlets < 2:
             raise ParamError(f"{name} is the run's only inlet: no other tree can take its tissue")
-        tree = rehang_terminals(best, ann.n_inlets, k, n_k - keep)
+        tree = rehang_terminals(best, ann.n_inlets, k, n_k - keep, free)
         inlets = tuple(
             Inlet(i.name, i.xyz_mm, "prescribed", keep * f_term) if i.name == name else i
             for i in ann.inlets
