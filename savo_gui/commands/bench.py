@@ -1,7 +1,8 @@
 """``savo bench``: engine speed and memory, printed (a benchmark, never a timed test).
 
 Measures steps/s of the incremental annealer over a whole schedule (T_init -> T_final) at
-N_end terminals in the demo hemisphere at 2 mm, the initialisation time, the peak memory, and
+N_end terminals in the demo hemisphere at 2 mm (then, beside it, in the whole-brain demo with
+its three inlets at 8192 terminals), the initialisation time, the peak memory, and
 the same steps/s for a full-recomputation baseline on a small tree so the ratio is visible.
 ``bench/engine.py`` runs the same thing.
 """
@@ -24,15 +25,19 @@ __all__ = ["register", "engine_benchmark", "full_recompute_baseline"]
 
 
 def _tissue(name: str):
-    if name == "demo":
+    """(tissue, root mm, inlets or None): the demo hemisphere (one root), the whole-brain demo
+    with its three inlets, or an ellipsoid."""
+    if name in ("demo", "whole-brain"):
         from ..io.demo import load_demo
+        from ..model.forest import Inlet
 
-        d = load_demo()
-        return d.tissue, np.asarray(d.root_mm, float)
+        d = load_demo("left-hemisphere" if name == "demo" else name)
+        inlets = None if name == "demo" else tuple(Inlet(n, xyz) for n, xyz in d.inlets)
+        return d.tissue, np.asarray(d.root_mm, float), inlets
     from ..core.tissue import ellipsoid_hemisphere
 
     t = ellipsoid_hemisphere(2.0)
-    return t, np.array([-14.0, 0.0, -20.0])
+    return t, np.array([-14.0, 0.0, -20.0]), None
 
 
 def _peak_rss_mib() -> float:
@@ -86,13 +91,15 @@ def engine_benchmark(
     init_swaps_per_node: float | None = None,
     baseline: bool = True,
 ) -> dict:
-    tis, root = _tissue(tissue)
+    tis, root, inlets = _tissue(tissue)
     kw = {} if init_swaps_per_node is None else {"init_swaps_per_node": init_swaps_per_node}
     p = Params(n_end=n_end, steps=steps, checkpoint_every_steps=max(steps, 1), **kw)
     # compile the kernels outside the timings
-    Annealer(tis, root, Params(n_end=8, steps=2000, init_swaps_per_node=10), 0).run(2000)
+    Annealer(tis, root, Params(n_end=8, steps=2000, init_swaps_per_node=10), 0, inlets=inlets).run(
+        2000
+    )
     t0 = time.perf_counter()
-    ann = Annealer(tis, root, p, seed)
+    ann = Annealer(tis, root, p, seed, inlets=inlets)
     t_init = time.perf_counter() - t0
     curve = []
     t1 = time.perf_counter()
@@ -111,6 +118,7 @@ def engine_benchmark(
     out = {
         "benchmark": "savo engine, whole schedule T_init -> T_final",
         "tissue": tis.name,
+        "inlets": [i.name for i in ann.inlets],
         "voxel_mm": float(tis.voxel_size_mm[0]),
         "n_end": n_end,
         "steps": steps,
@@ -126,7 +134,7 @@ def engine_benchmark(
         "best_C_s": ann.best_costs().c_s,
         "curve": curve,
     }
-    if baseline:
+    if baseline and inlets is None:
         small = 256
         base = full_recompute_baseline(tis, root, small, 300, seed)
         inc = Annealer(
@@ -156,7 +164,20 @@ def register(sub):
     p.add_argument(
         "--steps", type=float, default=None, help="steps (2e7; --quality: per method, by N_end)"
     )
-    p.add_argument("--tissue", choices=["demo", "ellipsoid"], default="demo")
+    p.add_argument(
+        "--tissue",
+        choices=["demo", "whole-brain", "ellipsoid"],
+        default="demo",
+        help="the demo hemisphere (one root; default), the whole-brain demo (three inlets) or "
+        "an ellipsoid",
+    )
+    p.add_argument(
+        "--whole-brain-n-end",
+        type=int,
+        default=8192,
+        help="after the --tissue figure, the same benchmark on the whole-brain demo with its "
+        "three inlets at this many terminals (default 8192; 0 skips it)",
+    )
     p.add_argument("--seed", type=int, default=0)
     p.add_argument(
         "--init-swaps-per-node",
@@ -189,12 +210,31 @@ def cmd_bench(args: argparse.Namespace) -> int:
         args.init_swaps_per_node,
         baseline=not args.no_baseline,
     )
+    runs = [res]
+    if args.tissue != "whole-brain" and args.whole_brain_n_end:
+        runs.append(
+            engine_benchmark(
+                args.whole_brain_n_end,
+                int(args.steps or 2e7),
+                "whole-brain",
+                args.seed,
+                args.init_swaps_per_node,
+                baseline=False,
+            )
+        )
     if args.json:
-        print(json.dumps(res))
+        print(json.dumps(res if len(runs) == 1 else {**res, "whole_brain": runs[1]}))
         return 0
+    for r in runs:
+        _print(r)
+    sys.stdout.flush()
+    return 0
+
+
+def _print(res: dict) -> None:
     print(
-        f"tissue {res['tissue']} at {res['voxel_mm']:g} mm, N_end {res['n_end']}, "
-        f"{res['steps']:.3g} steps (whole schedule)"
+        f"tissue {res['tissue']} at {res['voxel_mm']:g} mm, inlets {', '.join(res['inlets'])}, "
+        f"N_end {res['n_end']}, {res['steps']:.3g} steps (whole schedule)"
     )
     print(
         f"  anneal: {res['seconds']:.1f} s, {res['steps_per_second']:.3g} steps/s "
@@ -213,5 +253,3 @@ def cmd_bench(args: argparse.Namespace) -> int:
             f"{res['incremental_same_small_tree_steps_per_second']:.3g} steps/s "
             f"(ratio {res['incremental_over_full_ratio']:.0f}x)"
         )
-    sys.stdout.flush()
-    return 0
