@@ -97,3 +97,22 @@ def test_a_different_ensemble_is_told_apart(small_tissue):
     assert any("seeds" in d for d in a.differences(tiny_spec(small_tissue, seeds=[0, 2])))
     assert any("steps" in d for d in a.differences(tiny_spec(small_tissue, steps=5000)))
     assert any("sweep" in d for d in a.differences(tiny_spec(small_tissue, sweep={"gamma": [3]})))
+
+
+def test_inlets_round_trip_and_tell_ensembles_apart(small_tissue, tmp_path):
+    from savo_gui.io.volumes import save_labels_nifti
+    from savo_gui.model.forest import Inlet
+
+    inlets = (Inlet("L", (-10, -6, -4)), Inlet("R", (7, 9, 3), "prescribed", 5.0))
+    spec = tiny_spec(small_tissue, seeds=[0, 1])
+    spec = EnsembleSpec(spec.tissue, None, spec.base, [0, 1], inlets=inlets)
+    assert spec.root_mm == (-10.0, -6.0, -4.0)
+    (tmp_path / "ensemble.toml").write_text(spec.to_toml())
+    save_labels_nifti(small_tissue, tmp_path / "tissue.nii.gz")
+    back = EnsembleSpec.read_toml(tmp_path / "ensemble.toml")
+    assert back.inlets == inlets
+    assert back.differences(spec) == []
+    other = EnsembleSpec(spec.tissue, None, spec.base, [0, 1], inlets=inlets[:1])
+    assert any("inlets" in d for d in spec.differences(other))
+    with pytest.raises(EnsembleError, match="share the name"):
+        EnsembleSpec(spec.tissue, None, spec.base, [0], inlets=(inlets[0], inlets[0]))
