@@ -211,7 +211,9 @@ class InputActions(QObject):
         with self._guard(self.words("open_run", "Opening the run directory")):
             info = open_run(path)
             self.doc.set_tissue(
-                info.tissue, {"kind": "run", "paths": [str(info.path)]}, root_mm=info.root_mm
+                info.tissue,
+                {"kind": "run", "paths": [str(info.path)], "source": info.source},
+                root_mm=info.root_mm,
             )
             self.w.form.set_params(info.params)
             self.w.run_panel.seed_spin.setValue(info.seed)

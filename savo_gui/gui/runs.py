@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import re
 import time
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from pathlib import Path
 
 from savo_gui.core.annealer import CheckpointError
 from savo_gui.io.lock import read_lock
-from savo_gui.io.preparation import KIND_FILES, TissuePreparation
+from savo_gui.io.preparation import KIND_FILES, PREPARATION_SOURCE_KEYS, TissuePreparation
 from savo_gui.io.rundir import RunDirectory, RunDirError, open_annealer
 from savo_gui.io.runlist import RunSummary, is_run_dir
 
@@ -86,6 +86,9 @@ def run_source(tissue, angiogram, angiogram_path, tissue_source: dict | None = N
         source.update(TissuePreparation.from_dict(tissue_source).as_source())
     elif kind == "demo":
         source["tissue_kind"] = "demo"
+    elif kind == "run":  # a run started from a reopened one: its tissue was made so
+        made = tissue_source.get("source") or {}
+        source.update({k: made[k] for k in PREPARATION_SOURCE_KEYS if k in made})
     if angiogram_path:
         source["angiogram"] = str(Path(angiogram_path).expanduser().resolve())
     elif angiogram is not None:
@@ -150,6 +153,8 @@ class RunInfo:
     history: list
     #: the angiogram shown when the run was made: a file, :data:`DEMO_ANGIOGRAM` or None
     angiogram: str | None
+    #: params.toml's ``[source]``: the tissue's files and preparation among others
+    source: dict = field(default_factory=dict)
 
 
 def open_run(path) -> RunInfo:
@@ -171,4 +176,5 @@ def open_run(path) -> RunInfo:
         # be dropped on resume, and so are left out of the plots now
         history=thin_history(rd.read_progress(upto_step=step)),
         angiogram=rd.source.get("angiogram"),
+        source=dict(rd.source),
     )

@@ -31,7 +31,7 @@ from PySide6.QtWidgets import (
 )
 from superqt.utils import create_worker
 
-from savo_gui.io.preparation import KIND_FILES, TissuePreparation, tissue_facts
+from savo_gui.io.preparation import KIND_FILES, TissuePreparation, file_voxel_mm, tissue_facts
 
 __all__ = ["TissuePrepDialog", "TissueLoad", "TissueLabel", "VOXEL_CHOICES", "KIND_WORDS"]
 
@@ -112,6 +112,9 @@ class TissuePrepDialog(QDialog):
             "its volume holds, as the paper downscales its 1 mm data to 2 mm"
         )
         form.addRow("Voxel size", self.voxel_combo)
+        self.voxel_note = QLabel("")
+        self.voxel_note.setObjectName("voxel_note")
+        form.addRow("", self.voxel_note)
         self.hemisphere_combo = _combo(_HEMISPHERES)
         self.hemisphere_combo.setToolTip("Keep one hemisphere, cut at the midline")
         form.addRow("Hemisphere", self.hemisphere_combo)
@@ -179,6 +182,24 @@ class TissuePrepDialog(QDialog):
         self.midline_combo.setEnabled(self.hemisphere_combo.currentData() != "both")
         ok = self.buttons.button(QDialogButtonBox.StandardButton.Open)
         ok.setEnabled(all(self.paths()))
+        self._offer_voxel_sizes()
+
+    def _offer_voxel_sizes(self) -> None:
+        """Say the first file's voxel size and offer only coarser ones (header only)."""
+        first = self.paths()[0]
+        have = file_voxel_mm(first) if first else None
+        self.voxel_note.setText(
+            ""
+            if have is None
+            else "The file's voxels: " + " x ".join(f"{v:g}" for v in have) + " mm"
+        )
+        model = self.voxel_combo.model()
+        for i in range(self.voxel_combo.count()):
+            mm = self.voxel_combo.itemData(i)
+            usable = have is None or mm is None or mm >= max(have) - 1e-6
+            model.item(i).setEnabled(usable)
+        if not model.item(self.voxel_combo.currentIndex()).isEnabled():
+            self.voxel_combo.setCurrentIndex(0)  # as in the file
 
     def _browse(self, i: int) -> None:
         what = KIND_FILES[self.kind()][i]
@@ -234,7 +255,7 @@ class TissueLabel(QLabel):
             self.setText("No tissue: File > Open demo, or open a label map")
             return
         name = Path(t.name).name if "/" in t.name or "\\" in t.name else t.name
-        self.setText(f"Tissue: {name}\n{tissue_facts(t)}")
+        self.setText(f"Tissue: {name}\n{tissue_facts(t, lines=True)}")
         self.setToolTip(t.summary())
 
     def show_opening(self, what: str) -> None:

@@ -15,9 +15,12 @@ import re
 from dataclasses import asdict, dataclass
 from pathlib import Path
 
+import numpy as np
+
 from savo_gui.core.tissue import Tissue
 
 from .errors import InputError
+from .image import ITK_SUFFIXES, NIBABEL_SUFFIXES
 from .volumes import load_tissue
 
 __all__ = [
@@ -26,6 +29,7 @@ __all__ = [
     "KIND_FILES",
     "PREPARATION_SOURCE_KEYS",
     "tissue_facts",
+    "file_voxel_mm",
 ]
 
 #: which hemisphere to keep: both (no cut), or the subject's left or right of the midline
@@ -237,14 +241,47 @@ class TissuePreparation:
         return cls(d["kind"], tuple(d.get("paths", ())), **{k: d[k] for k in keys if k in d})
 
 
-def tissue_facts(tissue: Tissue) -> str:
+def tissue_facts(tissue: Tissue, lines: bool = False) -> str:
     """The prepared tissue as a clinician reads it: "2 mm voxels, grey matter 251.3 ml,
-    white matter 210.8 ml, 57,960 tissue voxels"."""
+    white matter 210.8 ml, 57,960 tissue voxels"; with ``lines``, the voxels on one line and
+    the volumes on the next."""
     vs = tissue.voxel_size_mm
     size = (
         _mm(float(vs[0])) if max(vs) - min(vs) < 1e-6 else " x ".join(f"{v:g}" for v in vs) + " mm"
     )
+    voxels = f"{size} voxels, {tissue.n_tissue_voxels:,} tissue voxels"
+    volumes = f"grey matter {tissue.grey_ml:.1f} ml, white matter {tissue.white_ml:.1f} ml"
     return (
-        f"{size} voxels, grey matter {tissue.grey_ml:.1f} ml, white matter "
-        f"{tissue.white_ml:.1f} ml, {tissue.n_tissue_voxels:,} tissue voxels"
+        f"{voxels}\n{volumes}"
+        if lines
+        else f"{size} voxels, {volumes}, {tissue.n_tissue_voxels:,} tissue voxels"
     )
+
+
+def file_voxel_mm(path) -> tuple[float, float, float] | None:
+    """The voxel size (mm) an image file's header gives, without reading its data (a dialog
+    asks it while the user types); None when the file cannot tell (missing, not an image)."""
+    p = Path(path)
+    name = p.name.lower()
+    try:
+        if not p.is_file():
+            return None
+        if name.endswith(NIBABEL_SUFFIXES):
+            import nibabel as nib
+
+            aff = np.asarray(nib.load(str(p)).affine, dtype=np.float64)
+            size = np.sqrt((aff[:3, :3] ** 2).sum(axis=0))
+        elif name.endswith(ITK_SUFFIXES):
+            import SimpleITK as sitk
+
+            reader = sitk.ImageFileReader()
+            reader.SetFileName(str(p))
+            reader.ReadImageInformation()
+            size = np.asarray(reader.GetSpacing()[:3], dtype=np.float64)
+        else:
+            return None
+    except Exception:  # any unreadable header means "cannot tell"
+        return None
+    if size.shape != (3,) or not np.all(np.isfinite(size)) or np.any(size <= 0):
+        return None
+    return tuple(float(v) for v in size)

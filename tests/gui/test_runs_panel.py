@@ -336,7 +336,11 @@ def test_a_new_run_from_a_reopened_run_gets_a_short_folder_name(make_window, fin
     demo_run = w.doc.run_dir
     assert NAME.fullmatch(demo_run.name) and "-demo-256" in demo_run.name, demo_run.name
     src = tomllib.loads((demo_run / "params.toml").read_text())["source"]
-    assert src == {"tissue_name": load_demo().tissue.name, "angiogram": "demo"}
+    assert src == {
+        "tissue_name": load_demo().tissue.name,
+        "angiogram": "demo",
+        "tissue_kind": "demo",
+    }
     assert w.inputs.open_run_dir(demo_run)
     w.run_panel.seed_spin.setValue(9)  # another seed: a new run, not a resumed one
     w.start_run()

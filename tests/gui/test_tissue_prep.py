@@ -7,9 +7,11 @@ from __future__ import annotations
 import nibabel as nib
 import numpy as np
 import pytest
+import tomllib
 from PySide6.QtWidgets import QDialogButtonBox, QFileDialog
 
 from savo_gui.gui.runs import run_source
+from savo_gui.io.volumes import load_labels_nifti
 
 SHAPE = (40, 30, 28)  # 1 mm voxels, x centres -19.5 .. 19.5
 
@@ -144,3 +146,55 @@ def test_the_dialog_asks_for_what_each_kind_of_tissue_needs(window):
     d.set_hemisphere("right")
     assert d.midline_combo.isEnabled()
     assert d.preparation().kind == "t1" and d.preparation().hemisphere == "right"
+
+
+def test_a_run_of_a_prepared_tissue_records_how_it_was_made(
+    window, label_map, monkeypatch, qtbot, make_window
+):
+    from gui_helpers import quick
+
+    w = window
+    dialog = w.inputs.prep_dialog()
+    dialog.set_voxel_mm(2.0)
+    dialog.set_hemisphere("left")
+    _answer(monkeypatch, label_map)
+    w.menu_actions["open_labels"].trigger()
+    qtbot.waitUntil(lambda: not w.inputs.loading, timeout=60_000)
+    t = w.doc.tissue
+    grey = t.voxel_to_world_mm(np.argwhere(t.labels == 1))
+    w.doc.push_root(grey[np.argmin(np.abs(grey[:, 0] + 8) + np.abs(grey[:, 1:]).sum(1))])
+    w.form.set_params(quick(steps=2000, n_end=16))
+    assert w.form.valid and w.run_panel.start_button.isEnabled(), w.run_panel.why_label.text()
+    w.run_panel.start_button.click()
+    qtbot.waitUntil(lambda: w.controller.state == "finished", timeout=120_000)
+    run = w.doc.run_dir
+    source = tomllib.loads((run / "params.toml").read_text())["source"]
+    assert source["tissue_name"] == "aseg-1mm (left, 2 mm)"
+    assert source["tissue_kind"] == "labels"
+    assert source["tissue_files"] == [str(label_map.resolve())]
+    assert source["voxel_mm"] == 2.0 and source["hemisphere"] == "left"
+    written = load_labels_nifti(run / "tissue.nii.gz")
+    np.testing.assert_array_equal(written.labels, t.labels)
+    # a run started from the reopened run says the same
+    w2 = make_window()
+    assert w2.inputs.open_run_dir(run), w2.notifier.texts()
+    again = run_source(w2.doc.tissue, None, None, w2.doc.tissue_source)
+    assert {k: again[k] for k in source} == source
+    assert "Tissue: aseg-1mm (left, 2 mm)" in w2.tissue_label.text()
+
+
+def test_the_dialog_offers_only_voxel_sizes_coarser_than_the_files(window, label_map, tmp_path):
+    d = window.inputs.prep_dialog()
+    d.set_files("labels", [label_map])
+    assert d.voxel_note.text() == "The file's voxels: 1 x 1 x 1 mm"
+    d.set_voxel_mm(1.0)
+    coarse = tmp_path / "two-mm.nii.gz"
+    nib.save(nib.Nifti1Image(_brain()[::2, ::2, ::2], np.diag([2.0, 2.0, 2.0, 1.0])), str(coarse))
+    d.set_files("labels", [coarse])
+    assert d.voxel_note.text() == "The file's voxels: 2 x 2 x 2 mm"
+    model = d.voxel_combo.model()
+    offered = [d.voxel_combo.itemData(i) for i in range(4) if model.item(i).isEnabled()]
+    assert offered == [None, 2.0, 3.0]
+    assert d.voxel_combo.currentData() is None  # 1 mm no longer offered: as in the file
+    d.file_edits[0].setText(str(tmp_path / "no-such-file.nii.gz"))
+    assert d.voxel_note.text() == "" and all(model.item(i).isEnabled() for i in range(4))
