@@ -246,8 +246,8 @@ def preparation_from_args(args) -> TissuePreparation | None:
     if given("demo"):
         if voxel_mm is not None or hemisphere != "both":
             raise ParamError(
-                "the demo is prepared already (left hemisphere, 2 mm voxels): drop --voxel-mm "
-                "and --hemisphere, or give the files to prepare with --tissue"
+                "the embedded demo is prepared already (2 mm voxels): drop --voxel-mm and "
+                "--hemisphere, or give the files to prepare with --tissue"
             )
         return None
     if given("tissue"):

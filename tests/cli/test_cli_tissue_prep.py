@@ -184,7 +184,7 @@ def _files(tmp_path) -> dict:
         (["--tissue", "{brain}", "--voxel-mm", "0"], "positive"),
         (["--tissue", "{brain}", "--threshold", "0.3"], "--threshold applies"),
         (["--tissue", "{brain}", "--midline", "3"], "give --hemisphere"),
-        (["--demo", "--voxel-mm", "3"], "the demo is prepared already"),
+        (["--demo", "--voxel-mm", "3"], "demo is prepared already"),
     ],
 )
 def test_a_wrong_tissue_is_one_line_naming_the_fix(brain_file, tmp_path, capsys, flags, words):
