@@ -8,11 +8,21 @@ BraVa's 25-75 % band, the gamma distance; ``realism`` in summary.json). With two
 a cohort summary: the paper's filter, the 5-/6-order groups, their per-order tables and the
 gamma fit.
 
+Every input is read as a forest (a tree is one inlet): the territories are reported per inlet
+and per named territory (named by anatomy on MNI-aligned tissue, else by inlet and flow rank,
+or as ``--name-territory`` says): volume (ml, % of tissue), flow (ml/min), grey/white share, in
+the printed table, ``summary.json`` (``inlets``, ``named_territories``) and two CSV files. A
+forest of several inlets gets one folder, with each inlet's tree analysed in a sub-folder.
+
 Output layout (``DIR``)::
 
     <tree>/summary.json, segments.csv, orders.csv, orders_strahler.csv, bifurcations.csv,
-           tree.vtp, [territories.csv, territories.nii.gz], [compare_orders.csv,
-           compare_<quantity>.png]
+           tree.vtp, inlet_territories.csv, named_territories.csv, [territories.csv,
+           territories.nii.gz, named_territories.nii.gz + label tables],
+           [compare_orders.csv, compare_<quantity>.png]
+    <forest>/summary.json, inlet_territories.csv, named_territories.csv, [territories.nii.gz
+           (by inlet), named_territories.nii.gz, each with its label tables],
+           <inlet>/ (that tree's files, as <tree>/ above but without territory volumes)
     cohort/trees.csv, orders_<n>order.csv, gamma.csv, gamma.png, <quantity>.png, summary.json
 """
 
@@ -58,9 +68,16 @@ from savo_gui.analysis.territories import (
     label_tissue,
     split_territories,
 )
-from savo_gui.io.export import naming
+from savo_gui.analysis.territories_forest import (
+    NAMING_RULES,
+    ForestTerritories,
+    forest_territories,
+)
+from savo_gui.io.export import naming, safe_stem
 from savo_gui.io.morphometry_csv import write_orders_csv, write_segments_csv
 from savo_gui.io.swc import read_swc
+from savo_gui.io.territories import TERRITORIES_FILE, write_forest_territories
+from savo_gui.io.treecsv import read_forest
 from savo_gui.io.trees import (
     expand_tree_inputs,
     is_run_directory,
@@ -69,6 +86,7 @@ from savo_gui.io.trees import (
     write_label_nifti,
 )
 from savo_gui.io.vtp import write_vtp
+from savo_gui.model.forest import Forest
 from savo_gui.model.tree import VascularTree
 
 from ..core.atomic import atomic_open, atomic_write_text
@@ -85,18 +103,31 @@ __all__ = [
     "naming",
     "writing",
     "estimate_output_bytes",
+    "analyse_forest_territories",
+    "write_forest_territory_outputs",
+    "parse_territory_names",
 ]
 
 
 @dataclass
 class TreeJob:
-    """One input: its tree, the tissue and q values if it came from a run directory."""
+    """One input: its tree (the first inlet's of a forest), the tissue and q values if it came
+    from a run directory, and the forest it belongs to (one inlet: the tree alone)."""
 
     path: Path
     tree: VascularTree
     tissue: object | None = None
     q_grey_per_s: float = Q_GREY_PER_S
     q_white_per_s: float = Q_WHITE_PER_S
+    forest: Forest | None = None
+
+    def __post_init__(self):
+        if self.forest is None:
+            self.forest = Forest.single(self.tree, _inlet_of(self.tree))
+
+    @property
+    def several_inlets(self) -> bool:
+        return self.forest.n_inlets > 1
 
     @property
     def generated(self) -> bool:
@@ -104,12 +135,24 @@ class TreeJob:
         return self.tree.meta.get("format") == "tree.csv"
 
 
+def _inlet_of(tree: VascularTree):
+    from savo_gui.model.forest import ROOT_NAME, Inlet
+
+    return Inlet(tree.meta.get("inlet", ROOT_NAME), tree.xyz_mm[0])
+
+
 def load_job(path: Path, q_grey: float | None = None, q_white: float | None = None) -> TreeJob:
+    """Read one input (run directory, tree.csv of one or several inlets, SWC)."""
     if is_run_directory(path):
         rd = read_run_directory(path)
         qg, qw = rd.q_per_s()
-        return TreeJob(path, rd.tree, rd.tissue, q_grey or qg, q_white or qw)
-    return TreeJob(path, read_tree(path), None, q_grey or Q_GREY_PER_S, q_white or Q_WHITE_PER_S)
+        f = rd.forest
+        return TreeJob(path, f.trees[0], rd.tissue, q_grey or qg, q_white or qw, forest=f)
+    qg, qw = q_grey or Q_GREY_PER_S, q_white or Q_WHITE_PER_S
+    if path.suffix.lower() == ".csv":
+        f = read_forest(path)
+        return TreeJob(path, f.trees[0], None, qg, qw, forest=f)
+    return TreeJob(path, read_tree(path), None, qg, qw)
 
 
 # ---------------------------------------------------------------------------------------------
@@ -139,7 +182,7 @@ def estimate_output_bytes(job: TreeJob, formats, *, n_figures: int = 0, copies: 
     """Rough size of one tree's outputs (for the message of a full disk): per-node sizes of
     the text/XML formats, the territory volume (``nifti``, gzip: a quarter of a byte per
     voxel, generous: 0.06 on the demo), ``n_figures`` PNGs; ``copies`` = 2 with a mirror."""
-    n = int(job.tree.n_nodes)
+    n = sum(int(t.n_nodes) for t in job.forest.trees)
     b = copies * n * sum(_BYTES_PER_NODE.get(f, 0) for f in formats)
     labels = getattr(job.tissue, "labels", None)
     if "nifti" in formats and labels is not None:
@@ -412,6 +455,99 @@ def write_tree_outputs(
     return summary
 
 
+def parse_territory_names(items) -> dict[str, str]:
+    """``--name-territory INLET:LABEL=NAME`` values as a mapping for ``name_territories``
+    (a bare ``LABEL=NAME`` names the one inlet's territory)."""
+    out: dict = {}
+    for item in items or ():
+        key, eq, name = str(item).partition("=")
+        if not eq or not name.strip():
+            raise ValueError(
+                f"--name-territory {item!r}: write INLET:LABEL=NAME (e.g. ICA-L:2=MCA-L)"
+            )
+        key = key.strip()
+        if ":" not in key:
+            if not key.isdigit():
+                raise ValueError(f"--name-territory {item!r}: the label must be a number")
+            out[int(key)] = name.strip()
+        else:
+            out[key] = name.strip()
+    return out
+
+
+def analyse_forest_territories(
+    job: TreeJob, *, k: int, radius: str, naming_rule: str = "auto", names=None
+) -> ForestTerritories:
+    """The job's forest's territories, per inlet and named (voxels when it has a tissue)."""
+    return forest_territories(
+        job.forest,
+        job.tissue,
+        k=k,
+        radius=radius,
+        q_grey_per_s=job.q_grey_per_s,
+        q_white_per_s=job.q_white_per_s,
+        naming=naming_rule,
+        names=names,
+    )
+
+
+def _write_rows_csv(path: Path, comment: str, rows: list[dict]) -> None:
+    flat = [
+        {c: (" ".join(str(x) for x in v) if isinstance(v, list) else v) for c, v in r.items()}
+        for r in rows
+    ]
+    with naming(path), atomic_open(path, newline="") as fh:
+        fh.write(f"# {comment}\n")
+        w = csv.DictWriter(fh, fieldnames=list(flat[0]), lineterminator="\n")
+        w.writeheader()
+        w.writerows(_jsonable(flat))
+
+
+def write_forest_territory_outputs(d: Path, ft: ForestTerritories, *, inlet_volume: bool) -> dict:
+    """Write the per-inlet and per-named-territory tables (CSV) and, with a tissue, the named
+    territory volume (and, ``inlet_volume``, ``territories.nii.gz`` by inlet), each with its
+    label tables; returns the block for summary.json."""
+    units = (
+        "flow in ml/min, volume in ml, percent_of_tissue of the tissue's volume, grey_share "
+        "and white_share of the territory's own volume (0..1); empty without a tissue"
+    )
+    _write_rows_csv(
+        d / "inlet_territories.csv", f"territories per inlet: {units}", ft.inlet_table()
+    )
+    _write_rows_csv(
+        d / "named_territories.csv",
+        f"named territories ({ft.naming}; centroid_mm x y z in world mm): {units}",
+        ft.territory_table(),
+    )
+    if ft.has_tissue:
+        if inlet_volume:
+            with naming(d / TERRITORIES_FILE):
+                write_forest_territories(d / TERRITORIES_FILE, ft)
+        with naming(d / "named_territories.nii.gz"):
+            write_forest_territories(d / "named_territories.nii.gz", ft, named=True)
+    return {
+        "inlets": ft.inlet_table(),
+        "named_territories": ft.territory_table(),
+        "territory_naming": {
+            "rule": ft.naming,
+            "notes": ft.notes,
+            "sub_territories": [
+                {
+                    "inlet": s.inlet_name,
+                    "label": s.label,
+                    "name": s.name,
+                    "n_terminals": s.n_terminals,
+                    "flow_ml_per_min": s.flow_ml_per_min,
+                    "volume_ml": s.volume_ml if ft.has_tissue else None,
+                    "centroid_mm": [float(v) for v in s.centroid_mm],
+                }
+                for s in ft.subs
+            ],
+        },
+        "uncovered_voxels": ft.uncovered_voxels,
+    }
+
+
 def write_summary(d: Path, summary: dict) -> None:
     with naming(d / "summary.json"):
         atomic_write_text(d / "summary.json", json.dumps(_jsonable(summary), indent=2) + "\n")
@@ -565,40 +701,90 @@ def _run(args: argparse.Namespace) -> int:
     analysed: dict[str, Morphometry] = {}
     jobs: list[tuple[TreeJob, Morphometry, Path, dict]] = []
     failed = 0
+    try:
+        user_names = parse_territory_names(args.name_territory)
+    except ValueError as e:
+        print(f"savo analyse: {e}", file=sys.stderr)
+        return 2
     for p in paths:
         try:
             job = load_job(p, args.q_grey_per_s, args.q_white_per_s)
-            m, terr, tmap = analyse_tree(
-                job, k=args.territories, radius=args.radius, percentiles=args.percentiles
+            ft = analyse_forest_territories(
+                job,
+                k=args.territories,
+                radius=args.radius,
+                naming_rule=args.territory_naming,
+                names=user_names if (user_names and len(paths) == 1) else None,
             )
+            if job.several_inlets:  # each inlet's tree is analysed as a tree of its own
+                tree_jobs = [
+                    TreeJob(p, t, None, job.q_grey_per_s, job.q_white_per_s)
+                    for t in job.forest.trees
+                ]
+            else:
+                tree_jobs = [job]
+            results = [
+                (tj, *analyse_tree(tj, k=args.territories, radius=args.radius,
+                                   percentiles=args.percentiles))
+                for tj in tree_jobs
+            ]  # fmt: skip
         except (ValueError, OSError) as e:
             print(f"savo analyse: {p}: {e}", file=sys.stderr)
             failed += 1
             continue
-        d = _unique_dir(out, job.tree.name, used)
-        need = estimate_output_bytes(job, ("csv", "vtp", "bifurcations", "nifti"))
-        emu, how = None, ""
-        if _emulates(job, args):
-            emu_tree = emulate_mri(
-                job.tree, args.r_c_mm, alias_fraction=args.alias_fraction, rng=args.seed
+        if job.several_inlets:
+            fd = _unique_dir(out, job.forest.name, used)
+            inner: set[str] = set()
+            dirs = [_unique_dir(fd, inl.name, inner) for inl in job.forest.inlets]
+        else:
+            dirs = [_unique_dir(out, job.tree.name, used)]
+        for (tj, m, terr, tmap), d in zip(results, dirs):
+            need = estimate_output_bytes(tj, ("csv", "vtp", "bifurcations", "nifti"))
+            emu, how = None, ""
+            if _emulates(tj, args):
+                emu_tree = emulate_mri(
+                    tj.tree, args.r_c_mm, alias_fraction=args.alias_fraction, rng=args.seed
+                )
+                emu = morphometry(emu_tree, radius=args.radius, percentiles=args.percentiles)
+                how = (
+                    f"R_C {args.r_c_mm:g} mm, alias fraction {args.alias_fraction:g}, "
+                    f"seed {args.seed}"
+                )
+            with writing(d, need):
+                summary = write_tree_outputs(d, tj, m, terr, tmap, emu, how)
+                if not job.several_inlets:
+                    summary.update(write_forest_territory_outputs(d, ft, inlet_volume=False))
+                    write_summary(d, summary)
+            key = str(Path(p).resolve())
+            analysed[key + f"#{tj.tree.name}" if job.several_inlets else key] = m
+            jobs.append((tj, m, d, summary))
+            status = "" if m.mddso.converged else "  [MDDSO did not converge]"
+            print(
+                f"{tj.tree.name}: {m.segments.n} segments, Strahler {int(m.strahler.max())}, "
+                f"MDDSO {m.n_orders} orders ({m.mddso.iterations} scans){status}"
             )
-            emu = morphometry(emu_tree, radius=args.radius, percentiles=args.percentiles)
-            how = (
-                f"R_C {args.r_c_mm:g} mm, alias fraction {args.alias_fraction:g}, seed {args.seed}"
-            )
-        with writing(d, need):
-            summary = write_tree_outputs(d, job, m, terr, tmap, emu, how)
-        analysed[str(Path(p).resolve())] = m
-        jobs.append((job, m, d, summary))
-        status = "" if m.mddso.converged else "  [MDDSO did not converge]"
-        print(
-            f"{job.tree.name}: {m.segments.n} segments, Strahler {int(m.strahler.max())}, "
-            f"MDDSO {m.n_orders} orders ({m.mddso.iterations} scans){status}"
-        )
-        if len(paths) == 1:
-            print(m.table.format(f"per-MDDSO-order table of {job.tree.name}"))
-            if tmap is not None:
-                print(tmap.format())
+            if len(paths) == 1 and not job.several_inlets:
+                print(m.table.format(f"per-MDDSO-order table of {tj.tree.name}"))
+                if tmap is not None:
+                    print(tmap.format())
+        if job.several_inlets:
+            with writing(fd, estimate_output_bytes(job, ("nifti",), copies=2)):
+                block = write_forest_territory_outputs(fd, ft, inlet_volume=True)
+                write_summary(
+                    fd,
+                    {
+                        "name": job.forest.name,
+                        "source": str(job.path),
+                        "n_inlets": job.forest.n_inlets,
+                        "trees": {
+                            inl.name: safe_stem(d.name) for inl, d in zip(job.forest.inlets, dirs)
+                        },
+                        "n_terminals": job.forest.n_terminals_total,
+                        **block,
+                    },
+                )
+        if len(paths) == 1 or job.several_inlets:
+            print(ft.format())
     if not jobs:
         return 1
     try:
@@ -649,6 +835,25 @@ def _run(args: argparse.Namespace) -> int:
     return 1 if failed else 0
 
 
+def add_territory_naming_args(p: argparse.ArgumentParser) -> None:
+    """``--territory-naming`` and ``--name-territory`` (shared with ``savo export``)."""
+    p.add_argument(
+        "--territory-naming",
+        choices=NAMING_RULES,
+        default="auto",
+        help="name sub-territories by anatomy (MNI-aligned tissue; 'auto' checks it), or by "
+        "inlet and flow rank",
+    )
+    p.add_argument(
+        "--name-territory",
+        action="append",
+        default=[],
+        metavar="INLET:LABEL=NAME",
+        help="name a sub-territory yourself (label = its flow rank in the inlet's tree, as "
+        "the table shows; e.g. ICA-L:1=MCA-L); repeatable; one input only",
+    )
+
+
 def register(subparsers) -> argparse.ArgumentParser:
     """Add ``analyse`` to an argparse subparsers object."""
     p = subparsers.add_parser(
@@ -683,6 +888,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         help="compare the MRI-emulated tree too (auto: for engine trees, not for SWC)",
     )
     p.add_argument("--territories", type=int, default=3, help="number of territories k")
+    add_territory_naming_args(p)
     p.add_argument("--q-grey-per-s", type=float, default=None, help="grey matter q (1/s)")
     p.add_argument("--q-white-per-s", type=float, default=None, help="white matter q (1/s)")
     p.add_argument(

@@ -9,6 +9,13 @@ Formats (``--formats``, comma-separated; default all that apply):
 * ``pov``      ``<name>.pov`` + ``<name>.ini`` POV-Ray scene (``--render`` also runs POV-Ray)
 * ``nifti``    ``<name>_territories.nii.gz`` label volume (run directories with a tissue only)
 
+A forest (a run or tree.csv of several inlets) carries its inlets in every format: one
+``<name>_<inlet>.swc`` per inlet, the ``inlet`` column of tree.csv and the CSV files, the VTP's
+``inlet`` arrays and names, each tree in its inlet's colour in the POV-Ray scene (``--colour
+territory``: by named territory), and two volumes, ``<name>_territories.nii.gz`` by inlet and
+``<name>_named_territories.nii.gz`` by named territory, each with ITK-SNAP (``_itksnap.txt``),
+FSLeyes (``.lut``) and 3D Slicer (``.ctbl``) label tables.
+
 ``--mirror`` adds the reflection about the mid-sagittal plane (``--mirror-plane-x-mm``, MNI 0)
 for whole-brain pictures: inside the VTP, the POV-Ray scene and the territory volume, and as
 ``<name>_mirrored.swc``, ``<name>_mirrored.tree.csv`` and ``<name>_mirrored_segments.csv``
@@ -26,8 +33,10 @@ from pathlib import Path
 from savo_gui.analysis.mri_emulation import R_C_MM
 from savo_gui.commands.analyse import (
     OutputError,
+    add_territory_naming_args,
     estimate_output_bytes,
     load_job,
+    parse_territory_names,
     prepare_out,
     writing,
 )
@@ -77,10 +86,11 @@ def _run(args: argparse.Namespace) -> int:
     prepare_out(out)
     try:
         job = load_job(Path(args.input), args.q_grey_per_s, args.q_white_per_s)
+        names = parse_territory_names(args.name_territory)
     except (ValueError, OSError) as e:
         print(f"savo export: {args.input}: {e}", file=sys.stderr)
         return 2
-    tree = job.tree
+    tree = job.forest if job.several_inlets else job.tree
     stem = out / safe_stem(args.name or tree.name)
     plane = args.mirror_plane_x_mm if args.mirror else None
     need = estimate_output_bytes(job, formats, copies=2 if plane is not None else 1)
@@ -103,6 +113,8 @@ def _run(args: argparse.Namespace) -> int:
             legend=args.render if args.legend is None else args.legend,
             r_c_mm=args.r_c_mm,
             seed=args.seed,
+            territory_naming=args.territory_naming,
+            territory_names=names or None,
         )
     written = list(res.paths)
     if "nifti" in res.skipped and args.formats != ",".join(FORMATS):
@@ -136,6 +148,7 @@ def register(subparsers) -> argparse.ArgumentParser:
         help=f"comma-separated subset of {','.join(FORMATS)} (default: all)",
     )
     p.add_argument("--territories", type=int, default=3, help="number of territories k")
+    add_territory_naming_args(p)
     p.add_argument("--q-grey-per-s", type=float, default=None, help="grey matter q (1/s)")
     p.add_argument("--q-white-per-s", type=float, default=None, help="white matter q (1/s)")
     p.add_argument(
@@ -158,7 +171,10 @@ def register(subparsers) -> argparse.ArgumentParser:
         help="world x of the mid-sagittal plane (MNI: 0)",
     )
     p.add_argument(
-        "--colour", choices=("territory", "radius"), default="territory", help="POV-Ray colours"
+        "--colour",
+        choices=("territory", "radius", "inlet"),
+        default=None,
+        help="POV-Ray colours (default: territory for one inlet, inlet for several)",
     )
     p.add_argument(
         "--radius-scale",

@@ -384,7 +384,7 @@ def read_forest(
         The ``tree.csv`` file (or a run directory holding one).
     name : str, optional
         The forest's name (default: the run directory's name); tree k is named
-        ``"<name> <inlet>"``.
+        ``"<name> <inlet>"`` (one inlet: ``name``, as :func:`read_tree_csv`).
     inlets : sequence of Inlet, optional
         The run's inlets (``params.toml``): their names must be the file's, in order; their
         flow modes and flows are kept, the positions are the file's. Without them every inlet
@@ -442,6 +442,8 @@ def read_forest(
         raise TreeCSVError(f"{path}: {e}") from e
     if inlet is not None:
         _check_inlet_column(path, forest.trees, inlet, names)
+    if k == 1:
+        forest.trees[0].name = label  # one inlet: the tree is named as read_tree_csv names it
     for t, inl in zip(forest.trees, forest.inlets):
         t.meta.update(source=str(path), format="tree.csv", inlet=inl.name)
         what = "" if k == 1 else f" (inlet {inl.name})"

@@ -21,7 +21,8 @@ import tomllib
 from savo_gui.analysis.compare import default_reference_dir
 from savo_gui.core.tissue import Tissue
 from savo_gui.io.swc import read_swc
-from savo_gui.io.treecsv import read_tree_csv
+from savo_gui.io.treecsv import read_forest, read_tree_csv
+from savo_gui.model.forest import Forest, Inlet
 from savo_gui.model.tree import VascularTree
 
 from ..core.atomic import atomic_path
@@ -105,13 +106,19 @@ def write_label_nifti(path: str | os.PathLike, labels: np.ndarray, affine: np.nd
 
 @dataclass
 class RunDirectory:
-    """A run directory's tree, tissue (None if absent) and ``params.toml`` tables."""
+    """A run directory's forest (one tree per inlet), tissue (None if absent) and
+    ``params.toml`` tables."""
 
     path: Path
-    tree: VascularTree
+    forest: Forest
     tissue: Tissue | None
     params: dict = field(default_factory=dict)
     run: dict = field(default_factory=dict)
+
+    @property
+    def tree(self) -> VascularTree:
+        """The tree of a one-inlet run (a ``TreeError`` naming the inlets for several)."""
+        return self.forest.only_tree()
 
     def q_per_s(self) -> tuple[float, float]:
         """(q_grey, q_white) used by the run, defaulting to the paper's values."""
@@ -122,23 +129,26 @@ class RunDirectory:
 
 
 def read_run_directory(path: str | os.PathLike) -> RunDirectory:
-    """Read ``tree.csv`` and, when present, ``tissue.nii.gz`` and ``params.toml``."""
+    """Read ``tree.csv`` (as a forest: the inlets of ``params.toml``'s ``[[inlets]]`` when it
+    lists them) and, when present, ``tissue.nii.gz`` and ``params.toml``."""
     p = Path(path)
     if not is_run_directory(p):
         raise TreeInputError(f"{p}: not a run directory (no tree.csv)")
-    tree = read_tree_csv(p / "tree.csv", name=p.name)
-    tissue = None
-    for cand in ("tissue.nii.gz", "tissue.nii"):
-        if (p / cand).is_file():
-            tissue = read_tissue_nifti(p / cand, name=f"{p.name}/{cand}")
-            break
-    params, run = {}, {}
+    params, run, inlets = {}, {}, None
     if (p / "params.toml").is_file():
         with open(p / "params.toml", "rb") as fh:
             doc = tomllib.load(fh)
         params = dict(doc.get("params", {}))
         run = dict(doc.get("run", {}))
-    return RunDirectory(p, tree, tissue, params, run)
+        if doc.get("inlets"):
+            inlets = [Inlet.from_dict(d) for d in doc["inlets"]]
+    forest = read_forest(p / "tree.csv", name=p.name, inlets=inlets)
+    tissue = None
+    for cand in ("tissue.nii.gz", "tissue.nii"):
+        if (p / cand).is_file():
+            tissue = read_tissue_nifti(p / cand, name=f"{p.name}/{cand}")
+            break
+    return RunDirectory(p, forest, tissue, params, run)
 
 
 def expand_tree_inputs(paths) -> list[Path]:
