@@ -129,6 +129,31 @@ class ForestTerritories:
         lut = np.array([0] + [names.index(s.name) + 1 for s in self.subs], dtype=np.int64)
         return lut[self.sub_labels]
 
+    def _named_lut(self, k: int) -> np.ndarray:
+        """Tree k's split label (0..k) -> its named territory's label (0 the trunk)."""
+        split = self.splits[k]
+        lut = np.zeros((0 if split is None else split.k) + 1, dtype=np.int64)
+        names = self.names
+        for s in self.subs:
+            if s.inlet == k and s.label > 0:
+                lut[s.label] = names.index(s.name) + 1
+        return lut
+
+    def node_named_labels(self, k: int) -> np.ndarray:
+        """Per node of tree ``k`` (its array order): j + 1 for the named territory ``names[j]``
+        its compartment feeds, 0 for the trunk above the split (what a view colours by)."""
+        split = self.splits[k]
+        if split is None:
+            return np.zeros(self.forest.trees[k].n_nodes, dtype=np.int64)
+        return self._named_lut(k)[split.node_label]
+
+    def segment_named_labels(self, k: int) -> np.ndarray:
+        """Per segment of tree ``k`` (``tree.segments(radius)``): as :meth:`node_named_labels`."""
+        split = self.splits[k]
+        if split is None:
+            return np.zeros(0, dtype=np.int64)
+        return self._named_lut(k)[split.segment_label]
+
     @property
     def uncovered_voxels(self) -> int | None:
         if self.covered is None:

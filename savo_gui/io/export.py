@@ -299,16 +299,8 @@ def _mirror_forest(forest: Forest, plane_x_mm: float) -> Forest:
 def _node_rgb_by_name(ft: ForestTerritories) -> list:
     """Per tree, each node's colour by the name of its sub-territory (grey trunk)."""
     names = ft.names
-    out = []
-    for k, (tree, split) in enumerate(zip(ft.forest.trees, ft.splits)):
-        rgb = np.tile(TRUNK_COLOUR, (tree.n_nodes, 1))
-        if split is not None:
-            for s in ft.subs:
-                if s.inlet == k and s.label > 0:
-                    c = territory_name_colour(s.name, names.index(s.name))
-                    rgb[split.node_label == s.label] = c
-        out.append(rgb)
-    return out
+    palette = np.array([TRUNK_COLOUR] + [territory_name_colour(n, j) for j, n in enumerate(names)])
+    return [palette[ft.node_named_labels(k)] for k in range(ft.forest.n_inlets)]
 
 
 def _export_forest(
@@ -325,13 +317,7 @@ def _export_forest(
     res = ExportResult(forest_territories=ft, tree_morphometry=ms)
     tnames = ft.names
     # each segment's named territory (its label in the named volume; 0 the trunk)
-    terr_cells = []
-    for k, split in enumerate(ft.splits):
-        lut = np.zeros(split.k + 1, dtype=np.int64)
-        for s in ft.subs:
-            if s.inlet == k and s.label > 0:
-                lut[s.label] = tnames.index(s.name) + 1
-        terr_cells.append(lut[split.segment_label])
+    terr_cells = [ft.segment_named_labels(k) for k in range(forest.n_inlets)]
     cells = {
         "strahler": np.concatenate([m.strahler for m in ms]),
         "ddso": np.concatenate([m.ddso.order for m in ms]),

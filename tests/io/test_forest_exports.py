@@ -138,3 +138,29 @@ def test_a_forest_without_tissue_skips_the_volumes_and_says_why(tmp_path):
     res = export_tree(three_inlet_forest(), tmp_path / "t", ["vtp", "nifti"])
     assert [p.name for p in res.paths] == ["t.vtp"]
     assert "no tissue" in res.skipped["nifti"]
+
+
+def test_colour_by_territory_draws_each_terminal_in_its_named_territorys_colour(tmp_path):
+    from savo_gui.analysis.territories_anatomy import territory_name_colour
+
+    forest = three_inlet_forest()
+    res = export_tree(forest, tmp_path / "t", ["pov"], colour_by="territory", legend=True)
+    ft = res.forest_territories
+    text = (tmp_path / "t.pov").read_text()
+    tex = {
+        int(m.group(1)): tuple(float(v) for v in m.group(2).split(","))
+        for m in re.finditer(r"#declare T(\d+) = texture \{ pigment \{ rgb <([^>]*)>", text)
+    }
+    spheres = {
+        tuple(np.round([float(v) for v in m.group(1).split(",")], 4)): int(m.group(2))
+        for m in re.finditer(r"sphere \{ <([^>]*)>, [0-9.]+ texture \{ T(\d+) \} \}", text)
+    }
+    for s in ft.subs:
+        t = forest.trees[s.inlet]
+        terms = t.terminals[ft.splits[s.inlet].node_label[t.terminals] == s.label]
+        for x in t.xyz_mm[terms]:
+            ci = spheres[tuple(np.round(x, 4))]
+            want = territory_name_colour(s.name, ft.names.index(s.name))
+            assert tex[ci] == pytest.approx(want, abs=1e-4)
+    legend = text[text.index("// legend") :]
+    assert all(f'"{n}"' in legend for n in ft.names)
