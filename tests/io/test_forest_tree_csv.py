@@ -16,6 +16,7 @@ from savo_gui.io.treecsv import (
     read_tree_csv,
     write_forest,
     write_tree_csv,
+    write_tree_csv_arrays,
 )
 from savo_gui.model.forest import ROOT_NAME, Forest, Inlet
 
@@ -128,3 +129,32 @@ def test_a_forest_not_in_engine_numbering_is_numbered_inlets_first(tmp_path):
     assert back.names == ("A", "B")
     assert [int(t.ids[0]) for t in back.trees] == [0, 1]
     assert back.n_terminals_per_inlet().tolist() == [2, 1]
+
+
+def test_the_engines_arrays_with_inlet_indices_write_the_same_file_as_the_forest(tmp_path):
+    forest = three_inlet_forest()
+    table, inlet = forest.node_table()
+    p = write_tree_csv_arrays(
+        tmp_path / "arrays.csv",
+        xyz_mm=table.xyz_mm,
+        parent=table.parent,
+        radius_mm=table.radius_mm,
+        flow_ml_per_min=table.flow_ml_per_min,
+        n_terminals=table.n_terminals,
+        inlet=inlet,
+        inlet_names=forest.names,
+    )
+    assert p.read_bytes() == write_forest(tmp_path / "f.csv", forest).read_bytes()
+    bad = inlet.copy()
+    bad[[0, 1]] = bad[[1, 0]]  # the inlets out of order
+    with pytest.raises(TreeCSVError, match="must be the 3 inlets, in order"):
+        write_tree_csv_arrays(
+            tmp_path / "bad.csv",
+            xyz_mm=table.xyz_mm,
+            parent=table.parent,
+            radius_mm=table.radius_mm,
+            flow_ml_per_min=table.flow_ml_per_min,
+            n_terminals=table.n_terminals,
+            inlet=bad,
+            inlet_names=forest.names,
+        )
