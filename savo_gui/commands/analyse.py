@@ -86,7 +86,7 @@ from savo_gui.io.trees import (
     write_label_nifti,
 )
 from savo_gui.io.vtp import write_vtp
-from savo_gui.model.forest import Forest
+from savo_gui.model.forest import ROOT_NAME, Forest, Inlet
 from savo_gui.model.tree import VascularTree
 
 from ..core.atomic import atomic_open, atomic_write_text
@@ -135,9 +135,7 @@ class TreeJob:
         return self.tree.meta.get("format") == "tree.csv"
 
 
-def _inlet_of(tree: VascularTree):
-    from savo_gui.model.forest import ROOT_NAME, Inlet
-
+def _inlet_of(tree: VascularTree) -> Inlet:
     return Inlet(tree.meta.get("inlet", ROOT_NAME), tree.xyz_mm[0])
 
 
@@ -703,6 +701,8 @@ def _run(args: argparse.Namespace) -> int:
     failed = 0
     try:
         user_names = parse_territory_names(args.name_territory)
+        if user_names and len(paths) > 1:
+            raise ValueError("--name-territory names the territories of one input: give one input")
     except ValueError as e:
         print(f"savo analyse: {e}", file=sys.stderr)
         return 2
@@ -714,7 +714,7 @@ def _run(args: argparse.Namespace) -> int:
                 k=args.territories,
                 radius=args.radius,
                 naming_rule=args.territory_naming,
-                names=user_names if (user_names and len(paths) == 1) else None,
+                names=user_names or None,
             )
             if job.several_inlets:  # each inlet's tree is analysed as a tree of its own
                 tree_jobs = [
