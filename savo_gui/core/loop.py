@@ -124,6 +124,9 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n
     n = tree.parent.shape[0]
     n_in = n_inlets(phys)  # nodes 0..n_in-1 are the inlets (one in the paper's tree)
     n_bif = n_end - n_in
+    prescribed = False  # does any inlet keep its terminal count?
+    for k in range(n_in):
+        prescribed = prescribed or phys.inlet_fixed[k] != 0
     out = np.empty(9)
     sav = np.empty(N_SAVE)
     nodes = np.zeros(4, np.int64)
@@ -162,7 +165,7 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n
             else:
                 a, b = propose_pair(KIND_PROPOSAL[kind], tree, phys, knn, rng, n)
                 feasible = a >= 0
-            if feasible and n_in > 1:
+            if feasible and prescribed:
                 feasible = swap_keeps_prescribed(tree, phys, a, b)
             if feasible:
                 if relax and tree.parent[a] != tree.parent[b]:
