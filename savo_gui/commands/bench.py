@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import json
+import os
 import resource
 import sys
 import time
@@ -103,6 +104,7 @@ def engine_benchmark(
     t_init = time.perf_counter() - t0
     curve = []
     t1 = time.perf_counter()
+    c1 = time.process_time()
     while not ann.done:
         rep = ann.run(max(steps // 20, 1))
         curve.append(
@@ -115,6 +117,7 @@ def engine_benchmark(
             }
         )
     dt = time.perf_counter() - t1
+    dc = time.process_time() - c1
     out = {
         "benchmark": "savo engine, whole schedule T_init -> T_final",
         "tissue": tis.name,
@@ -124,6 +127,9 @@ def engine_benchmark(
         "steps": steps,
         "seconds": dt,
         "steps_per_second": steps / dt,
+        "cpu_seconds": dc,
+        "steps_per_cpu_second": steps / dc if dc > 0 else float("nan"),
+        "load_average_1min": os.getloadavg()[0],
         "init_seconds": t_init,
         "init_swaps_per_node": p.init_swaps_per_node,
         "init_fraction_of_1e8_steps": t_init / (t_init + 1e8 / (steps / dt)),
@@ -238,7 +244,9 @@ def _print(res: dict) -> None:
     )
     print(
         f"  anneal: {res['seconds']:.1f} s, {res['steps_per_second']:.3g} steps/s "
-        f"({res['speedup_vs_paper']:.0f}x the paper's ~4e4 steps/s)"
+        f"({res['speedup_vs_paper']:.0f}x the paper's ~4e4 steps/s); "
+        f"{res['steps_per_cpu_second']:.3g} steps per CPU second "
+        f"(load average {res['load_average_1min']:.1f}: on a busy machine, the CPU figure)"
     )
     print(
         f"  initialisation: {res['init_seconds']:.2f} s "
