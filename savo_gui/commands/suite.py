@@ -95,8 +95,8 @@ SUITE: dict[str, SuiteTissue] = {
         ),
         SuiteTissue(
             "torus",
-            "a torus (a hole through the tissue) tilted 30 degrees, 1.5 mm voxels, root inside "
-            "the tube",
+            "a torus (a hole through the tissue) on a grid rotated 30 degrees, 1.5 mm voxels, root "
+            "inside the tube",
             "torus",
             (32.0, 11.0),
             (1.5, 1.5, 1.5),

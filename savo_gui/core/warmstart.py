@@ -67,13 +67,20 @@ class WarmStartReport:
     zero_length_segments: int
 
     def summary(self) -> str:
+        def n(k, one, many):
+            return f"{k} {one if k == 1 else many}"
+
         parts = [f"{self.terminals} terminals kept (from {self.source_nodes} nodes)"]
         if self.chain_nodes_collapsed:
-            parts.append(f"{self.chain_nodes_collapsed} points along unbranched vessels removed")
-        if self.multifurcations_split:
             parts.append(
-                f"{self.multifurcations_split} branch points with more than two children split "
-                f"into {self.bifurcations_added} bifurcations joined by zero-length segments"
+                n(self.chain_nodes_collapsed, "point", "points") + " along unbranched vessels "
+                "removed"
+            )
+        if self.multifurcations_split:
+            added = n(self.bifurcations_added, "more bifurcation", "more bifurcations")
+            parts.append(
+                n(self.multifurcations_split, "branch point", "branch points") + " with more "
+                f"than two children split into {added} joined by zero-length segments"
             )
         if self.root_split:
             parts.append("the root's branches joined to the inlet by a zero-length segment")

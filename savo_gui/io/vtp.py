@@ -207,6 +207,22 @@ def _decode_block(raw: bytes, header: str, compressed: bool, path) -> bytes:
     return b"".join(out)
 
 
+def _inline_bytes(text: str, header: str, compressed: bool) -> bytes:
+    """An inline binary array's header and data, decoded. VTK encodes the header and the data
+    as two base64 strings one after the other (this module's writer as one): a padding "="
+    before the end tells them apart."""
+    import base64
+
+    body = text.rstrip("=")
+    if "=" not in body:
+        return base64.b64decode(text)
+    hb = 8 if header == "UInt64" else 4
+    first = base64.b64decode(text[: 4 * -(-3 * hb // 3)])  # the first three sizes
+    n_head = hb * (3 + int.from_bytes(first[:hb], "little")) if compressed else hb
+    k = 4 * -(-n_head // 3)  # base64 characters of the header
+    return base64.b64decode(text[:k])[:n_head] + base64.b64decode(text[k:])
+
+
 def read_vtp(path: str | os.PathLike, root_mm=None, name: str | None = None):
     """A tree of polylines from a VTK XML PolyData file (centrelines from another tool, or
     this module's own files), as a :class:`~savo_gui.model.tree.VascularTree`.
@@ -218,7 +234,6 @@ def read_vtp(path: str | os.PathLike, root_mm=None, name: str | None = None):
     (0 without one). ASCII, inline binary and appended (raw or base64) arrays are read, zlib
     compressed or not. A graph with a loop or in several pieces raises :class:`VTPError`.
     """
-    import base64
     import xml.etree.ElementTree as ET
 
     from savo_gui.model.tree import VascularTree
@@ -232,11 +247,8 @@ def read_vtp(path: str | os.PathLike, root_mm=None, name: str | None = None):
     app = text.find(b"<AppendedData")
     appended = b""
     if app >= 0:
-        start = text.index(b">", app) + 1
-        end = text.rfind(b"</AppendedData>")
-        appended = text[start:end].strip()
-        if appended.startswith(b"_"):
-            appended = appended[1:]
+        start = text.index(b"_", text.index(b">", app)) + 1  # the data begin after "_"
+        appended = text[start : text.rfind(b"</AppendedData>")]  # sizes come from headers
         text = text[:app] + b"</VTKFile>"
     try:
         root = ET.fromstring(text)
@@ -259,7 +271,7 @@ def read_vtp(path: str | os.PathLike, root_mm=None, name: str | None = None):
         if fmt == "ascii":
             return np.array((el.text or "").split(), dtype=dt)
         if fmt == "binary":
-            raw = base64.b64decode("".join((el.text or "").split()))
+            raw = _inline_bytes("".join((el.text or "").split()), header, compressed)
             return np.frombuffer(_decode_block(raw, header, compressed, path), dt)
         if fmt == "appended":
             off = int(el.get("offset", "0"))
