@@ -5,15 +5,14 @@ grid of its own affine (rotation and anisotropic voxels: an oblique acquisition)
 the tissue within ``grey_mm`` of its surface (or of one face), white the rest, with a root
 inside or outside the tissue and a number of terminals; ``mni-left-2mm`` is the shared MNI
 hemisphere. :func:`make_tissue` builds one (deterministic: no random numbers), and the svv
-baselines (``bench/svv_suite.sh``) are grown in exactly these volumes.
-
-| tissue | shape | voxels (mm) | affine | grey | root | feature | N_end |
-|---|---|---|---|---|---|---|---|
+baselines (``bench/svv_suite.sh``) are grown in exactly these volumes;
+:func:`suite_table` lists them (docs/quality.md). :func:`suite_benchmark` is
+``savo bench --quality --suite``.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
@@ -60,7 +59,6 @@ class SuiteTissue:
     feature: str = ""
     #: a fissure: (centre z mm, half-width mm, from x below this mm) cut out of the shape
     fissure: tuple | None = None
-    extra: dict = field(default_factory=dict)
 
 
 SUITE: dict[str, SuiteTissue] = {
@@ -122,8 +120,8 @@ SUITE: dict[str, SuiteTissue] = {
         ),
         SuiteTissue(
             "oblique-bean",
-            "a concave, kidney-like body rotated about two axes, 2.5 mm voxels, half grey, "
-            "root outside at its hilum",
+            "a concave, kidney-like body on a grid rotated about two axes, 2.5 mm voxels, half "
+            "grey, root outside at its hilum",
             "bean",
             (50.0, 28.0, 22.0),
             (2.5, 2.5, 2.5),
