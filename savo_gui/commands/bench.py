@@ -177,7 +177,7 @@ def register(sub):
 
 
 def cmd_bench(args: argparse.Namespace) -> int:
-    if args.quality:
+    if args.quality or args.suite:  # the suite is a quality benchmark
         from .quality import cmd_quality
 
         return cmd_quality(args)

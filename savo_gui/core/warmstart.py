@@ -126,9 +126,10 @@ def engine_tree(tree: VascularTree) -> tuple[TreeArrays, WarmStartReport]:
             c = int(kids[c][0])
         return c
 
-    # new nodes: (source node, split index) -> [parent new index, position source node]
+    # the new tree in placing order (every parent before its children): for each new node the
+    # source node whose position it takes, its sort key (source id, split index), its parent
     src_of = [0]  # the inlet: the root's position
-    key = [(-1, 0)]  # (sort key for bifurcations: source id, split index)
+    key = [(-1, 0)]
     parent = [-1]
     is_leaf = [False]
     root = 0
