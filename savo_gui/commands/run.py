@@ -22,7 +22,11 @@ from ..io.rundir import (
     disk_error,
     execute,
 )
+from ..io.swc import SWCError
+from ..io.treecsv import TreeCSVError
 from ..io.trees import TreeInputError
+from ..io.vtp import VTPError
+from ..model.tree import TreeError
 
 __all__ = [
     "register",
@@ -238,7 +242,7 @@ def cmd_run(args) -> int:
         )
     except (
         ParamError, TissueError, RootError, RunDirError, CheckpointError, LockHeld,
-        WarmStartError, TreeInputError, ValueError,
+        *_TREE_ERRORS,
     ) as e:  # fmt: skip
         print(f"savo: error: {e}", file=sys.stderr)
         return 2
@@ -248,6 +252,10 @@ def cmd_run(args) -> int:
     finally:
         if lock is not None:
             lock.release()
+
+
+#: what a tree given to --init-tree can be refused with (a message for the user)
+_TREE_ERRORS = (WarmStartError, TreeInputError, TreeCSVError, SWCError, VTPError, TreeError)
 
 
 def _initial_tree(args):
@@ -275,7 +283,7 @@ def _keep_initial_tree(rd, warm, source):
         read_initial_tree,
         same_initial_tree,
         write_initial_tree,
-    )  # fmt: skip
+    )
 
     tree, report = warm
     path = rd.path / INIT_TREE_FILE
