@@ -7,7 +7,10 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from savo_gui.core.annealer import check_tree_invariants
+from savo_gui.core import kernels as K
+from savo_gui.core.annealer import Annealer, check_tree_invariants
+from savo_gui.core.params import Params
+from savo_gui.core.reference import full_cost
 from savo_gui.core.warmstart import engine_tree
 from savo_gui.io.initial_tree import read_initial_tree, warm_start, write_initial_tree
 from savo_gui.io.swc import write_swc
@@ -28,9 +31,19 @@ def _tree() -> VascularTree:
     return VascularTree(xyz, parent, np.linspace(1.0, 0.3, 8), name="cco")
 
 
-def _check(arrays, tree):
+def _check(arrays, tree, tissue=None):
     n = tree.n_terminals_total
     check_tree_invariants(arrays.parent, arrays.child, arrays.nterm, n)
+    nterm = arrays.nterm.copy()
+    assert K.recount_nterm(arrays.parent, arrays.child, nterm)
+    assert np.array_equal(nterm, arrays.nterm)
+    if tissue is not None:  # the engine's cost of it is the reference scorer's
+        params = Params(n_end=n, steps=10)
+        c = Annealer(tissue, R, params, seed=1, initial=arrays).current_costs()
+        ref = full_cost(arrays.parent, arrays.pos, tissue, params)
+        assert c.c_s == ref.c_s
+        assert c.c_w == pytest.approx(ref.c_w, rel=1e-12)
+        assert c.c_v == pytest.approx(ref.c_v, rel=1e-12)
     assert np.allclose(arrays.pos[0] * 1e3, R, atol=1e-9)
     got = np.round(arrays.pos[n:] * 1e3, 6)
     want = np.round(tree.xyz_mm[tree.is_terminal], 6)
@@ -38,7 +51,7 @@ def _check(arrays, tree):
     assert sorted(map(tuple, got)) == sorted(map(tuple, want))
 
 
-def test_tree_csv_swc_and_vtp_give_the_same_engine_tree(tmp_path):
+def test_tree_csv_swc_and_vtp_give_the_same_engine_tree(tmp_path, small_tissue):
     tree = _tree()
     csv = write_tree_csv(tree, tmp_path / "t.csv")
     swc = write_swc(tree, tmp_path / "t.swc")
@@ -47,7 +60,7 @@ def test_tree_csv_swc_and_vtp_give_the_same_engine_tree(tmp_path):
     results = {}
     for p in (csv, swc, vtp, vtp_ascii):
         arrays, rep = warm_start(p, root_mm=R)
-        _check(arrays, tree)
+        _check(arrays, tree, small_tissue)
         results[p.suffix + p.stem] = (arrays, rep)
         assert rep.terminals == 4 and rep.multifurcations_split == 1
         assert rep.bifurcations_added == 1 and rep.chain_nodes_collapsed == 1
