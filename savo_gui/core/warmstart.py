@@ -67,13 +67,20 @@ class WarmStartReport:
     zero_length_segments: int
 
     def summary(self) -> str:
+        def n(k, one, many):
+            return f"{k} {one if k == 1 else many}"
+
         parts = [f"{self.terminals} terminals kept (from {self.source_nodes} nodes)"]
         if self.chain_nodes_collapsed:
-            parts.append(f"{self.chain_nodes_collapsed} points along unbranched vessels removed")
-        if self.multifurcations_split:
             parts.append(
-                f"{self.multifurcations_split} branch points with more than two children split "
-                f"into {self.bifurcations_added} bifurcations joined by zero-length segments"
+                n(self.chain_nodes_collapsed, "point", "points") + " along unbranched vessels "
+                "removed"
+            )
+        if self.multifurcations_split:
+            added = n(self.bifurcations_added, "more bifurcation", "more bifurcations")
+            parts.append(
+                n(self.multifurcations_split, "branch point", "branch points") + " with more "
+                f"than two children split into {added} joined by zero-length segments"
             )
         if self.root_split:
             parts.append("the root's branches joined to the inlet by a zero-length segment")
@@ -119,9 +126,10 @@ def engine_tree(tree: VascularTree) -> tuple[TreeArrays, WarmStartReport]:
             c = int(kids[c][0])
         return c
 
-    # new nodes: (source node, split index) -> [parent new index, position source node]
+    # the new tree in placing order (every parent before its children): for each new node the
+    # source node whose position it takes, its sort key (source id, split index), its parent
     src_of = [0]  # the inlet: the root's position
-    key = [(-1, 0)]  # (sort key for bifurcations: source id, split index)
+    key = [(-1, 0)]
     parent = [-1]
     is_leaf = [False]
     root = 0
