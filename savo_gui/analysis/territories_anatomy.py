@@ -73,15 +73,32 @@ MNI_BRAIN_BOX_MM = np.array([[-75.0, 75.0], [-110.0, 75.0], [-70.0, 85.0]])
 _SIDE_MM = 2.0  # a centroid within this of the midline gets no side
 
 
-def anatomical_name(centroid_mm) -> str:
-    """The territory name of a sub-territory whose tissue has this centroid (MNI RAS mm)."""
+#: inlet names of the posterior circulation: their sub-territories are never ACA or MCA
+POSTERIOR_INLET_PREFIXES = ("BA", "VA", "basilar", "vertebr")
+
+
+def is_posterior_inlet(name: str | None) -> bool:
+    """Whether an inlet's name says it is the basilar or a vertebral artery."""
+    return bool(name) and str(name).lower().startswith(
+        tuple(p.lower() for p in POSTERIOR_INLET_PREFIXES)
+    )
+
+
+def anatomical_name(centroid_mm, inlet: str | None = None) -> str:
+    """The territory name of a sub-territory whose tissue has this centroid (MNI RAS mm).
+
+    A sub-territory of a posterior inlet (:func:`is_posterior_inlet`: BA, VA-L, ...) is
+    cerebellar, brainstem or PCA, never ACA or MCA: the basilar feeds neither."""
     x, y, z = (float(v) for v in np.asarray(centroid_mm, dtype=float).reshape(3))
+    posterior = is_posterior_inlet(inlet)
     if z < -25.0 and y < -40.0:
         base = "cerebellar"
     elif y < -40.0:
         base = "PCA"
     elif z < -15.0 and abs(x) < 12.0:
         base = "brainstem"
+    elif posterior:
+        base = "brainstem" if z < -15.0 else "PCA"
     elif abs(x) < 25.0:
         base = "ACA"
     else:

@@ -367,7 +367,7 @@ def forest_territories(
                 )
     if use_anatomy:
         for s in subs:
-            s.name = anatomical_name(s.centroid_mm)
+            s.name = anatomical_name(s.centroid_mm, s.inlet_name)
         ft.naming = "anatomy"
     if names:
         ft = name_territories(ft, names)
