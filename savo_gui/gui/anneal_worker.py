@@ -4,12 +4,13 @@
 :class:`~savo_gui.gui.controller.AnnealController` in a superqt ``thread_worker``. It builds or
 resumes the annealer, then alternates ``annealer.run(chunk)`` (numba, GIL released) with a
 ``yield`` of an :class:`AnnealUpdate` holding copies only: the chunk report, and a few times a
-second the best tree (its mesh is built by the window's :class:`~.mesh_builder.MeshBuilder`,
-on another core: the anneal goes straight on). The chunk length adapts so that each chunk
-takes about ``chunk_seconds``, which bounds how long Pause and Stop take. Each chunk is a unit
-of work of the job's :class:`~.threads.RenderGate`: a 3-D render waits for the chunk under way
-to end (at most ``GATE_WAIT_MS``) and no chunk starts while the view renders, so a software
-rasteriser has the cores to itself.
+second the best tree (:func:`best_of`: a :class:`~savo_gui.model.forest.Forest` for an
+annealer of several inlets, the model tree for one; its mesh is built by the window's
+:class:`~.mesh_builder.MeshBuilder`, on another core: the anneal goes straight on). The chunk
+length adapts so that each chunk takes about ``chunk_seconds``, which bounds how long Pause
+and Stop take. Each chunk is a unit of work of the job's :class:`~.threads.RenderGate`: a 3-D
+render waits for the chunk under way to end (at most ``GATE_WAIT_MS``) and no chunk starts
+while the view renders, so a software rasteriser has the cores to itself.
 
 The generator never raises for a failing write (a full disk, a read-only folder): the
 annealer's state stays in memory, the update carries a ``note``, and the next checkpoint
@@ -29,7 +30,7 @@ from savo_gui.io.rundir import RunService, run_chunks
 
 from .threads import RenderGate, background_priority
 
-__all__ = ["AnnealJob", "AnnealUpdate", "AnnealFailed", "anneal_updates"]
+__all__ = ["AnnealJob", "AnnealUpdate", "AnnealFailed", "anneal_updates", "best_of"]
 
 
 #: the worker thread runs this much nicer than the GUI thread (Linux: per thread), and in the
@@ -77,12 +78,21 @@ class AnnealUpdate:
 
     phase: str  # "starting", "running", "saving" (after Stop), "stopped", "finished"
     report: object | None = None  # ChunkReport
-    tree: object | None = None  # the best tree (model VascularTree), a few times a second
+    #: the best tree (model VascularTree; a Forest for several inlets), a few times a second
+    tree: object | None = None
     notes: list[str] = field(default_factory=list)  # problems the user should hear about
     run_dir: object | None = None  # path of the run directory
     saved: bool = True  # whether the last checkpoint attempt succeeded
     #: when the run ends: the final tree's cost.json (None if it could not be written)
     cost: dict | None = None
+
+
+def best_of(annealer):
+    """The annealer's best: its forest (``best_forest()``) when it grows several trees, else
+    its one tree (as before inlets, coloured by its sub-territories)."""
+    if len(getattr(annealer, "inlets", None) or ()) > 1:
+        return annealer.best_forest()
+    return annealer.best_tree()
 
 
 def anneal_updates(job: AnnealJob):
@@ -149,7 +159,7 @@ def _run(job: AnnealJob, annealer, rundir):
             now = time.perf_counter()
             interval = max(job.tree_seconds, getattr(job.live, "min_interval_s", 0.0))
             if report.done or (now - last_tree >= interval and report.best_step != last_best_step):
-                upd.tree = annealer.best_tree()
+                upd.tree = best_of(annealer)
                 last_tree, last_best_step = now, report.best_step
             if (yield upd) == "stop":
                 yield AnnealUpdate("saving", report=report, run_dir=run_path)
@@ -159,7 +169,7 @@ def _run(job: AnnealJob, annealer, rundir):
         yield AnnealUpdate(
             phase,
             report=report if phase == "stopped" else None,
-            tree=annealer.best_tree(),
+            tree=best_of(annealer),
             notes=result["notes"],
             run_dir=run_path,
             saved=result["saved"],

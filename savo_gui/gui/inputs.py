@@ -218,14 +218,14 @@ class InputActions(QObject):
             self.doc.set_tissue(
                 info.tissue,
                 {"kind": "run", "paths": [str(info.path)], "source": info.source},
-                root_mm=info.root_mm,
+                inlets=info.inlets,
             )
             self.w.form.set_params(info.params)
             self.w.run_panel.seed_spin.setValue(info.seed)
             self.doc.seed = info.seed
             self.doc.set_run_dir(info.path)
             self.w.set_origin(
-                info.params.to_dict(), info.seed, info.root_mm, finished=info.state == "finished"
+                info.params.to_dict(), info.seed, info.inlets, finished=info.state == "finished"
             )
             if info.tree is not None:
                 self.w.show_tree(info.tree)
@@ -266,6 +266,8 @@ class InputActions(QObject):
             tissue=d.tissue_source,
             angiogram=d.angiogram_path,
             root_mm=None if d.root_mm is None else [float(v) for v in d.root_mm],
+            inlets=[i.to_dict() for i in d.inlets],
+            selected_inlet=d.selected,
             params=d.params.to_dict(),
             seed=int(d.seed),
             run_dir=None if d.run_dir is None else str(d.run_dir),
@@ -315,9 +317,9 @@ class InputActions(QObject):
         self.w.run_panel.seed_spin.setValue(int(s.seed))
         if s.runs_folder:
             self.w.run_panel.folder_edit.setText(s.runs_folder)
-        if s.root_mm is not None and self.doc.tissue is not None:
+        if self.doc.tissue is not None and (s.inlets or s.root_mm is not None):
             self.doc.undo_stack.clear()
-            self.doc.set_root(s.root_mm)
+            self.doc.set_inlets(s.inlet_objects(), s.selected_inlet)
         if s.run_dir and kind != "run" and is_run_dir(s.run_dir):
             self.doc.set_run_dir(s.run_dir)
         view = s.view or {}

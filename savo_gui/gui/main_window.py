@@ -35,6 +35,7 @@ from .anneal_worker import AnnealJob
 from .controller import AnnealController
 from .document import Document
 from .exports import ExportActions
+from .inlet_table import InletTable
 from .inputs import InputActions
 from .inspect_panel import InspectPanel
 from .menus import build_menus
@@ -44,7 +45,17 @@ from .ortho_view import OrthoViewer
 from .param_form import ParamForm
 from .plots import LivePlots
 from .run_panel import RunPanel, format_duration
-from .runs import create_run, new_run_path, offer_key, resume_candidate, resume_run, run_source
+from .runs import (
+    NewRun,
+    create_run,
+    inlets_need_newer_engine,
+    new_run_path,
+    offer_key,
+    resume_candidate,
+    resume_run,
+    run_inlets,
+    run_source,
+)
 from .runs_panel import ResumeOffer, RunsPanel
 from .settings import AppSettings
 from .threads import RenderGate
@@ -112,6 +123,7 @@ class MainWindow(QMainWindow):
         self.render_gate = RenderGate()
         self.view3d = TreeView3D(gate=self.render_gate)
         self.form = ParamForm(self.doc.params)
+        self.inlet_table = InletTable(self.doc)
         self.run_panel = RunPanel()
         self.tissue_label = TissueLabel(self.doc)  # the tissue a run anneals, as prepared
         self.run_panel.folder_edit.setText(self.settings.runs_folder())
@@ -151,6 +163,7 @@ class MainWindow(QMainWindow):
         col.setContentsMargins(0, 0, 0, 0)
         col.addWidget(self.tissue_label)
         col.addWidget(self.run_panel)
+        col.addWidget(self.inlet_table)
         col.addWidget(self.form, 1)
         # the progress line grows as a run goes (steps, rate, ETA, temperature): it wraps
         # instead of widening the dock (and with it the window)
@@ -206,7 +219,9 @@ class MainWindow(QMainWindow):
         self.slices.status.connect(self.notifier.status)
         self.slices.slicesMoved.connect(self.view3d.set_slice_planes)
         self.doc.tissueChanged.connect(self._on_tissue)
-        self.doc.rootChanged.connect(self._on_root)
+        self.doc.inletsChanged.connect(self._on_root)
+        self.inlet_table.chosen.connect(self.slices.show_inlet)
+        self.inlet_table.addRequested.connect(self.slices.arm_add)
         self.doc.runDirChanged.connect(self._update_start)
         self.form.paramsChanged.connect(self._on_params)
         self.form.paramsCommitted.connect(self.doc.push_params)
@@ -255,7 +270,7 @@ class MainWindow(QMainWindow):
 
     def _on_root(self) -> None:
         # what the root's place means is the line under the slice views (OrthoViewer)
-        self.view3d.set_root(self.doc.root_mm)
+        self.view3d.set_inlets(self.doc.inlets, self.doc.selected)
         self._update_start()
 
     def _on_params(self, params) -> None:
@@ -289,8 +304,7 @@ class MainWindow(QMainWindow):
         return (
             o["params"] == self.doc.params.to_dict()
             and o["seed"] == self.doc.seed
-            and self.doc.root_mm is not None
-            and np.allclose(o["root_mm"], self.doc.root_mm)
+            and o["inlets"] == self.doc.inlets
         )
 
     def _why_not(self) -> str:
@@ -298,9 +312,9 @@ class MainWindow(QMainWindow):
             return "open a tissue or the demo (File menu)"
         if self.doc.root_mm is None:
             return "click in a slice view to set the root"
-        root = self.doc.root_status()
-        if root.blocks_start:
-            return root.reason
+        why = self.doc.start_refusal() or inlets_need_newer_engine(self.doc.inlets)
+        if why:
+            return why
         if not self.form.valid:
             return "fix the marked parameters"
         return ""
@@ -368,13 +382,13 @@ class MainWindow(QMainWindow):
             self._origin = {
                 "params": self.doc.params.to_dict(),
                 "seed": self.doc.seed,
-                "root_mm": np.array(self.doc.root_mm, dtype=float),
+                "inlets": self.doc.inlets,
             }
             job = AnnealJob(
-                make_run=_NewRun(
+                make_run=NewRun(
                     out,
                     self.doc.tissue,
-                    self.doc.root_mm,
+                    self.doc.inlets,
                     self.doc.params,
                     self.doc.seed,
                     run_source(
@@ -660,7 +674,9 @@ class MainWindow(QMainWindow):
             source = run_source(
                 self.doc.tissue, self.doc.angiogram, self.doc.angiogram_path, self.doc.tissue_source
             )
-            rd = create_run(out, ann.tissue, ann.root_mm, ann.params, ann.seed, source)
+            rd = create_run(
+                out, ann.tissue, None, ann.params, ann.seed, source, inlets=run_inlets(ann)
+            )
             rd.finish(ann)
         except USER_ERRORS as e:
             self.notifier.user_error("Saving the run", e)
@@ -695,11 +711,11 @@ class MainWindow(QMainWindow):
         self._inspect_stale = False
         self.inspect.show_tree(self.tree, self.doc.tissue, self.doc.params, self.doc.seed)
 
-    def set_origin(self, params: dict, seed: int, root_mm, finished: bool) -> None:
+    def set_origin(self, params: dict, seed: int, inlets, finished: bool) -> None:
         self._origin = {
             "params": params,
             "seed": seed,
-            "root_mm": np.asarray(root_mm, float),
+            "inlets": tuple(inlets),
             "finished": finished,
         }
         self._update_start()
@@ -786,18 +802,6 @@ def _finer(level):
     if level is None:
         return "none"
     return None if level <= 0 else level - 1
-
-
-class _NewRun:
-    """Creates the run directory and the annealer (called in the worker thread)."""
-
-    def __init__(self, out, tissue, root_mm, params, seed, source=None):
-        self.out, self.tissue, self.root_mm = Path(out), tissue, np.array(root_mm, float)
-        self.params, self.seed, self.source = params, int(seed), source
-
-    def __call__(self):
-        rd = create_run(self.out, self.tissue, self.root_mm, self.params, self.seed, self.source)
-        return Annealer(self.tissue, self.root_mm, self.params, self.seed), rd
 
 
 class _ResumeRun:

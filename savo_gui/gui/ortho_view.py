@@ -1,8 +1,12 @@
 """Three linked orthogonal slice views of the document's tissue and angiogram.
 
 A shared crosshair (the cursor, a continuous voxel index) picks the slice of every view;
-clicking sets the root through the document's undo stack; the line under the views says where
-the root is and whether Start can use it (coloured by :attr:`RootStatus.level`); the readout
+clicking moves the selected inlet (the root, for one) through the document's undo stack, a
+click on an inlet's marker selects it and a drag moves it; A (or Add inlet in the inlet
+table) makes the next click add an inlet, Delete removes the selected one. Every inlet is
+drawn in its colour (:func:`~savo_gui.model.forest.inlet_colour`). The line under the views
+says where the selected inlet is and whether Start can use it (coloured by
+:attr:`RootStatus.level`); the readout
 shows the voxel index, world mm and value under the pointer (and clears when the pointer leaves
 the image); the go-to box moves the cursor to a typed world point.
 The window (the width of the grey ramp) and level (its centre) are numbers to read and type,
@@ -30,9 +34,10 @@ from PySide6.QtWidgets import (
 )
 
 from savo_gui.io.angiogram import maximum_intensity_projection
+from savo_gui.model.forest import inlet_colour
 
 from .document import Document
-from .slice_view import SliceView
+from .slice_view import InletMark, SliceView
 from .slicing import (
     PLANE_COLOURS,
     WINDOW_PRESETS,
@@ -44,7 +49,7 @@ from .slicing import (
     window_level,
 )
 
-__all__ = ["OrthoViewer", "BACKGROUNDS"]
+__all__ = ["OrthoViewer", "BACKGROUNDS", "ADD_HINT", "inlet_rgb"]
 
 #: background choices: label map as grey values, the angiogram slice, the angiogram's MIP
 BACKGROUNDS = ("labels", "angiogram", "angiogram MIP")
@@ -57,6 +62,16 @@ ROOT_LINE_COLOURS = {
     "error": ("#8b0000", "#ffd4d1"),
 }
 READOUT_HINT = "point at a slice for its values"
+#: the line under the views while the next click adds an inlet
+ADD_HINT = (
+    "Add inlet: click in a slice view where the artery enters (Shift+click only moves the "
+    "crosshair; Esc cancels)."
+)
+
+
+def inlet_rgb(k: int) -> tuple[int, int, int]:
+    """Inlet ``k``'s colour, 0..255 (the slice markers, the 3-D trees, the inlet table)."""
+    return tuple(int(round(255 * c)) for c in inlet_colour(k))
 
 
 class OrthoViewer(QWidget):
@@ -82,19 +97,25 @@ class OrthoViewer(QWidget):
         self._mips: dict[str, np.ndarray] = {}
         self._value_range: tuple[float, float] = (0.0, 2.0)
         self._slices_sent = None
+        #: the next click (not Shift+click) adds an inlet (A, or Add inlet)
+        self.adding = False
         self._build()
         for v in self.views.values():
             v.clicked.connect(self._on_clicked)
             v.hovered.connect(self._on_hovered)
-            v.rootDragged.connect(self._on_root_dragged)
-            v.rootDropped.connect(self._on_root_dropped)
+            v.inletPicked.connect(self.show_inlet)
+            v.inletDragged.connect(self._on_inlet_dragged)
+            v.inletDropped.connect(self._on_inlet_dropped)
+            v.addRequested.connect(self.arm_add)
+            v.deleteRequested.connect(self.delete_selected)
+            v.cancelRequested.connect(self.cancel_add)
             v.stepRequested.connect(self._on_step)
             v.windowDragged.connect(self._on_window_drag)
         doc.tissueChanged.connect(self._on_tissue)
         doc.angiogramChanged.connect(self._on_angiogram)
-        doc.rootChanged.connect(self._refresh_marks)
-        doc.rootRestored.connect(self._follow_root)
-        for sig in (doc.rootChanged, doc.tissueChanged, doc.angiogramChanged):
+        doc.inletsChanged.connect(self._refresh_marks)
+        doc.inletsRestored.connect(self._follow_root)
+        for sig in (doc.inletsChanged, doc.tissueChanged, doc.angiogramChanged):
             sig.connect(self._show_root_status)
         self._show_root_status()
 
@@ -121,10 +142,12 @@ class OrthoViewer(QWidget):
         self.opacity_slider.valueChanged.connect(self._render_all)
         form.addRow("Overlay", self.opacity_slider)
         self._build_window_controls(form)
-        self.pick_root_box = QCheckBox("Click sets the root")
+        self.pick_root_box = QCheckBox("Click moves the selected inlet")
         self.pick_root_box.setChecked(True)
         self.pick_root_box.setToolTip(
-            "Off: clicks only move the crosshair (Shift+click always does)"
+            "A click moves the selected inlet (the root) there; off: clicks only move the "
+            "crosshair (Shift+click always does). A then a click adds an inlet; a click on an "
+            "inlet's marker selects it, a drag moves it; Delete removes the selected one"
         )
         form.addRow(self.pick_root_box)
         self.goto_edit = QLineEdit()
@@ -378,15 +401,25 @@ class OrthoViewer(QWidget):
         g = self.grid
         if g is None or self.cursor_ijk is None:
             return
-        root_ijk = None if self.doc.root_mm is None else g.world_mm_to_voxel(self.doc.root_mm)
+        marks = [
+            InletMark(g.world_mm_to_voxel(i.xyz_mm), i.name, inlet_rgb(k), k == self.doc.selected)
+            for k, i in enumerate(self.doc.inlets)
+        ]
         for v in self.views.values():
-            v.set_marks(self.cursor_ijk, root_ijk)
+            v.set_marks(self.cursor_ijk, marks)
 
     def _show_root_status(self) -> None:
         st = self.doc.root_status()
-        fg, bg = ROOT_LINE_COLOURS[st.level]
-        self.root_line.setText(st.text)
-        self.root_line.setProperty("level", st.level)
+        level, text = st.level, st.text
+        if self.adding:
+            level, text = "none", ADD_HINT
+        elif len(self.doc.inlets) > 1:
+            # which inlet the line is about: the selected one, in the slices' colour
+            k = self.doc.selected
+            text = f"{k + 1} of {len(self.doc.inlets)} inlets. {text}"
+        fg, bg = ROOT_LINE_COLOURS[level]
+        self.root_line.setText(text)
+        self.root_line.setProperty("level", level)
         self.root_line.setStyleSheet(
             f"QLabel#root_state {{ color: {fg}; background: {bg}; padding: 4px 6px; "
             "border-radius: 3px; }"
@@ -441,6 +474,12 @@ class OrthoViewer(QWidget):
         self.goto_edit.setStyleSheet("")
         self.set_cursor_world(xyz)
 
+    def show_inlet(self, k: int) -> None:
+        """Select inlet ``k`` and bring the crosshair (and the slices) to it."""
+        self.doc.select(k)
+        if self.doc.root_mm is not None:
+            self.set_cursor_world(self.doc.root_mm)
+
     def _follow_root(self) -> None:
         """Undo or redo moved the root: show it (the crosshair on it, its slices)."""
         if self.doc.root_mm is not None:
@@ -449,14 +488,56 @@ class OrthoViewer(QWidget):
     # --- clicks and drags ---
     def _on_clicked(self, ijk, navigate_only: bool) -> None:
         self.set_cursor_voxel(ijk)
-        if self.pick_root_box.isChecked() and not navigate_only:
+        if navigate_only:
+            return
+        if self.adding:
+            self._set_adding(False)
+            self.doc.add_inlet(self.grid.voxel_to_world_mm(ijk))
+            self.status.emit(
+                f"Added inlet {self.doc.selected_inlet.name}: rename it in the inlet table "
+                "(Edit > Undo takes it back)"
+            )
+        elif self.pick_root_box.isChecked():
             self.doc.push_root(self.grid.voxel_to_world_mm(ijk))
 
-    def _on_root_dragged(self, ijk) -> None:
-        self.doc.drag_root(self.grid.voxel_to_world_mm(ijk))
+    def _on_inlet_dragged(self, k: int, ijk) -> None:
+        self.doc.drag_inlet(k, self.grid.voxel_to_world_mm(ijk))
 
-    def _on_root_dropped(self, ijk) -> None:
-        self.doc.drop_root(self.grid.voxel_to_world_mm(ijk))
+    def _on_inlet_dropped(self, k: int, ijk) -> None:
+        self.doc.drop_inlet(k, self.grid.voxel_to_world_mm(ijk))
+
+    # --- adding and deleting inlets ---
+    def arm_add(self) -> None:
+        """The next click in a slice view (not Shift+click) adds an inlet there."""
+        if self.doc.tissue is None:
+            self.status.emit("Add inlet: open a tissue or the demo first (File menu)")
+            return
+        self._set_adding(True)
+        self.status.emit(ADD_HINT)
+
+    def cancel_add(self) -> None:
+        if self.adding:
+            self._set_adding(False)
+            self.status.emit("Add inlet cancelled")
+
+    def _set_adding(self, on: bool) -> None:
+        self.adding = bool(on)
+        for v in self.views.values():
+            if on:
+                v.setCursor(Qt.CursorShape.CrossCursor)
+            else:
+                v.unsetCursor()
+        self._show_root_status()
+
+    def delete_selected(self) -> None:
+        """Delete the selected inlet (one undo step)."""
+        k = self.doc.selected
+        if k is None:
+            self.status.emit("No inlet to delete")
+            return
+        name = self.doc.inlets[k].name
+        self.doc.delete_inlet(k)
+        self.status.emit(f"Deleted inlet {name} (Edit > Undo brings it back)")
 
     def _on_hovered(self, ijk) -> None:
         """The pointer is over ``ijk``, or (None) has left the image."""

@@ -1,10 +1,15 @@
-"""What the line under the slice views says about the root, and whether Start may use it.
+"""What the line under the slice views says about an inlet, and whether Start may use them.
 
 The judgement is io's :func:`~savo_gui.io.root.check_root`, the command line's too: a root it
 refuses (outside the tissue volume, or no tissue within :data:`~savo_gui.io.root.MAX_GAP_MM`)
 is an error and blocks Start; a root it warns about (deeper than
 :data:`~savo_gui.io.root.DEEP_MM` inside tissue) is a warning and does not. This module only
 words it, and adds what the angiogram shows around the root. No Qt here.
+
+With several inlets the line is about the selected one (:func:`root_status` with its name),
+and :func:`start_refusal` says which inlet, if any, keeps Start from using them all: one
+outside the volume or far from tissue, or two sharing a name. A single inlet named
+:data:`~savo_gui.model.forest.ROOT_NAME` is worded as the root, as before inlets had names.
 """
 
 from __future__ import annotations
@@ -17,8 +22,16 @@ from savo_gui.core.tissue import WHITE, Tissue
 from savo_gui.io.errors import InputError
 from savo_gui.io.image import Volume
 from savo_gui.io.root import check_root
+from savo_gui.model.forest import ROOT_NAME, InletError, check_inlets
 
-__all__ = ["RootStatus", "root_status", "VESSEL_SEARCH_MM", "LEVELS"]
+__all__ = [
+    "RootStatus",
+    "root_status",
+    "start_refusal",
+    "inlet_words",
+    "VESSEL_SEARCH_MM",
+    "LEVELS",
+]
 
 #: the levels of a status, in rising order of harm ("none": no tissue or no root yet)
 LEVELS = ("none", "ok", "warning", "error")
@@ -53,13 +66,26 @@ def _xyz(p) -> str:
     return "(" + ", ".join(f"{v:.1f}" for v in p) + ") mm"
 
 
-def root_status(tissue: Tissue | None, root_mm, angiogram: Volume | None = None) -> RootStatus:
-    """Where ``root_mm`` (world mm) sits in ``tissue``, worded for the line under the views.
+def inlet_words(name: str = ROOT_NAME) -> tuple[str, str]:
+    """(how a line starts, how a sentence names it) for inlet ``name``: ("Root", "the root")
+    for :data:`~savo_gui.model.forest.ROOT_NAME`, else ("Inlet ICA-L", "inlet ICA-L")."""
+    if name == ROOT_NAME:
+        return "Root", "the root"
+    return f"Inlet {name}", f"inlet {name}"
+
+
+def root_status(
+    tissue: Tissue | None, root_mm, angiogram: Volume | None = None, name: str = ROOT_NAME
+) -> RootStatus:
+    """Where inlet ``name`` at ``root_mm`` (world mm) sits in ``tissue``, worded for the line
+    under the views.
 
     ``angiogram`` is the document's angiogram on the tissue grid (or a refinement of it);
     when given, the line adds its value at the root and the brightest value within
     :data:`VESSEL_SEARCH_MM`, and how far away that is.
     """
+    head, it = inlet_words(name)
+    the_it = it.replace("inlet ", "the inlet ")
     if tissue is None:
         return RootStatus("none", "Root: open a tissue or the demo first (File menu).")
     if root_mm is None:
@@ -70,18 +96,19 @@ def root_status(tissue: Tissue | None, root_mm, angiogram: Volume | None = None)
     except InputError as e:
         return RootStatus(
             "error",
-            f"Root cannot be used: {e.reason}. Start is disabled until it is moved.",
-            "move the root nearer the tissue (see the line under the slice views)",
+            f"{head} cannot be used: {e.reason.replace('the root', it)}. Start is disabled "
+            "until it is moved.",
+            f"move {it} nearer the tissue (see the line under the slice views)",
         )
     if check.label == "outside":
         near = tissue.label_at_world_mm(check.nearest_tissue_mm)
         matter = "white" if near == WHITE else "grey"
         text = (
-            f"Root {where}: outside grey and white matter, {check.distance_mm:.1f} mm from "
+            f"{head} {where}: outside grey and white matter, {check.distance_mm:.1f} mm from "
             f"the nearest {matter} matter"
         )
     else:
-        text = f"Root {where}: {check.depth_mm:.1f} mm deep inside {check.label} matter"
+        text = f"{head} {where}: {check.depth_mm:.1f} mm deep inside {check.label} matter"
     off_vessel = False
     if angiogram is not None:
         note, off_vessel = _vessel_note(angiogram, np.asarray(root_mm, dtype=float))
@@ -89,16 +116,40 @@ def root_status(tissue: Tissue | None, root_mm, angiogram: Volume | None = None)
     if off_vessel and not check.warning:
         return RootStatus(
             "warning",
-            f"{text}. The root is not on a bright vessel of the angiogram: an inlet is where "
-            "an artery enters (is this the root you meant? Start is allowed.)",
+            f"{text}. {it[0].upper() + it[1:]} is not on a bright vessel of the angiogram: an "
+            f"inlet is where an artery enters (is this {the_it} "
+            "you meant? Start is allowed.)",
         )
     if check.warning:
         return RootStatus(
             "warning",
             f"{text}. Inlet arteries run on the surface (e.g. the ICA terminus, in CSF): "
-            "is this the root you meant? (Start is allowed.)",
+            f"is this {the_it} you meant? (Start is allowed.)",
         )
     return RootStatus("ok", text + ".")
+
+
+def start_refusal(tissue: Tissue | None, inlets) -> str:
+    """Why Start cannot use ``inlets`` (a sequence of :class:`~savo_gui.model.forest.Inlet`)
+    in ``tissue``, naming the inlet; "" when it can. Two inlets sharing a name, or one that
+    io's :func:`~savo_gui.io.root.check_root` refuses (outside the tissue volume, or no tissue
+    within reach), refuse Start; a deep inlet only warns (on its line)."""
+    if tissue is None or not inlets:
+        return ""
+    try:
+        check_inlets(inlets)
+    except InletError as e:
+        return str(e)
+    for inlet in inlets:
+        try:
+            check_root(tissue, inlet.xyz_mm, warn=False)
+        except InputError as e:
+            _head, it = inlet_words(inlet.name)
+            return (
+                f"{it} cannot be used: {e.reason.replace('the root', it)}; move {it} nearer "
+                "the tissue (see the line under the slice views)"
+            )
+    return ""
 
 
 #: a root whose angiogram value is below this fraction of the brightest within

@@ -1,8 +1,11 @@
 """Session files: the whole state of the window as JSON (no Qt here).
 
 A session names its inputs (it does not embed volumes): the tissue source (``{"kind":
-"demo"}`` or a kind and its file paths), the angiogram path, the root (world mm), every
-parameter, the seed, the run directory and the view state. Paths are stored as given and,
+"demo"}`` or a kind and its file paths), the angiogram path, the inlets (name, world mm, flow
+mode and flow, as params.toml's ``[[inlets]]``) and which one is selected, every parameter,
+the seed, the run directory and the view state. ``root_mm`` (the selected inlet's position)
+is written too, so that a session of one root reads as before; a session written before
+inlets (``root_mm`` alone) opens with one inlet named "root" there. Paths are stored as given and,
 when relative, resolved against the session file's folder on reading, so a session saved
 next to its data can be moved with it.
 """
@@ -15,6 +18,7 @@ from pathlib import Path
 
 from savo_gui.core.atomic import atomic_write_text
 from savo_gui.core.params import ParamError, Params
+from savo_gui.model.forest import ROOT_NAME, Inlet, InletError
 
 __all__ = ["Session", "SessionError", "save_session", "load_session", "SESSION_SUFFIX"]
 
@@ -32,6 +36,9 @@ class Session:
     tissue: dict | None = None  # {"kind": "demo"} or {"kind": ..., "paths": [...]}
     angiogram: str | None = None
     root_mm: list[float] | None = None
+    #: Inlet.to_dict() of each inlet; empty in sessions written before inlets
+    inlets: list[dict] = field(default_factory=list)
+    selected_inlet: int | None = None
     params: dict = field(default_factory=dict)
     seed: int = 0
     run_dir: str | None = None
@@ -40,6 +47,12 @@ class Session:
 
     def params_object(self) -> Params:
         return Params.from_dict(self.params)
+
+    def inlet_objects(self) -> tuple[Inlet, ...]:
+        """The inlets (one named "root" at ``root_mm`` for a session without any)."""
+        if self.inlets:
+            return tuple(Inlet.from_dict(d) for d in self.inlets)
+        return () if self.root_mm is None else (Inlet(ROOT_NAME, self.root_mm),)
 
 
 def _resolve(p: str | None, base: Path) -> str | None:
@@ -91,6 +104,14 @@ def load_session(path) -> Session:
             s.root_mm = None
         if s.root_mm is None or len(s.root_mm) != 3:
             raise SessionError(f'{path}: "root_mm" must be three numbers (world mm)')
+    if not isinstance(s.inlets, list) or not all(isinstance(d, dict) for d in s.inlets):
+        raise SessionError(f'{path}: "inlets" must be a list of inlets (name, xyz_mm, ...)')
+    try:
+        s.inlet_objects()
+    except (InletError, TypeError, ValueError) as e:
+        raise SessionError(f"{path}: {e}") from e
+    if s.selected_inlet is not None and not isinstance(s.selected_inlet, int):
+        s.selected_inlet = None
     try:
         s.params_object()
     except ParamError as e:

@@ -1,4 +1,4 @@
-"""One slice view: a numpy RGB slice drawn as a QImage, with crosshair, root and labels.
+"""One slice view: a numpy RGB slice drawn as a QImage, with crosshair, inlets and labels.
 
 The view knows nothing of volumes or of the document; :class:`~savo_gui.gui.ortho_view.OrthoViewer`
 hands it an RGB image and the in-plane positions to mark, and listens to its signals.
@@ -7,12 +7,15 @@ Mouse and keys
 --------------
 :data:`MOUSE_BINDINGS` and :data:`KEY_BINDINGS` say what the mouse and the keys do, in the
 words of Help > Keyboard shortcuts (which reads them); ``keyPressEvent`` is driven by
-:data:`KEY_BINDINGS` itself. Clicks emit ``clicked`` (with ``navigate_only`` for Shift),
-drags of the root marker ``rootDragged`` then ``rootDropped``, right drags
-``windowDragged``, wheel and keys ``stepRequested``.
+:data:`KEY_BINDINGS` itself. Clicks emit ``clicked`` (with ``navigate_only`` for Shift), a
+click on an inlet's marker ``inletPicked``, drags of one ``inletDragged`` then
+``inletDropped``, right drags ``windowDragged``, wheel and keys ``stepRequested``; the inlet
+keys ``addRequested``, ``deleteRequested`` and ``cancelRequested``.
 """
 
 from __future__ import annotations
+
+from dataclasses import dataclass
 
 import numpy as np
 from PySide6.QtCore import QPointF, QRectF, Qt, Signal
@@ -21,7 +24,19 @@ from PySide6.QtWidgets import QSizePolicy, QWidget
 
 from .slicing import SlicePlane
 
-__all__ = ["SliceView"]
+__all__ = ["SliceView", "InletMark"]
+
+
+@dataclass(frozen=True)
+class InletMark:
+    """An inlet as a slice view draws it: where (continuous voxel index), its name and colour
+    (RGB 0..255), and whether it is the selected one."""
+
+    ijk: np.ndarray
+    name: str
+    rgb: tuple[int, int, int]
+    selected: bool = False
+
 
 _GRAB_PX = 9.0
 
@@ -35,15 +50,20 @@ KEY_BINDINGS: tuple[tuple[tuple[Qt.Key, ...], str, str, object], ...] = (
     ((_K.Key_Plus, _K.Key_Equal), "zoom in", "zoom_by", 1.25),
     ((_K.Key_Minus,), "zoom out", "zoom_by", 0.8),
     ((_K.Key_0,), "reset zoom and pan", "reset_view", None),
+    ((_K.Key_A,), "add an inlet: the next click places it", "request_add", None),
+    ((_K.Key_Delete, _K.Key_Backspace), "delete the selected inlet", "request_delete", None),
+    ((_K.Key_Escape,), "cancel adding an inlet", "request_cancel", None),
 )
 #: what the mouse does in a slice view (mousePressEvent, mouseMoveEvent, wheelEvent)
 MOUSE_BINDINGS: tuple[tuple[str, str], ...] = (
     (
         "Left click",
-        "sets the root there (when Click sets the root is ticked) and moves the crosshair",
+        "moves the selected inlet (the root) there, when Click moves the selected inlet is "
+        "ticked, and the crosshair; after A or Add inlet, adds an inlet there",
     ),
     ("Shift + left click", "moves the crosshair only"),
-    ("Left drag on the root marker", "moves the root (one undo step)"),
+    ("Left click on an inlet's marker", "selects that inlet"),
+    ("Left drag on an inlet's marker", "moves that inlet (one undo step)"),
     ("Right drag", "window (sideways) and level (up and down); the numbers follow"),
     ("Wheel", "steps through the slices"),
     ("Ctrl + wheel", "zooms about the pointer"),
@@ -57,8 +77,12 @@ class SliceView(QWidget):
 
     clicked = Signal(object, bool)  # ijk, navigate_only
     hovered = Signal(object)  # ijk under the pointer, None when it leaves the image
-    rootDragged = Signal(object)  # ijk while dragging the root marker
-    rootDropped = Signal(object)  # ijk where the root marker was released
+    inletPicked = Signal(int)  # the inlet whose marker was clicked (not dragged)
+    inletDragged = Signal(int, object)  # inlet, ijk while dragging its marker
+    inletDropped = Signal(int, object)  # inlet, ijk where its marker was released
+    addRequested = Signal()
+    deleteRequested = Signal()
+    cancelRequested = Signal()
     stepRequested = Signal(int)  # slices to move by
     windowDragged = Signal(float, float)  # d(width), d(level) as fractions of the width
 
@@ -79,11 +103,13 @@ class SliceView(QWidget):
         self._pixel_mm = (1.0, 1.0)
         self._labels: dict[str, str] = {}
         self.cursor_ijk: np.ndarray | None = None
-        self.root_ijk: np.ndarray | None = None
+        self.inlets: tuple[InletMark, ...] = ()
         self.zoom = 1.0
         self.pan = QPointF(0.0, 0.0)
-        self._drag: str | None = None  # "root", "pan", "window", "click"
-        self._last = QPointF()
+        self._drag: str | None = None  # "inlet", "pan", "window", "click"
+        self._drag_inlet = -1
+        self._dragged = False
+        self._last = self._press = QPointF()
 
     # --- inputs from the viewer ---
     def set_plane(self, plane: SlicePlane, pixel_mm, labels: dict[str, str]) -> None:
@@ -101,10 +127,19 @@ class SliceView(QWidget):
         self.slice_index = int(slice_index)
         self.update()
 
-    def set_marks(self, cursor_ijk, root_ijk) -> None:
+    def set_marks(self, cursor_ijk, inlets=()) -> None:
+        """The crosshair at ``cursor_ijk`` and the :class:`InletMark` s ``inlets``."""
         self.cursor_ijk = None if cursor_ijk is None else np.asarray(cursor_ijk, float)
-        self.root_ijk = None if root_ijk is None else np.asarray(root_ijk, float)
+        self.inlets = tuple(inlets)
         self.update()
+
+    @property
+    def root_ijk(self) -> np.ndarray | None:
+        """Where the selected inlet is (continuous voxel index), None without inlets."""
+        for m in self.inlets:
+            if m.selected:
+                return m.ijk
+        return None
 
     # --- geometry: image pixel (col, row) <-> widget point ---
     def _scale(self) -> float:
@@ -167,8 +202,8 @@ class SliceView(QWidget):
             p.setPen(pen)
             p.drawLine(QPointF(tl.x(), c.y()), QPointF(br.x(), c.y()))
             p.drawLine(QPointF(c.x(), tl.y()), QPointF(c.x(), br.y()))
-        if self.root_ijk is not None:
-            self._paint_root(p)
+        for m in sorted(self.inlets, key=lambda m: m.selected):  # the selected one on top
+            self._paint_inlet(p, m, named=len(self.inlets) > 1 or m.name != "root")
         self._paint_labels(p)
         frame = QPen(self.colour)
         frame.setWidthF(2.0)
@@ -177,18 +212,27 @@ class SliceView(QWidget):
         p.drawRect(QRectF(self.rect()).adjusted(1, 1, -1, -1))
         p.end()
 
-    def _paint_root(self, p: QPainter) -> None:
-        q = self.voxel_to_widget(self.root_ijk)
-        on_slice = abs(self.root_ijk[self.plane.normal] - self.slice_index) <= 0.5
-        pen = QPen(QColor(255, 40, 40) if on_slice else QColor(255, 120, 120, 170))
-        pen.setWidthF(2.0)
+    def _paint_inlet(self, p: QPainter, m: InletMark, named: bool) -> None:
+        """An inlet's marker in its colour: a ring and a cross, solid on its own slice and
+        dashed (fainter) off it; the selected one larger and thicker, with its name."""
+        q = self.voxel_to_widget(m.ijk)
+        on_slice = abs(m.ijk[self.plane.normal] - self.slice_index) <= 0.5
+        colour = QColor(*m.rgb, 255 if on_slice else 170)
+        pen = QPen(colour)
+        pen.setWidthF(2.5 if m.selected else 1.5)
         if not on_slice:
             pen.setStyle(Qt.PenStyle.DashLine)
         p.setPen(pen)
         p.setBrush(Qt.BrushStyle.NoBrush)
-        p.drawEllipse(q, 7.0, 7.0)
-        p.drawLine(q + QPointF(-11, 0), q + QPointF(11, 0))
-        p.drawLine(q + QPointF(0, -11), q + QPointF(0, 11))
+        ring, arm = (7.0, 11.0) if m.selected else (5.0, 8.0)
+        p.drawEllipse(q, ring, ring)
+        p.drawLine(q + QPointF(-arm, 0), q + QPointF(arm, 0))
+        p.drawLine(q + QPointF(0, -arm), q + QPointF(0, arm))
+        if named:
+            f = QFont(self.font())
+            f.setBold(m.selected)
+            p.setFont(f)
+            p.drawText(q + QPointF(arm + 2, -arm + 2), m.name)
 
     def _paint_labels(self, p: QPainter) -> None:
         f = QFont(self.font())
@@ -209,23 +253,29 @@ class SliceView(QWidget):
         p.drawText(r, al.AlignLeft | al.AlignTop, f"{self.name}\n{self.slice_index}")
 
     # --- mouse and keys ---
-    def _near_root(self, pos: QPointF) -> bool:
-        if self.root_ijk is None:
-            return False
-        q = self.voxel_to_widget(self.root_ijk)
-        return (q - pos).manhattanLength() <= 2 * _GRAB_PX
+    def inlet_at(self, pos: QPointF) -> int:
+        """The inlet whose marker is under ``pos`` (the nearest, the selected one first when
+        two overlap), -1 for none."""
+        best, best_d = -1, 2 * _GRAB_PX
+        for k, m in enumerate(self.inlets):
+            d = (self.voxel_to_widget(m.ijk) - pos).manhattanLength() - (0.5 if m.selected else 0)
+            if d <= best_d:
+                best, best_d = k, d
+        return best
 
     def mousePressEvent(self, e):
         if self.plane is None:
             return
         pos = e.position()
-        self._last = pos
+        self._last = self._press = pos
         mods = e.modifiers()
         if e.button() == Qt.MouseButton.LeftButton:
             if mods & Qt.KeyboardModifier.ControlModifier:
                 self._drag = "pan"
-            elif self._near_root(pos) and not (mods & Qt.KeyboardModifier.ShiftModifier):
-                self._drag = "root"
+            elif not (mods & Qt.KeyboardModifier.ShiftModifier) and self.inlet_at(pos) >= 0:
+                self._drag = "inlet"
+                self._drag_inlet = self.inlet_at(pos)
+                self._dragged = False
             else:
                 self._drag = "click"
         elif e.button() == Qt.MouseButton.MiddleButton:
@@ -240,8 +290,10 @@ class SliceView(QWidget):
         ijk = self.widget_to_voxel(pos)
         self.hovered.emit(ijk if self._inside(ijk) else None)
         d = pos - self._last
-        if self._drag == "root":
-            self.rootDragged.emit(ijk)
+        if self._drag == "inlet":
+            if self._dragged or (pos - self._press).manhattanLength() > 3:
+                self._dragged = True
+                self.inletDragged.emit(self._drag_inlet, ijk)
         elif self._drag == "pan":
             self.pan += d
             self.update()
@@ -254,8 +306,11 @@ class SliceView(QWidget):
         if self.plane is None:
             return
         ijk = self.widget_to_voxel(e.position())
-        if self._drag == "root":
-            self.rootDropped.emit(ijk)
+        if self._drag == "inlet":
+            if self._dragged:
+                self.inletDropped.emit(self._drag_inlet, ijk)
+            else:
+                self.inletPicked.emit(self._drag_inlet)
         elif self._drag == "click" and self._inside(ijk):
             shift = bool(e.modifiers() & Qt.KeyboardModifier.ShiftModifier)
             self.clicked.emit(ijk, shift)
@@ -287,6 +342,15 @@ class SliceView(QWidget):
         self.zoom = 1.0
         self.pan = QPointF(0.0, 0.0)
         self.update()
+
+    def request_add(self) -> None:
+        self.addRequested.emit()
+
+    def request_delete(self) -> None:
+        self.deleteRequested.emit()
+
+    def request_cancel(self) -> None:
+        self.cancelRequested.emit()
 
     def step(self, n: int) -> None:
         """Ask for the slice ``n`` slices on (the viewer moves the crosshair)."""

@@ -1,6 +1,11 @@
 """Per-node values the 3-D view colours by, computed by the analysis layer, and the territory
 colours and names (the 3-D view, its legend and the Inspect tab's territory table use these).
 
+A forest of several inlets is coloured, in the territory mode, by inlet: each tree (and so
+each inlet's territory, live during the anneal) in its inlet's colour
+(:func:`~savo_gui.model.forest.inlet_colour`, :data:`INLET_RGB`); a forest of one inlet is
+coloured as a single tree, by its sub-territories.
+
 The GUI adds no numerics: territories are :func:`savo_gui.analysis.territories.split_territories`
 (k = 3, label 0 for the trunk above the split, 1..3 by decreasing flow) and orders are
 :func:`savo_gui.analysis.strahler.strahler_order`, each mapped back from segments to the
@@ -14,6 +19,7 @@ import numpy as np
 from savo_gui.analysis.strahler import strahler_order
 from savo_gui.analysis.territories import split_territories
 from savo_gui.io.povray import MIRROR_COLOURS, TERRITORY_COLOURS, TRUNK_COLOUR
+from savo_gui.model.forest import INLET_COLOURS, Forest
 from savo_gui.model.tree import VascularTree
 
 from .tree_geometry import live_detail, tree_fill_mm2, tree_mesh
@@ -25,6 +31,7 @@ __all__ = [
     "TERRITORY_RGB",
     "MIRROR_TERRITORY_RGB",
     "UNASSIGNED_RGB",
+    "INLET_RGB",
     "TERRITORY_COLOUR_NAMES",
     "territory_name",
     "LIVE_INTERVAL_S",
@@ -38,6 +45,8 @@ N_TERRITORIES = 3
 TERRITORY_RGB = np.round(TERRITORY_COLOURS[:N_TERRITORIES] * 255).astype(np.uint8)
 MIRROR_TERRITORY_RGB = np.round(MIRROR_COLOURS[:N_TERRITORIES] * 255).astype(np.uint8)
 UNASSIGNED_RGB = np.round(TRUNK_COLOUR * 255).astype(np.uint8)
+#: the inlets' colours (model.forest.INLET_COLOURS), 0..255, by inlet index
+INLET_RGB = np.round(np.asarray(INLET_COLOURS) * 255).astype(np.uint8)
 #: the colours of territories 1..3 in words, for those who cannot tell the swatches apart
 TERRITORY_COLOUR_NAMES = ("yellow", "green", "purple")
 _RANKS = ("largest", "second", "third")  # territories are ranked by flow
@@ -56,9 +65,17 @@ def territory_name(label: int) -> str:
 LIVE_INTERVAL_S = 0.3
 
 
-def node_colour_values(tree: VascularTree, k: int = N_TERRITORIES) -> dict[str, np.ndarray]:
+def node_colour_values(tree, k: int = N_TERRITORIES) -> dict[str, np.ndarray]:
     """``{"territory": (N,), "order": (N,)}`` in the tree's node order (that of its arrays,
-    which :func:`~.tree_geometry.tree_mesh` draws)."""
+    which :func:`~.tree_geometry.tree_mesh` draws); for a forest, its trees' one after
+    another (:func:`~.tree_geometry.drawable`), each tree's territories its own."""
+    if isinstance(tree, Forest):
+        per_tree = [node_colour_values(t, k) for t in tree.trees]
+        return {key: np.concatenate([v[key] for v in per_tree]) for key in per_tree[0]}
+    return _tree_values(tree, k)
+
+
+def _tree_values(tree: VascularTree, k: int) -> dict[str, np.ndarray]:
     segs = tree.segments()
     terr = split_territories(segs, k=k)
     order_seg = strahler_order(segs)
@@ -88,13 +105,16 @@ class MeshRecipe:
         #: render time so that rendering takes at most a quarter of the GUI thread's time
         self.min_interval_s = LIVE_INTERVAL_S
 
-    def __call__(self, tree: VascularTree, live: bool = False):
+    def __call__(self, tree, live: bool = False):
         return self.build(tree, self.live_level if live else None)
 
-    def build(self, tree: VascularTree, level: int | None):
-        """``(mesh, extras)`` at live detail ``level``, or every vessel as a tube for None;
-        ``extras["fill_mm2"]`` estimates what the mesh costs to draw
-        (:func:`~.tree_geometry.tree_fill_mm2`)."""
+    def build(self, tree, level: int | None):
+        """``(mesh, extras)`` of a model tree or a forest at live detail ``level``, or every
+        vessel as a tube for None; ``extras["fill_mm2"]`` estimates what the mesh costs to
+        draw (:func:`~.tree_geometry.tree_fill_mm2`). A forest of one inlet is drawn as its
+        tree."""
+        if isinstance(tree, Forest) and tree.n_inlets == 1:
+            tree = tree.trees[0]
         values = node_colour_values(tree)
         lines_up_to, hide_up_to = (0, 0) if level is None else live_detail(level)
         mesh = tree_mesh(

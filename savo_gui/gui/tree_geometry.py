@@ -3,19 +3,27 @@
 These functions run in the anneal worker thread (VTK's filters release the GIL), so the GUI
 thread only swaps finished meshes into its actors. Each tree segment (parent -> node) becomes
 its own two-point line, so a segment's tube has one radius and one colour; the point arrays
-``territory``, ``log_radius`` and ``order`` let the view recolour without rebuilding.
+``territory``, ``inlet``, ``log_radius`` and ``order`` let the view recolour without
+rebuilding. A forest (:class:`~savo_gui.model.forest.Forest`, one tree per inlet) is drawn as
+one mesh of all its trees (:func:`drawable`), each segment carrying its tree's inlet index, and
+the mesh's field data ``n_inlets`` says how many inlets it holds.
 """
 
 from __future__ import annotations
+
+from types import SimpleNamespace
 
 import numpy as np
 import pyvista as pv
 from vtkmodules.vtkFiltersCore import vtkTubeFilter
 
+from savo_gui.model.forest import Forest
+
 __all__ = [
     "segment_lines",
     "tube_mesh",
     "tree_mesh",
+    "drawable",
     "tree_fill_mm2",
     "detail_masks",
     "live_detail",
@@ -76,6 +84,26 @@ def tube_mesh(lines: pv.PolyData, radius_scale: float = 1.0, n_sides: int = 8) -
     return pv.wrap(tf.GetOutput())
 
 
+def drawable(tree):
+    """What :func:`tree_mesh` draws of ``tree``: a model tree as it is; a forest as one tree
+    of all its trees' nodes (its trees one after another, parents renumbered) with ``inlet``,
+    each node's inlet index."""
+    if not isinstance(tree, Forest):
+        return tree
+    offsets = np.cumsum([0] + [t.n_nodes for t in tree.trees])
+    parent = np.concatenate(
+        [np.where(t.parent < 0, -1, t.parent + off) for t, off in zip(tree.trees, offsets)]
+    )
+    return SimpleNamespace(
+        parent=parent,
+        xyz_mm=np.concatenate([t.xyz_mm for t in tree.trees]),
+        radius_mm=np.concatenate([t.radius_mm for t in tree.trees]),
+        n_terminals=np.concatenate([t.n_terminals for t in tree.trees]),
+        inlet=np.concatenate([np.full(t.n_nodes, k) for k, t in enumerate(tree.trees)]),
+        n_inlets=tree.n_inlets,
+    )
+
+
 def tree_mesh(
     tree,
     territory: np.ndarray | None = None,
@@ -85,11 +113,12 @@ def tree_mesh(
     lines_up_to: int = 0,
     hide_up_to: int = 0,
 ) -> pv.PolyData:
-    """Tube mesh of a tree (the model tree, :class:`~savo_gui.model.tree.VascularTree`) with
-    colour arrays.
+    """Tube mesh of a tree (the model tree, :class:`~savo_gui.model.tree.VascularTree`, or a
+    :class:`~savo_gui.model.forest.Forest`: :func:`drawable`) with colour arrays.
 
     ``territory`` (per node, 0 for the trunk) and ``order`` (per node) come from the analysis
-    layer; missing ones are filled with 0 so the mesh always carries every array.
+    layer; missing ones are filled with 0 so the mesh always carries every array. ``inlet``
+    is each node's inlet index (0 for a single tree).
 
     Level of detail, for the live view (pictures use the defaults, every segment a tube):
     segments feeding at most ``hide_up_to`` terminals are left out, those feeding at most
@@ -97,12 +126,20 @@ def tree_mesh(
     tree's segments are its thinnest, a pixel or two wide on screen, and most of the
     triangles and pixels drawn are theirs.
     """
+    tree = drawable(tree)
     n = len(tree.parent)
     arrays = {
         "territory": np.zeros(n) if territory is None else territory,
+        "inlet": getattr(tree, "inlet", np.zeros(n)),
         "order": np.zeros(n) if order is None else order,
         "log_radius": np.log10(np.maximum(np.asarray(tree.radius_mm, dtype=float), 1e-6)),
     }
+    mesh = _tree_mesh(tree, arrays, radius_scale, n_sides, lines_up_to, hide_up_to)
+    mesh.field_data["n_inlets"] = np.array([getattr(tree, "n_inlets", 1)], dtype=np.int64)
+    return mesh
+
+
+def _tree_mesh(tree, arrays, radius_scale, n_sides, lines_up_to, hide_up_to) -> pv.PolyData:
     parent = np.asarray(tree.parent)
     nterm = np.asarray(tree.n_terminals)
     if lines_up_to <= 0 and hide_up_to <= 0:
@@ -149,6 +186,7 @@ def tree_fill_mm2(
     random tree of long wide tubes took 1.1 s to draw, an annealed one of as many triangles
     0.12 s), so the window predicts a mesh's render time from this ratio to the last one's.
     """
+    tree = drawable(tree)
     parent = np.asarray(tree.parent)
     nterm = np.asarray(tree.n_terminals)
     xyz = np.asarray(tree.xyz_mm, dtype=float)

@@ -1,12 +1,15 @@
-"""The embedded 3-D view: translucent tissue surface, the tree as tubes, the root marker, the
-outlines of the three slices the slice views show, and the anatomical directions (a cube in
-the corner, letters at the edges).
+"""The embedded 3-D view: translucent tissue surface, the tree as tubes, the inlets' markers
+(a sphere each, in its inlet's colour; the selected one larger), the outlines of the three
+slices the slice views show, and the anatomical directions (a cube in the corner, letters at
+the edges).
 
 The tree's mesh is built off the GUI thread (:mod:`.tree_geometry`);
 :meth:`TreeView3D.set_tree_mesh` only shallow-copies it into the one polydata the actors
 already show, so updates are in place and nothing accumulates. Colouring is chosen per actor
 (mapper colour array and lookup table), so switching territory / radius / order, or mirroring
-to the whole brain (a second actor with a reflection matrix), costs no geometry.
+to the whole brain (a second actor with a reflection matrix), costs no geometry. A mesh of a
+forest of several inlets (field data ``n_inlets`` > 1) is coloured by inlet in the territory
+mode: each tree in its inlet's colour.
 """
 
 from __future__ import annotations
@@ -34,9 +37,11 @@ from vtkmodules.vtkCommonMath import vtkMatrix4x4
 from vtkmodules.vtkRenderingAnnotation import vtkCornerAnnotation
 from vtkmodules.vtkRenderingFreeType import vtkVectorText
 
+from savo_gui.model.forest import ROOT_NAME, Inlet
+
 from .slicing import PLANE_COLOURS, direction_letter
 from .threads import RenderGate
-from .tree_colours import MIRROR_TERRITORY_RGB, TERRITORY_RGB, UNASSIGNED_RGB
+from .tree_colours import INLET_RGB, MIRROR_TERRITORY_RGB, TERRITORY_RGB, UNASSIGNED_RGB
 from .tree_geometry import (
     live_detail,
     mirror_plane_x,
@@ -191,6 +196,17 @@ def slice_outlines(outlines: dict) -> pv.PolyData:
     return mesh
 
 
+def _inlet_lut(n: int) -> vtkLookupTable:
+    """Inlet k (0..n-1) in :data:`~.tree_colours.INLET_RGB` (cycling)."""
+    lut = vtkLookupTable()
+    lut.SetNumberOfTableValues(n)
+    lut.SetTableRange(-0.5, n - 0.5)
+    for k in range(n):
+        lut.SetTableValue(k, *(INLET_RGB[k % len(INLET_RGB)] / 255.0), 1.0)
+    lut.Build()
+    return lut
+
+
 def _territory_lut(rgb: np.ndarray) -> vtkLookupTable:
     lut = vtkLookupTable()
     lut.SetNumberOfTableValues(1 + len(rgb))
@@ -327,7 +343,9 @@ class TreeView3D(QWidget):
         self._tree = pv.PolyData()
         self._tree_actor = None
         self._mirror_tree_actor = None
-        self._root_actor = None
+        self._root_actor = None  # the selected inlet's sphere
+        self._inlet_actors: list = []  # one sphere per inlet
+        self._n_inlets = 1  # of the tree shown (its mesh's field data n_inlets)
         self._mirror_matrix = vtkMatrix4x4()
         self._lateral_sign = -1.0
         self.colour_mode = "territory"
@@ -385,14 +403,25 @@ class TreeView3D(QWidget):
         self.n_updates, self.n_renders = counts
 
     def set_root(self, root_mm) -> None:
-        if self._root_actor is not None:
-            self.plotter.remove_actor(self._root_actor, render=False)
-            self._root_actor = None
-        if root_mm is not None:
-            sphere = pv.Sphere(radius=2.0, center=tuple(float(v) for v in root_mm))
-            self._root_actor = self.plotter.add_mesh(
-                sphere, color="black", name="root", render=False
+        """One inlet at ``root_mm`` (None: none), as before inlets had names."""
+        self.set_inlets(() if root_mm is None else (Inlet(ROOT_NAME, root_mm),), 0)
+
+    def set_inlets(self, inlets, selected: int | None = None) -> None:
+        """A sphere at each inlet (a sequence of Inlet): black for a single root, as before;
+        each in its inlet's colour for several, the selected one larger."""
+        for a in self._inlet_actors:
+            self.plotter.remove_actor(a, render=False)
+        self._inlet_actors, self._root_actor = [], None
+        for k, inlet in enumerate(inlets):
+            chosen = k == selected or len(inlets) == 1
+            sphere = pv.Sphere(
+                radius=2.0 if chosen else 1.5, center=tuple(float(v) for v in inlet.xyz_mm)
             )
+            colour = "black" if len(inlets) == 1 else tuple(INLET_RGB[k % len(INLET_RGB)] / 255)
+            actor = self.plotter.add_mesh(sphere, color=colour, name=f"inlet_{k}", render=False)
+            self._inlet_actors.append(actor)
+            if chosen:
+                self._root_actor = actor
         self.request_render()
 
     # --- the slices and the orientation cube ---
@@ -485,8 +514,13 @@ class TreeView3D(QWidget):
         if on_drawn is not None:
             self._on_drawn.append(on_drawn)
         self._tree.shallow_copy(mesh)
+        n = mesh.field_data["n_inlets"] if "n_inlets" in mesh.field_data else [1]
+        by_inlet = int(n[0]) != self._n_inlets
+        self._n_inlets = int(n[0])
         if self._tree_actor is None:
             self._add_tree_actors()
+        elif by_inlet:  # a forest after a tree, or the other way: other colours
+            self._apply_colours()
         else:
             self._apply_ranges()
         self._tree.Modified()
@@ -502,7 +536,15 @@ class TreeView3D(QWidget):
         self._apply_colours()
         self.request_render()
 
+    @property
+    def by_inlet(self) -> bool:
+        """Whether the tree is coloured by inlet: the territory mode, for a forest of several
+        inlets."""
+        return self.colour_mode == "territory" and self._n_inlets > 1
+
     def _array_name(self) -> str:
+        if self.by_inlet:
+            return "inlet"
         return {"territory": "territory", "radius": "log_radius", "order": "order"}[
             self.colour_mode
         ]
@@ -517,7 +559,9 @@ class TreeView3D(QWidget):
             mapper.ScalarVisibilityOn()
             mapper.SetColorModeToMapScalars()
             mapper.SetInterpolateScalarsBeforeMapping(False)
-            if self.colour_mode == "territory":
+            if self.by_inlet:
+                lut = _inlet_lut(self._n_inlets)
+            elif self.colour_mode == "territory":
                 lut = _territory_lut(MIRROR_TERRITORY_RGB if mirror else TERRITORY_RGB)
             else:
                 lut = _cmap_lut("viridis" if self.colour_mode == "radius" else "plasma")
