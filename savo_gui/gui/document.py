@@ -213,8 +213,8 @@ class Document(QObject):
 
     @staticmethod
     def _move_text(inlet: Inlet) -> str:
-        head = inlet_words(inlet.name)[0]
-        return "Move root" if head == "Root" else f"Move {head.lower()}"
+        it = inlet_words(inlet.name)[1]
+        return "Move root" if it == "the root" else f"Move {it}"
 
     def rename_inlet(self, k: int, name: str) -> None:
         """Rename inlet ``k``; InletError (its message for the user) for a name a file cannot
@@ -261,11 +261,12 @@ class Document(QObject):
         self.set_inlets(self._replaced(k, self.inlets[k].moved(xyz_mm)), k)
 
     def drop_inlet(self, k: int, xyz_mm) -> None:
-        start, sel = self._drag_start if self._drag_start is not None else (self.inlets, k)
+        start = self._drag_start[0] if self._drag_start is not None else self.inlets
         self._drag_start = None
         new = self._replaced(k, self.inlets[k].moved(xyz_mm))
+        # undone, the dragged inlet is selected where it was (the slice views go to it)
         self.undo_stack.push(
-            SetInletsCommand(self, start, new, sel, k, self._move_text(self.inlets[k]))
+            SetInletsCommand(self, start, new, k, k, self._move_text(self.inlets[k]))
         )
 
     def drag_root(self, root_mm) -> None:

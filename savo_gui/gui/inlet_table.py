@@ -33,11 +33,11 @@ from .ortho_view import inlet_rgb
 
 __all__ = ["InletTable", "COLUMNS", "FLOW_WORDS", "DEFAULT_PRESCRIBED_ML_PER_MIN"]
 
-#: the table's columns, as the user reads them
-COLUMNS = ("", "Inlet", "Position (mm)", "Flow", "Prescribed flow (ml/min)")
+#: the table's columns, as the user reads them (the last, "ml/min", is the prescribed flow)
+COLUMNS = ("", "Inlet", "Position (mm)", "Flow", "ml/min")
 COLOUR, NAME, POSITION, MODE, FLOW = range(len(COLUMNS))
 #: the flow modes in the user's words (model.forest.FLOW_MODES)
-FLOW_WORDS = {"free": "free (the anneal decides)", "prescribed": "prescribed"}
+FLOW_WORDS = {"free": "free", "prescribed": "prescribed"}
 #: the flow a newly prescribed inlet starts with: about an internal carotid's, as measured by
 #: phase-contrast MRI (the user types the measured one)
 DEFAULT_PRESCRIBED_ML_PER_MIN = 250.0
@@ -61,6 +61,11 @@ class InletTable(QWidget):
         self.table = QTableWidget(0, len(COLUMNS))
         self.table.setObjectName("inlet_table")
         self.table.setHorizontalHeaderLabels(COLUMNS)
+        self.table.horizontalHeaderItem(FLOW).setToolTip("Prescribed flow (ml/min)")
+        self.table.horizontalHeaderItem(MODE).setToolTip(
+            "Free: the optimisation decides the inlet's share; prescribed: a given flow"
+        )
+        self.table.horizontalHeaderItem(COLOUR).setToolTip("The inlet's colour")
         self.table.verticalHeader().hide()
         self.table.setSelectionBehavior(QAbstractItemView.SelectionBehavior.SelectRows)
         self.table.setSelectionMode(QAbstractItemView.SelectionMode.SingleSelection)
@@ -109,7 +114,8 @@ class InletTable(QWidget):
             for k, inlet in enumerate(inlets):
                 # items and widgets are updated in place (one being edited may be the sender)
                 swatch = self._item(k, COLOUR, editable=False)
-                swatch.setBackground(QBrush(QColor(*inlet_rgb(k))))
+                # a decoration, not the background: the selection's colour would hide that
+                swatch.setData(Qt.ItemDataRole.DecorationRole, QColor(*inlet_rgb(k)))
                 swatch.setToolTip("The colour of this inlet's tree and marker")
                 name = self._item(k, NAME, editable=True)
                 name.setText(inlet.name)
@@ -128,10 +134,10 @@ class InletTable(QWidget):
                     box.setCurrentIndex(box.findData(inlet.flow_mode))
                 spin = self.table.cellWidget(k, FLOW) or self._flow_spin(k)
                 with QSignalBlocker(spin):
-                    spin.setValue(inlet.flow_ml_per_min or DEFAULT_PRESCRIBED_ML_PER_MIN)
+                    spin.setValue(inlet.flow_ml_per_min or 0.0)
                 spin.setEnabled(inlet.prescribed)
                 spin.setToolTip(
-                    "The inlet's flow, ml/min (editable when its flow is prescribed)"
+                    "Prescribed flow (ml/min): editable when the inlet's flow is prescribed"
                     if inlet.prescribed
                     else "Free flow: the anneal decides it (choose prescribed to give one)"
                 )
@@ -140,10 +146,19 @@ class InletTable(QWidget):
                 self.table.clearSelection()
                 if sel is not None:
                     self.table.selectRow(sel)
+            self._fit_height()
             self.delete_button.setEnabled(bool(inlets))
             self.add_button.setEnabled(self.doc.tissue is not None)
         finally:
             self._filling = False
+
+    def _fit_height(self) -> None:
+        """As tall as its rows (two at least, eight at most: then it scrolls)."""
+        t = self.table
+        rows = min(max(t.rowCount(), 2), 8)
+        row_h = t.verticalHeader().defaultSectionSize()
+        bar = t.horizontalScrollBar().sizeHint().height()
+        t.setFixedHeight(t.horizontalHeader().height() + rows * row_h + 2 * t.frameWidth() + bar)
 
     def _item(self, row: int, column: int, editable: bool) -> QTableWidgetItem:
         item = self.table.item(row, column)
@@ -170,10 +185,10 @@ class InletTable(QWidget):
     def _flow_spin(self, k: int) -> QDoubleSpinBox:
         spin = QDoubleSpinBox()
         spin.setObjectName(f"inlet_flow_{k}")
-        spin.setRange(0.1, 10_000.0)
+        spin.setRange(0.0, 10_000.0)
+        spin.setSpecialValueText("\u2014")  # 0, a free inlet's: no flow of its own to show
         spin.setDecimals(1)
         spin.setSingleStep(10.0)
-        spin.setSuffix(" ml/min")
         spin.setKeyboardTracking(False)  # one undo step on Enter, not one per keystroke
         spin.valueChanged.connect(lambda v, k=k: self._on_flow(k, v))
         self.table.setCellWidget(k, FLOW, spin)

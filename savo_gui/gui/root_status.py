@@ -71,6 +71,8 @@ def inlet_words(name: str = ROOT_NAME) -> tuple[str, str]:
     for :data:`~savo_gui.model.forest.ROOT_NAME`, else ("Inlet ICA-L", "inlet ICA-L")."""
     if name == ROOT_NAME:
         return "Root", "the root"
+    if name.lower().startswith("inlet"):  # "inlet 2", not "inlet inlet 2"
+        return name[0].upper() + name[1:], name
     return f"Inlet {name}", f"inlet {name}"
 
 

@@ -364,15 +364,22 @@ def test_help_lists_every_menu_shortcut_and_every_slice_view_key(window, qtbot):
 def test_the_slice_view_keys_do_what_the_page_says(demo_window, qtbot):
     from savo_gui.gui.slice_view import KEY_BINDINGS
 
-    view = demo_window.slices.views["axial"]
+    slices, doc = demo_window.slices, demo_window.doc
+    view = slices.views["axial"]
     for keys, _does, method, arg in KEY_BINDINGS:
         for key in keys:
-            k0, z0 = view.slice_index, view.zoom
+            k0, z0, n0 = view.slice_index, view.zoom, len(doc.inlets)
             qtbot.keyClick(view, key)
             if method == "step":
                 assert view.slice_index == k0 + arg, key
             elif method == "zoom_by":
                 assert view.zoom == min(max(z0 * arg, 0.25), 40.0), key
+            elif method == "request_add":  # the next click adds an inlet
+                assert slices.adding, key
+            elif method == "request_delete":  # the selected inlet (the root, then none)
+                assert len(doc.inlets) == max(n0 - 1, 0), key
+            elif method == "request_cancel":
+                assert not slices.adding, key
             else:
                 assert view.zoom == 1.0 and view.pan.isNull(), key
 
