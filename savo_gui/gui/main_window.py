@@ -30,6 +30,7 @@ from PySide6.QtWidgets import (
 )
 
 from savo_gui.core.annealer import Annealer
+from savo_gui.model.forest import Forest
 
 from .anneal_worker import AnnealJob
 from .controller import AnnealController
@@ -260,6 +261,7 @@ class MainWindow(QMainWindow):
         t = self.doc.tissue
         self.tree = None
         self.tree_values = {}
+        self.slices.set_tree(None)
         self.plots.clear()
         self.inspect.clear()
         if t is not None:
@@ -573,6 +575,7 @@ class MainWindow(QMainWindow):
         self._shown_level = req.level
         self._shown_fill = float(req.extras.get("fill_mm2", 0.0))
         self.tree_values = req.extras
+        self.slices.set_tree(req.tree, req.extras.get("territory"))
         self.view3d.show_detail(req.level)
         self.view3d.set_tree_mesh(req.mesh, on_drawn=on_drawn)
 
@@ -689,6 +692,7 @@ class MainWindow(QMainWindow):
     def show_tree(self, tree) -> None:
         self.tree = tree
         self._shown_level = None
+        self._shown_fill = 0.0  # another tree: its coarsest level is drawn, whatever the last cost
         self._show_still(tree)
         self._tree_settled()
 
@@ -709,7 +713,13 @@ class MainWindow(QMainWindow):
             self.notifier.status(NO_TREE)
             return
         self._inspect_stale = False
-        self.inspect.show_tree(self.tree, self.doc.tissue, self.doc.params, self.doc.seed)
+        tree = self.tree
+        if isinstance(tree, Forest):  # the morphometry is per tree: the selected inlet's
+            k = min(self.doc.selected or 0, tree.n_inlets - 1)
+            if tree.n_inlets > 1:
+                self.notifier.status(f"Inspect: the tree of inlet {tree.inlets[k].name}")
+            tree = tree.trees[k]
+        self.inspect.show_tree(tree, self.doc.tissue, self.doc.params, self.doc.seed)
 
     def set_origin(self, params: dict, seed: int, inlets, finished: bool) -> None:
         self._origin = {

@@ -34,7 +34,7 @@ from PySide6.QtWidgets import (
 )
 
 from savo_gui.io.angiogram import maximum_intensity_projection
-from savo_gui.model.forest import inlet_colour
+from savo_gui.model.forest import Forest, inlet_colour
 
 from .document import Document
 from .slice_view import InletMark, SliceView
@@ -48,8 +48,10 @@ from .slicing import (
     preset_window,
     window_level,
 )
+from .tree_colours import INLET_RGB, TERRITORY_RGB, UNASSIGNED_RGB
+from .tree_geometry import drawable
 
-__all__ = ["OrthoViewer", "BACKGROUNDS", "ADD_HINT", "inlet_rgb"]
+__all__ = ["OrthoViewer", "BACKGROUNDS", "ADD_HINT", "inlet_rgb", "slab_pieces", "SLAB_MM"]
 
 #: background choices: label map as grey values, the angiogram slice, the angiogram's MIP
 BACKGROUNDS = ("labels", "angiogram", "angiogram MIP")
@@ -67,6 +69,28 @@ ADD_HINT = (
     "Add inlet: click in a slice view where the artery enters (Shift+click only moves the "
     "crosshair; Esc cancels)."
 )
+
+
+#: the slice views draw the tree's vessels within this distance (mm) of the slice shown
+SLAB_MM = 2.0
+
+
+def slab_pieces(a, b, normal: int, lo: float, hi: float):
+    """The parts of segments ``a[m]`` -> ``b[m]`` ((M, 3) points) whose coordinate ``normal``
+    lies in [lo, hi]: ``(start, end, kept)``, ``kept`` the indices of the segments that
+    reach into the slab."""
+    za, zb = a[:, normal], b[:, normal]
+    dz = zb - za
+    flat = dz == 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_lo = np.where(flat, 0.0, (lo - za) / np.where(flat, 1.0, dz))
+        t_hi = np.where(flat, 1.0, (hi - za) / np.where(flat, 1.0, dz))
+    t0 = np.clip(np.minimum(t_lo, t_hi), 0.0, 1.0)
+    t1 = np.clip(np.maximum(t_lo, t_hi), 0.0, 1.0)
+    reach = np.where(flat, (za >= lo) & (za <= hi), t1 > t0)
+    kept = np.flatnonzero(reach)
+    d = (b - a)[kept]
+    return a[kept] + t0[kept, None] * d, a[kept] + t1[kept, None] * d, kept
 
 
 def inlet_rgb(k: int) -> tuple[int, int, int]:
@@ -99,6 +123,8 @@ class OrthoViewer(QWidget):
         self._slices_sent = None
         #: the next click (not Shift+click) adds an inlet (A, or Add inlet)
         self.adding = False
+        #: the tree's segments (world mm ends, RGB, radius mm) for the slices (set_tree)
+        self._segments: tuple | None = None
         self._build()
         for v in self.views.values():
             v.clicked.connect(self._on_clicked)
@@ -142,6 +168,14 @@ class OrthoViewer(QWidget):
         self.opacity_slider.valueChanged.connect(self._render_all)
         form.addRow("Overlay", self.opacity_slider)
         self._build_window_controls(form)
+        self.tree_box = QCheckBox("Show the tree on the slices")
+        self.tree_box.setChecked(True)
+        self.tree_box.setToolTip(
+            f"The vessels within {SLAB_MM:g} mm of each slice, each in its inlet's colour (one "
+            "tree: in its territories' colours, as in the 3-D view)"
+        )
+        self.tree_box.toggled.connect(self._refresh_marks)
+        form.addRow(self.tree_box)
         self.pick_root_box = QCheckBox("Click moves the selected inlet")
         self.pick_root_box.setChecked(True)
         self.pick_root_box.setToolTip(
@@ -405,8 +439,49 @@ class OrthoViewer(QWidget):
             InletMark(g.world_mm_to_voxel(i.xyz_mm), i.name, inlet_rgb(k), k == self.doc.selected)
             for k, i in enumerate(self.doc.inlets)
         ]
-        for v in self.views.values():
+        for name, v in self.views.items():
             v.set_marks(self.cursor_ijk, marks)
+            v.set_vessels(*self._vessels_near(name))
+
+    # --- the tree on the slices ---
+    def set_tree(self, tree, territory=None) -> None:
+        """Draw ``tree`` (a model tree or a Forest; None: none) on the slices: a forest of
+        several inlets each tree in its inlet's colour, one tree by ``territory`` (per node,
+        as the 3-D mesh's) in the 3-D view's territory colours."""
+        if tree is None:
+            self._segments = None
+        else:
+            several = isinstance(tree, Forest) and tree.n_inlets > 1
+            t = drawable(tree)
+            parent = np.asarray(t.parent)
+            kids = np.flatnonzero(parent >= 0)
+            xyz = np.asarray(t.xyz_mm, dtype=float)
+            if several:
+                rgb = INLET_RGB[np.asarray(t.inlet)[kids] % len(INLET_RGB)]
+            else:
+                palette = np.vstack([UNASSIGNED_RGB, TERRITORY_RGB])
+                terr = np.zeros(len(parent), int) if territory is None else np.asarray(territory)
+                rgb = palette[np.clip(terr[kids], 0, len(palette) - 1)]
+            self._segments = (
+                xyz[parent[kids]],
+                xyz[kids],
+                rgb,
+                np.asarray(t.radius_mm, dtype=float)[kids],
+            )
+        self._refresh_marks()
+
+    def _vessels_near(self, name: str):
+        """(start, end, rgb, radius) of the vessel pieces within SLAB_MM of view ``name``'s
+        slice, in display voxel indices (None, ... when there are none to draw)."""
+        if self._segments is None or not self.tree_box.isChecked() or self.grid is None:
+            return None, None, None, None
+        a_mm, b_mm, rgb, radius = self._segments
+        g, pl = self.grid, self.planes[name]
+        a, b = g.world_mm_to_voxel(a_mm), g.world_mm_to_voxel(b_mm)
+        half = SLAB_MM / float(g.voxel_size_mm[pl.normal])
+        k = self._slice_of(name)
+        p, q, kept = slab_pieces(a, b, pl.normal, k - half, k + half)
+        return p, q, rgb[kept], radius[kept]
 
     def _show_root_status(self) -> None:
         st = self.doc.root_status()

@@ -18,7 +18,7 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
-from PySide6.QtCore import QPointF, QRectF, Qt, Signal
+from PySide6.QtCore import QLineF, QPointF, QRectF, Qt, Signal
 from PySide6.QtGui import QColor, QFont, QImage, QPainter, QPen
 from PySide6.QtWidgets import QSizePolicy, QWidget
 
@@ -104,6 +104,9 @@ class SliceView(QWidget):
         self._labels: dict[str, str] = {}
         self.cursor_ijk: np.ndarray | None = None
         self.inlets: tuple[InletMark, ...] = ()
+        #: the vessels near the slice: (M, 3) ends in continuous voxel index, (M, 3) RGB,
+        #: (M,) radius mm (see set_vessels)
+        self.vessels: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = None
         self.zoom = 1.0
         self.pan = QPointF(0.0, 0.0)
         self._drag: str | None = None  # "inlet", "pan", "window", "click"
@@ -131,6 +134,21 @@ class SliceView(QWidget):
         """The crosshair at ``cursor_ijk`` and the :class:`InletMark` s ``inlets``."""
         self.cursor_ijk = None if cursor_ijk is None else np.asarray(cursor_ijk, float)
         self.inlets = tuple(inlets)
+        self.update()
+
+    def set_vessels(self, a_ijk, b_ijk, rgb, radius_mm) -> None:
+        """Draw the vessel pieces ``a_ijk[m]`` -> ``b_ijk[m]`` (continuous voxel indices, near
+        this slice) in colour ``rgb[m]`` (0..255), as wide as their radius allows; None
+        (``a_ijk``) draws none."""
+        if a_ijk is None or len(a_ijk) == 0:
+            self.vessels = None
+        else:
+            self.vessels = (
+                np.asarray(a_ijk, float),
+                np.asarray(b_ijk, float),
+                np.asarray(rgb, np.uint8).reshape(-1, 3),
+                np.asarray(radius_mm, float),
+            )
         self.update()
 
     @property
@@ -179,6 +197,17 @@ class SliceView(QWidget):
     def voxel_to_widget(self, ijk) -> QPointF:
         return self.pixel_to_widget(*self.plane.voxel_to_pixel(ijk))
 
+    def voxels_to_widget(self, ijk: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Widget x and y of many continuous voxel indices (N, 3) at once."""
+        pl = self.plane
+        c, r = ijk[:, pl.col_axis], ijk[:, pl.row_axis]
+        if pl.col_flip:
+            c = pl.n_cols - 1 - c
+        if pl.row_flip:
+            r = pl.n_rows - 1 - r
+        s, o = self._scale(), self._origin()
+        return o.x() + (c + 0.5) * self._pixel_mm[0] * s, o.y() + (r + 0.5) * self._pixel_mm[1] * s
+
     def _inside(self, ijk: np.ndarray) -> bool:
         c, r = self.plane.voxel_to_pixel(ijk)
         return -0.5 <= c <= self.plane.n_cols - 0.5 and -0.5 <= r <= self.plane.n_rows - 0.5
@@ -195,6 +224,8 @@ class SliceView(QWidget):
         tl = self.pixel_to_widget(-0.5, -0.5)
         br = self.pixel_to_widget(self.plane.n_cols - 0.5, self.plane.n_rows - 0.5)
         p.drawImage(QRectF(tl, br), self._qimage)
+        if self.vessels is not None:
+            self._paint_vessels(p)
         if self.cursor_ijk is not None:
             c = self.voxel_to_widget(self.cursor_ijk)
             pen = QPen(QColor(60, 220, 60, 200))
@@ -211,6 +242,28 @@ class SliceView(QWidget):
         p.setBrush(Qt.BrushStyle.NoBrush)
         p.drawRect(QRectF(self.rect()).adjusted(1, 1, -1, -1))
         p.end()
+
+    def _paint_vessels(self, p: QPainter) -> None:
+        """The vessels near the slice, each in its colour (its inlet's, or for one tree its
+        territory's), 1-4 px wide by radius on screen."""
+        a, b, rgb, radius = self.vessels
+        ax, ay = self.voxels_to_widget(a)
+        bx, by = self.voxels_to_widget(b)
+        px_per_mm = self._scale()
+        width = np.clip(np.round(2.0 * radius * px_per_mm), 1, 4)
+        key = (rgb.astype(np.int64) @ np.array([65536, 256, 1])) * 8 + width.astype(np.int64)
+        groups = [np.flatnonzero(key == k) for k in np.unique(key)]
+        lines = [[QLineF(ax[i], ay[i], bx[i], by[i]) for i in sel] for sel in groups]
+        # a dark edge first, so that a vessel shows on any background (the blue of white
+        # matter, the white of a vessel in the angiogram)
+        for halo in (True, False):
+            for sel, group in zip(groups, lines):
+                colour = QColor(0, 0, 0, 150) if halo else QColor(*(int(v) for v in rgb[sel[0]]))
+                pen = QPen(colour)
+                pen.setWidthF(float(width[sel[0]]) + (2.0 if halo else 0.0))
+                pen.setCapStyle(Qt.PenCapStyle.RoundCap)
+                p.setPen(pen)
+                p.drawLines(group)
 
     def _paint_inlet(self, p: QPainter, m: InletMark, named: bool) -> None:
         """An inlet's marker in its colour: a ring and a cross, solid on its own slice and

@@ -10,12 +10,14 @@ import json
 import numpy as np
 from gui_helpers import hue_mask, quick
 from PySide6.QtCore import QPoint, QPointF, Qt
+from PySide6.QtGui import QImage
 
 from savo_gui.core.annealer import Annealer
 from savo_gui.gui import runs
 from savo_gui.gui.anneal_worker import best_of
 from savo_gui.gui.inlet_table import FLOW, MODE, NAME
 from savo_gui.gui.ortho_view import ADD_HINT, inlet_rgb
+from savo_gui.gui.tree_colours import TERRITORY_RGB, UNASSIGNED_RGB
 from savo_gui.model.forest import ROOT_NAME, Forest, Inlet
 from savo_gui.model.tree import VascularTree
 
@@ -252,6 +254,32 @@ def test_a_forest_of_three_trees_is_drawn_in_its_three_inlets_colours(demo_windo
     # the bottom view has anterior up: inlet 0 (front) above inlet 1 above inlet 2
     assert cols[0] < cols[1] < cols[2], cols
 
+    # and on the slices, each tree in its inlet's colour (the vessels near each slice)
+    w.slices.opacity_slider.setValue(0)  # no blue white matter under the blue tree
+    w.slices.set_cursor_world(forest.inlets[1].xyz_mm)
+    view = w.slices.views["sagittal"]
+    shown = {tuple(c) for c in view.vessels[2]}
+    assert shown == {inlet_rgb(0), inlet_rgb(1), inlet_rgb(2)}
+
+    def _picture(v):
+        img = v.grab().toImage().convertToFormat(QImage.Format.Format_RGB888)
+        a = np.frombuffer(img.constBits(), np.uint8).reshape(img.height(), img.bytesPerLine())
+        return a[:, : 3 * img.width()].reshape(img.height(), img.width(), 3)
+
+    with_tree = [hue_mask(_picture(view), inlet_rgb(k), tol_deg=10).sum() for k in range(3)]
+    w.slices.tree_box.setChecked(False)
+    assert view.vessels is None
+    without = [hue_mask(_picture(view), inlet_rgb(k), tol_deg=10).sum() for k in range(3)]
+    assert all(a > b + 20 for a, b in zip(with_tree, without)), (with_tree, without)
+    w.slices.tree_box.setChecked(True)
+
+    # Inspect analyses the selected inlet's tree (its morphometry is per tree)
+    w.doc.set_inlets(forest.inlets, 2)
+    w.analyse_current_tree()
+    assert "Inspect: the tree of inlet BA" in w.notifier.texts()
+    qtbot.waitUntil(lambda: w.inspect.result is not None and not w.inspect.busy, timeout=60_000)
+    assert w.inspect.territory_table.rowCount() == 3
+
     # a forest of one inlet is coloured as a single tree, by its territories (yellow first)
     w.show_tree(Forest.single(forest.trees[0]))
     qtbot.waitUntil(lambda: w.detail_settled, timeout=60_000)
@@ -260,6 +288,8 @@ def test_a_forest_of_three_trees_is_drawn_in_its_three_inlets_colours(demo_windo
     img = w.view3d.screenshot()
     assert hue_mask(img, (255, 217, 0)).sum() > 100
     assert hue_mask(img, inlet_rgb(1), tol_deg=10).sum() < 0.05 * counts[1]
+    palette = {tuple(int(v) for v in c) for c in np.vstack([UNASSIGNED_RGB, TERRITORY_RGB])}
+    assert {tuple(c) for c in view.vessels[2]} <= palette  # the slices say it alike
 
 
 def test_the_anneal_worker_yields_a_forest_for_several_inlets_and_a_tree_for_one(demo_window):
