@@ -125,6 +125,7 @@ class OrthoViewer(QWidget):
         self.adding = False
         #: the tree's segments (world mm ends, RGB, radius mm) for the slices (set_tree)
         self._segments: tuple | None = None
+        self._segment_voxels: tuple | None = None  # (grid, ends in its voxel indices)
         self._build()
         for v in self.views.values():
             v.clicked.connect(self._on_clicked)
@@ -448,6 +449,7 @@ class OrthoViewer(QWidget):
         """Draw ``tree`` (a model tree or a Forest; None: none) on the slices: a forest of
         several inlets each tree in its inlet's colour, one tree by ``territory`` (per node,
         as the 3-D mesh's) in the 3-D view's territory colours."""
+        self._segment_voxels = None
         if tree is None:
             self._segments = None
         else:
@@ -475,13 +477,19 @@ class OrthoViewer(QWidget):
         slice, in display voxel indices (None, ... when there are none to draw)."""
         if self._segments is None or not self.tree_box.isChecked() or self.grid is None:
             return None, None, None, None
-        a_mm, b_mm, rgb, radius = self._segments
         g, pl = self.grid, self.planes[name]
-        a, b = g.world_mm_to_voxel(a_mm), g.world_mm_to_voxel(b_mm)
+        if self._segment_voxels is None or self._segment_voxels[0] is not g:
+            a_mm, b_mm, rgb, radius = self._segments
+            self._segment_voxels = (g, g.world_mm_to_voxel(a_mm), g.world_mm_to_voxel(b_mm))
+        _g, a, b = self._segment_voxels
+        _a, _b, rgb, radius = self._segments
         half = SLAB_MM / float(g.voxel_size_mm[pl.normal])
         k = self._slice_of(name)
-        p, q, kept = slab_pieces(a, b, pl.normal, k - half, k + half)
-        return p, q, rgb[kept], radius[kept]
+        lo, hi = k - half, k + half
+        za, zb = a[:, pl.normal], b[:, pl.normal]
+        near = np.flatnonzero((np.minimum(za, zb) <= hi) & (np.maximum(za, zb) >= lo))
+        p, q, kept = slab_pieces(a[near], b[near], pl.normal, lo, hi)
+        return p, q, rgb[near[kept]], radius[near[kept]]
 
     def _show_root_status(self) -> None:
         st = self.doc.root_status()
@@ -649,6 +657,7 @@ class OrthoViewer(QWidget):
             "window": [float(self.window[0]), float(self.window[1])],
             "window_preset": self.window_preset,
             "pick_root": self.pick_root_box.isChecked(),
+            "tree_on_slices": self.tree_box.isChecked(),
         }
 
     def restore_view_state(self, state: dict) -> None:
@@ -658,6 +667,8 @@ class OrthoViewer(QWidget):
             self.opacity_slider.setValue(round(float(state["overlay_opacity"]) * 100))
         if "pick_root" in state:
             self.pick_root_box.setChecked(bool(state["pick_root"]))
+        if "tree_on_slices" in state:
+            self.tree_box.setChecked(bool(state["tree_on_slices"]))
         if state.get("window"):
             key = state.get("window_preset")
             self._set_window(*state["window"], key if key in WINDOW_PRESETS else None)

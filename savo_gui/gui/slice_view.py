@@ -252,16 +252,21 @@ class SliceView(QWidget):
         px_per_mm = self._scale()
         width = np.clip(np.round(2.0 * radius * px_per_mm), 1, 4)
         key = (rgb.astype(np.int64) @ np.array([65536, 256, 1])) * 8 + width.astype(np.int64)
+        ends = np.column_stack([ax, ay, bx, by])
         groups = [np.flatnonzero(key == k) for k in np.unique(key)]
-        lines = [[QLineF(ax[i], ay[i], bx[i], by[i]) for i in sel] for sel in groups]
-        # a dark edge first, so that a vessel shows on any background (the blue of white
-        # matter, the white of a vessel in the angiogram)
+        lines = [[QLineF(*e) for e in ends[sel].tolist()] for sel in groups]
+        # the wider vessels over a dark edge, so that they show on any background (the blue
+        # of white matter, the white of a vessel in the angiogram); the thin ones without
+        # (most of them: an edge each doubled the time the views took to draw)
         for halo in (True, False):
             for sel, group in zip(groups, lines):
+                w = float(width[sel[0]])
+                if halo and w < 2:
+                    continue
                 colour = QColor(0, 0, 0, 150) if halo else QColor(*(int(v) for v in rgb[sel[0]]))
                 pen = QPen(colour)
-                pen.setWidthF(float(width[sel[0]]) + (2.0 if halo else 0.0))
-                pen.setCapStyle(Qt.PenCapStyle.RoundCap)
+                pen.setWidthF(w + (2.0 if halo else 0.0))
+                pen.setCapStyle(Qt.PenCapStyle.RoundCap if w >= 2 else Qt.PenCapStyle.FlatCap)
                 p.setPen(pen)
                 p.drawLines(group)
 

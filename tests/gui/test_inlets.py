@@ -315,6 +315,7 @@ def test_a_session_round_trips_the_inlets(demo_window, make_window, tmp_path):
     w.doc.set_inlet_flow(1, "prescribed", 150.0)
     w.doc.add_inlet(root + (3.0, 10.0, 6.0), "ACA")
     w.slices.show_inlet(1)
+    w.slices.tree_box.setChecked(False)
     path = tmp_path / "s.savo.json"
     assert w.inputs.save_session(path)
     saved = json.loads(path.read_text())
@@ -325,6 +326,7 @@ def test_a_session_round_trips_the_inlets(demo_window, make_window, tmp_path):
     assert w2.doc.inlets[1].flow_ml_per_min == 150.0
     assert [w2.inlet_table.table.item(k, NAME).text() for k in range(3)] == ["ICA-L", "BA", "ACA"]
     assert [m.name for m in w2.slices.views["axial"].inlets] == ["ICA-L", "BA", "ACA"]
+    assert not w2.slices.tree_box.isChecked()
     # a session written before inlets (a root alone) opens with one inlet "root" there
     del saved["inlets"], saved["selected_inlet"]
     saved["root_mm"] = [-20.0, 4.0, -18.0]
