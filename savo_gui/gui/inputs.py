@@ -23,6 +23,7 @@ from savo_gui.io.demo import DEMO_NAMES, demo_name_for, load_demo
 from savo_gui.io.errors import SegmentationError
 from savo_gui.io.preparation import KIND_FILES, TissuePreparation
 from savo_gui.io.volumes import load_tissue
+from savo_gui.model.forest import Inlet
 
 from .notifier import USER_ERRORS, describe_error
 from .runs import DEMO_ANGIOGRAM, is_run_dir, open_run
@@ -96,8 +97,9 @@ class InputActions(QObject):
 
     # --- the demo and tissue ---
     def open_demo(self, name: str = DEMO_NAMES[0]) -> bool:
-        """Open the embedded demo ``name`` (one of :data:`~savo_gui.io.demo.DEMO_NAMES`); its
-        first inlet is the root (``self.w.demo_inlets`` holds them all)."""
+        """Open the embedded demo ``name`` (one of :data:`~savo_gui.io.demo.DEMO_NAMES`) with
+        its inlets (the hemisphere's root; the whole brain's ICA-L, ICA-R and BA), the first
+        selected (``self.w.demo_inlets`` holds them as the demo gives them)."""
         if self._busy("opening the demo"):
             return False
         ok = False
@@ -105,13 +107,18 @@ class InputActions(QObject):
         with self._guard(self.words(key, "Opening the demo")):
             demo = load_demo(name)
             source = {"kind": "demo"} if name == DEMO_NAMES[0] else {"kind": "demo", "name": name}
-            self.doc.set_tissue(demo.tissue, source, root_mm=demo.root_mm)
+            inlets = tuple(Inlet(n, xyz) for n, xyz in demo.inlets) or None
+            self.doc.set_tissue(demo.tissue, source, root_mm=demo.root_mm, inlets=inlets)
             self.doc.set_angiogram(demo.angiogram, None)  # comes with the demo: no path
             if self.doc.params.to_dict() == preset(DEFAULT_PRESET).to_dict():
                 self.w.form.select_preset("quick-preview")  # a first look within a minute
+            where = (
+                "root at the left ICA terminus"
+                if len(self.doc.inlets) == 1
+                else f"inlets {', '.join(i.name for i in self.doc.inlets)}"
+            )
             self.w.notifier.status(
-                f"Demo: {demo.tissue.summary()}; root at the left ICA terminus. Data licences: "
-                "Help > Demo data notices"
+                f"Demo: {demo.tissue.summary()}; {where}. Data licences: Help > Demo data notices"
             )
             self.w.demo_notices = dict(demo.notices)
             self.w.demo_inlets = demo.inlets

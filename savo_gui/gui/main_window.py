@@ -49,12 +49,10 @@ from .run_panel import RunPanel, format_duration
 from .runs import (
     NewRun,
     create_run,
-    inlets_need_newer_engine,
     new_run_path,
     offer_key,
     resume_candidate,
     resume_run,
-    run_inlets,
     run_source,
 )
 from .runs_panel import ResumeOffer, RunsPanel
@@ -314,7 +312,7 @@ class MainWindow(QMainWindow):
             return "open a tissue or the demo (File menu)"
         if self.doc.root_mm is None:
             return "click in a slice view to set the root"
-        why = self.doc.start_refusal() or inlets_need_newer_engine(self.doc.inlets)
+        why = self.doc.start_refusal()
         if why:
             return why
         if not self.form.valid:
@@ -677,9 +675,7 @@ class MainWindow(QMainWindow):
             source = run_source(
                 self.doc.tissue, self.doc.angiogram, self.doc.angiogram_path, self.doc.tissue_source
             )
-            rd = create_run(
-                out, ann.tissue, None, ann.params, ann.seed, source, inlets=run_inlets(ann)
-            )
+            rd = create_run(out, ann.tissue, ann.params, ann.seed, source, inlets=ann.inlets)
             rd.finish(ann)
         except USER_ERRORS as e:
             self.notifier.user_error("Saving the run", e)

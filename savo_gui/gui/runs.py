@@ -7,20 +7,16 @@ the run to offer at launch and gathers what the window shows when a run director
 
 from __future__ import annotations
 
-import inspect
 import re
 import time
 from dataclasses import dataclass, field
 from pathlib import Path
 
-import numpy as np
-
-from savo_gui.core.annealer import Annealer, CheckpointError
+from savo_gui.core.annealer import CheckpointError
 from savo_gui.io.lock import read_lock
 from savo_gui.io.preparation import KIND_FILES, PREPARATION_SOURCE_KEYS, TissuePreparation
 from savo_gui.io.rundir import RunDirectory, RunDirError, open_annealer
 from savo_gui.io.runlist import RunSummary, is_run_dir
-from savo_gui.model.forest import ROOT_NAME, Forest, Inlet
 
 __all__ = [
     "new_run_path",
@@ -28,10 +24,6 @@ __all__ = [
     "run_source",
     "create_run",
     "NewRun",
-    "engine_takes_inlets",
-    "inlets_need_newer_engine",
-    "run_inlets",
-    "best_forest",
     "resume_run",
     "open_run",
     "RunInfo",
@@ -105,45 +97,11 @@ def run_source(tissue, angiogram, angiogram_path, tissue_source: dict | None = N
     return source
 
 
-def engine_takes_inlets() -> bool:
-    """Whether the engine grows a forest (``RunDirectory.create`` and ``Annealer`` take
-    ``inlets=``, docs/run-directory.md); before it does, a run has one root."""
-    return all("inlets" in inspect.signature(f).parameters for f in (RunDirectory.create, Annealer))
-
-
-def _plain_root(inlets) -> bool:
-    """One free inlet named "root": the run of before inlets had names."""
-    return len(inlets) == 1 and inlets[0].name == ROOT_NAME and not inlets[0].prescribed
-
-
-def inlets_need_newer_engine(inlets) -> str:
-    """Why this engine cannot run ``inlets`` ("" when it can): several inlets, a named one
-    or a prescribed flow need the forest engine."""
-    if engine_takes_inlets() or len(inlets) <= 1 and not any(i.prescribed for i in inlets):
-        return ""
-    return (
-        f"this version grows one tree from one inlet; {len(inlets)} inlets "
-        "(or a prescribed flow) need a newer SAVO Studio: delete all but one inlet"
-    )
-
-
-def create_run(
-    out, tissue, root_mm, params, seed, source: dict | None = None, inlets=None
-) -> RunDirectory:
-    """A new run directory for ``root_mm`` or ``inlets`` (a sequence of Inlet); a single
-    unprescribed inlet is written as a root, as before inlets had names."""
+def create_run(out, tissue, params, seed, source: dict | None = None, *, inlets) -> RunDirectory:
+    """A new run directory for ``inlets`` (a sequence of Inlet; one named "root" is the run of
+    a single root, bit for bit)."""
     Path(out).parent.mkdir(parents=True, exist_ok=True)
-    if inlets:
-        inlets = tuple(inlets)
-        if engine_takes_inlets() and not _plain_root(inlets):
-            return RunDirectory.create(
-                out, tissue, None, params, seed, source=source, inlets=inlets
-            )
-        why = inlets_need_newer_engine(inlets)
-        if why:
-            raise RunDirError(why)
-        root_mm = inlets[0].xyz_mm
-    return RunDirectory.create(out, tissue, root_mm, params, seed, source=source)
+    return RunDirectory.create(out, tissue, None, params, seed, source=source, inlets=inlets)
 
 
 class NewRun:
@@ -155,26 +113,9 @@ class NewRun:
 
     def __call__(self):
         rd = create_run(
-            self.out, self.tissue, None, self.params, self.seed, self.source, self.inlets
+            self.out, self.tissue, self.params, self.seed, self.source, inlets=self.inlets
         )
         return rd.new_annealer(), rd
-
-
-def run_inlets(holder) -> tuple[Inlet, ...]:
-    """The inlets of a run directory or an annealer: its ``inlets`` (the forest engine), or
-    one named "root" at its ``root_mm``."""
-    inlets = getattr(holder, "inlets", None)
-    if inlets:
-        return tuple(inlets)
-    return (Inlet(ROOT_NAME, np.asarray(holder.root_mm, dtype=float)),)
-
-
-def best_forest(annealer) -> Forest:
-    """The annealer's best forest (``best_forest()`` of the forest engine), or its one tree
-    as a forest of one."""
-    if hasattr(annealer, "best_forest"):
-        return annealer.best_forest()
-    return Forest.single(annealer.best_tree(), run_inlets(annealer)[0])
 
 
 def resume_candidate(
@@ -218,7 +159,6 @@ def resume_run(path):
 class RunInfo:
     path: Path
     tissue: object
-    root_mm: object
     #: its inlets (tuple of Inlet): one named "root" for a run of one root
     inlets: tuple
     params: object
@@ -239,12 +179,13 @@ def open_run(path) -> RunInfo:
     rd = RunDirectory.open(path)
     status = rd.status()
     step = int(status.get("step", 0))
-    tree = rd.read_tree() if (rd.path / "tree.csv").is_file() else None
-    inlets = run_inlets(rd)
+    inlets = tuple(rd.inlets)
+    tree = None
+    if (rd.path / "tree.csv").is_file():
+        tree = rd.read_forest() if len(inlets) > 1 else rd.read_tree()
     return RunInfo(
         path=Path(path),
         tissue=rd.tissue,
-        root_mm=inlets[0].xyz_mm,
         inlets=inlets,
         params=rd.params,
         seed=int(rd.seed),

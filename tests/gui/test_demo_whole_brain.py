@@ -27,7 +27,13 @@ def test_the_file_menu_opens_either_demo_and_ctrl_d_stays_on_the_hemisphere(wind
     np.testing.assert_allclose(w.doc.root_mm, whole.inlets[0][1])  # ICA-L
     assert w.doc.angiogram.shape == whole.angiogram.shape
     assert [n for n, _ in w.demo_inlets] == ["ICA-L", "ICA-R", "BA"]
-    assert "whole brain" in w.notifier.messages("status")[-1].text
+    # the document has the three inlets, the first selected (issue 17's GUI)
+    assert [i.name for i in w.doc.inlets] == ["ICA-L", "ICA-R", "BA"] and w.doc.selected == 0
+    for inlet, (_n, xyz) in zip(w.doc.inlets, whole.inlets):
+        np.testing.assert_allclose(inlet.xyz_mm, xyz)
+    assert w.inlet_table.table.rowCount() == 3
+    status = w.notifier.messages("status")[-1].text
+    assert "whole brain" in status and "inlets ICA-L, ICA-R, BA" in status
     qtbot.waitUntil(lambda: w.slices.views["axial"]._qimage is not None, timeout=10_000)
 
     w.menu_actions["demo"].trigger()
@@ -35,6 +41,7 @@ def test_the_file_menu_opens_either_demo_and_ctrl_d_stays_on_the_hemisphere(wind
     assert w.doc.tissue.name == load_demo().tissue.name
     np.testing.assert_allclose(w.doc.root_mm, load_demo().root_mm)
     assert w.demo_inlets == (("root", tuple(load_demo().root_mm)),)
+    assert [i.name for i in w.doc.inlets] == ["root"]
 
 
 def test_a_session_of_the_whole_brain_demo_reopens_it(window, tmp_path):

@@ -209,11 +209,7 @@ def test_start_is_refused_naming_the_inlet_far_from_tissue_or_sharing_a_name(dem
     why = panel.why_label.text()
     assert "two inlets share the name 'root'" in why and not panel.start_button.isEnabled()
     w.doc.rename_inlet(1, "BA")
-    why = panel.why_label.text()
-    if runs.engine_takes_inlets():
-        assert why == "" and panel.start_button.isEnabled()
-    else:  # this engine grows one tree: said, not crashed on
-        assert "2 inlets" in why and "newer SAVO Studio" in why
+    assert panel.why_label.text() == "" and panel.start_button.isEnabled()
     # one inlet again: the run of before
     w.doc.delete_inlet(1)
     assert panel.start_button.isEnabled() and panel.why_label.text() == ""
@@ -294,17 +290,16 @@ def test_a_forest_of_three_trees_is_drawn_in_its_three_inlets_colours(demo_windo
 
 def test_the_anneal_worker_yields_a_forest_for_several_inlets_and_a_tree_for_one(demo_window):
     w = demo_window
-    forest = _forest_of_three(w)
-
-    class ForestAnnealer:  # the forest engine's face (forest_api.md)
-        inlets = forest.inlets
-
-        def best_forest(self):
-            return forest
-
-    ann = Annealer(w.doc.tissue, w.doc.root_mm, quick(steps=10**9, n_end=64), seed=0)
-    assert best_of(ForestAnnealer()) is forest
-    assert isinstance(best_of(ann), VascularTree)
+    root = w.doc.root_mm
+    inlets = (Inlet("ICA-L", root), Inlet("BA", root + (0.0, -20.0, 0.0)))
+    params = quick(steps=10**9, n_end=64)
+    two = Annealer(w.doc.tissue, None, params, seed=0, inlets=inlets)
+    two.run(2_000)
+    forest = best_of(two)
+    assert isinstance(forest, Forest) and forest.names == ("ICA-L", "BA")
+    assert forest.n_terminals_total == 64
+    one = Annealer(w.doc.tissue, root, params, seed=0)
+    assert isinstance(best_of(one), VascularTree)  # coloured by its territories, as before
 
 
 def test_a_session_round_trips_the_inlets(demo_window, make_window, tmp_path):
@@ -336,27 +331,34 @@ def test_a_session_round_trips_the_inlets(demo_window, make_window, tmp_path):
     assert w2.doc.inlets == (Inlet(ROOT_NAME, (-20.0, 4.0, -18.0)),)
 
 
-def test_a_new_run_is_made_with_the_inlets(demo_window, tmp_path, monkeypatch):
+def test_a_new_run_is_made_with_the_inlets_and_reopened_with_them(demo_window, tmp_path):
     w = demo_window
-    made = {}
-
-    def create(out, tissue, root_mm, params, seed, source=None, *, inlets=None):
-        made.update(root_mm=root_mm, inlets=inlets)
-        raise runs.RunDirError("stop here")
-
-    # one root: created as today, a root and no inlets=
-    monkeypatch.setattr(
-        runs.RunDirectory, "create", classmethod(lambda cls, *a, **k: create(*a, **k))
-    )
-    job = runs.NewRun(tmp_path / "r1", w.doc.tissue, w.doc.inlets, quick(), 0)
-    with np.testing.assert_raises(runs.RunDirError):
-        job()
-    np.testing.assert_allclose(made["root_mm"], w.doc.root_mm)
-    assert made["inlets"] is None
-    # several inlets on the forest engine: inlets= and no root
-    monkeypatch.setattr(runs, "engine_takes_inlets", lambda: True)
-    w.doc.add_inlet(w.doc.root_mm + (0.0, -20.0, 0.0), "BA")
-    job = runs.NewRun(tmp_path / "r2", w.doc.tissue, w.doc.inlets, quick(), 0)
-    with np.testing.assert_raises(runs.RunDirError):
-        job()
-    assert made["root_mm"] is None and made["inlets"] == w.doc.inlets
+    root = w.doc.root_mm.copy()
+    # one inlet "root": the run of before (params.toml's [run] root_mm is that inlet)
+    ann, rd = runs.NewRun(tmp_path / "r1", w.doc.tissue, w.doc.inlets, quick(), 0)()
+    assert rd.inlets == w.doc.inlets and ann.inlets == w.doc.inlets
+    np.testing.assert_allclose(rd.root_mm, root)
+    # three, one prescribed: all of them in the run directory and the annealer
+    w.doc.rename_inlet(0, "ICA-L")
+    w.doc.add_inlet(root + (0.0, -20.0, 0.0), "BA")
+    w.doc.set_inlet_flow(1, "prescribed", 150.0)
+    w.doc.add_inlet(root + (0.0, 20.0, 5.0), "ACA")
+    out = tmp_path / "r3"
+    ann, rd = runs.NewRun(out, w.doc.tissue, w.doc.inlets, quick(n_end=64), 0)()
+    assert rd.inlets == w.doc.inlets and ann.inlets == w.doc.inlets
+    ann.run(5_000)
+    rd.finish(ann)
+    forest = best_of(ann)
+    assert isinstance(forest, Forest) and forest.names == ("ICA-L", "BA", "ACA")
+    # reopened: the same inlets in the document and the table, its forest drawn by inlet
+    w2 = w
+    assert w2.inputs.open_run_dir(out), w2.notifier.texts()
+    assert w2.doc.inlets == rd.inlets and w2.doc.selected == 0
+    assert w2.inlet_table.table.item(1, NAME).text() == "BA"
+    assert isinstance(w2.tree, Forest) and w2.tree.names == ("ICA-L", "BA", "ACA")
+    # stopped with these inlets: Start resumes it; an inlet moved, and it is a new run
+    assert w2.resumable()
+    w2.doc.move_inlet(2, root + (0.0, 22.0, 5.0))
+    assert not w2.resumable()
+    w2.menu_actions["undo"].trigger()
+    assert w2.resumable()
