@@ -330,6 +330,8 @@ class MainWindow(QMainWindow):
         )
         # the parameters of a run under way cannot change: the form waits for the next run
         self.form.setEnabled(not self.controller.active)
+        self.inlet_table.setEnabled(not self.controller.active)  # nor its inlets
+        self.slices.set_inlets_locked(self.controller.active)
         self.form.setToolTip(
             "The parameters of the run under way; stop it to change them for the next run"
             if self.controller.active

@@ -93,6 +93,13 @@ def slab_pieces(a, b, normal: int, lo: float, hi: float):
     return a[kept] + t0[kept, None] * d, a[kept] + t1[kept, None] * d, kept
 
 
+#: said when a click, a drag or a key would change the inlets of the run under way
+LOCKED_HINT = (
+    "The inlets of the run under way cannot change: stop it to move, add or delete one "
+    "(the click moved the crosshair)"
+)
+
+
 def inlet_rgb(k: int) -> tuple[int, int, int]:
     """Inlet ``k``'s colour, 0..255 (the slice markers, the 3-D trees, the inlet table)."""
     return tuple(int(round(255 * c)) for c in inlet_colour(k))
@@ -123,6 +130,8 @@ class OrthoViewer(QWidget):
         self._slices_sent = None
         #: the next click (not Shift+click) adds an inlet (A, or Add inlet)
         self.adding = False
+        #: a run is under way: its inlets stay as they are (clicks only move the crosshair)
+        self.inlets_locked = False
         #: the tree's segments (world mm ends, RGB, radius mm) for the slices (set_tree)
         self._segments: tuple | None = None
         self._segment_voxels: tuple | None = None  # (grid, ends in its voxel indices)
@@ -569,9 +578,20 @@ class OrthoViewer(QWidget):
             self.set_cursor_world(self.doc.root_mm)
 
     # --- clicks and drags ---
+    def set_inlets_locked(self, on: bool) -> None:
+        """While a run is under way its inlets cannot change (as its parameters cannot)."""
+        self.inlets_locked = bool(on)
+        if on and self.adding:
+            self._set_adding(False)
+
+    def _locked(self) -> bool:
+        if self.inlets_locked:
+            self.status.emit(LOCKED_HINT)
+        return self.inlets_locked
+
     def _on_clicked(self, ijk, navigate_only: bool) -> None:
         self.set_cursor_voxel(ijk)
-        if navigate_only:
+        if navigate_only or (self.pick_root_box.isChecked() or self.adding) and self._locked():
             return
         if self.adding:
             self._set_adding(False)
@@ -584,16 +604,20 @@ class OrthoViewer(QWidget):
             self.doc.push_root(self.grid.voxel_to_world_mm(ijk))
 
     def _on_inlet_dragged(self, k: int, ijk) -> None:
-        self.doc.drag_inlet(k, self.grid.voxel_to_world_mm(ijk))
+        if not self.inlets_locked:
+            self.doc.drag_inlet(k, self.grid.voxel_to_world_mm(ijk))
 
     def _on_inlet_dropped(self, k: int, ijk) -> None:
-        self.doc.drop_inlet(k, self.grid.voxel_to_world_mm(ijk))
+        if not self._locked():
+            self.doc.drop_inlet(k, self.grid.voxel_to_world_mm(ijk))
 
     # --- adding and deleting inlets ---
     def arm_add(self) -> None:
         """The next click in a slice view (not Shift+click) adds an inlet there."""
         if self.doc.tissue is None:
             self.status.emit("Add inlet: open a tissue or the demo first (File menu)")
+            return
+        if self._locked():
             return
         self._set_adding(True)
         self.status.emit(ADD_HINT)
@@ -617,6 +641,8 @@ class OrthoViewer(QWidget):
         k = self.doc.selected
         if k is None:
             self.status.emit("No inlet to delete")
+            return
+        if self._locked():
             return
         name = self.doc.inlets[k].name
         self.doc.delete_inlet(k)

@@ -362,3 +362,33 @@ def test_a_new_run_is_made_with_the_inlets_and_reopened_with_them(demo_window, t
     assert not w2.resumable()
     w2.menu_actions["undo"].trigger()
     assert w2.resumable()
+
+
+def test_the_inlets_of_a_run_under_way_cannot_change(demo_window, qtbot):
+    w = demo_window
+    view = w.slices.views["axial"]
+    w.slices.set_cursor_world(w.doc.root_mm)
+    w.form.set_params(quick(steps=10**9, n_end=64))
+    before = w.doc.inlets
+    w.start_run()
+    qtbot.waitUntil(lambda: w.controller.state == "running", timeout=60_000)
+    assert not w.inlet_table.isEnabled()
+    p, _at = _on_slice(w, "axial", 30, 20)
+    _click(qtbot, view, p)
+    assert w.doc.inlets == before  # the click moved the crosshair only
+    np.testing.assert_allclose(
+        w.slices.cursor_world_mm,
+        w.slices.grid.voxel_to_world_mm(view.widget_to_voxel(QPointF(p))),
+        atol=1e-6,
+    )
+    assert "inlets of the run under way cannot change" in w.notifier.texts()
+    view.setFocus()
+    qtbot.keyClick(view, Qt.Key.Key_A)
+    assert not w.slices.adding
+    qtbot.keyClick(view, Qt.Key.Key_Delete)
+    assert w.doc.inlets == before
+    w.controller.stop()
+    qtbot.waitUntil(lambda: w.controller.state == "stopped", timeout=60_000)
+    assert w.inlet_table.isEnabled()
+    _click(qtbot, view, p)
+    assert w.doc.inlets != before  # stopped: the click moves the root again
