@@ -42,6 +42,7 @@ from .inspect_panel import InspectPanel
 from .menus import build_menus
 from .mesh_builder import MeshBuilder, MeshRequest
 from .notifier import NO_TREE, USER_ERRORS, Notifier
+from .occlusion_view import OcclusionActions
 from .ortho_view import OrthoViewer
 from .param_form import ParamForm
 from .plots import LivePlots
@@ -134,6 +135,7 @@ class MainWindow(QMainWindow):
         self._offer_made = False  # the offer to resume a run is made once, at launch
         self.inputs = InputActions(self)
         self.exports = ExportActions(self)
+        self.occlusion = OcclusionActions(self)
         self._build_layout()
         build_menus(self)
         self._connect()
@@ -233,6 +235,7 @@ class MainWindow(QMainWindow):
         self.run_panel.browseRequested.connect(self._browse_runs_folder)
         self.run_panel.seed_spin.valueChanged.connect(self._on_seed)
         self.controller.stateChanged.connect(self._on_state)
+        self.controller.stateChanged.connect(self.occlusion.on_state)
         self.controller.updated.connect(self._on_update)
         self.controller.failed.connect(self._on_failed)
         self.view3d.screenshotRequested.connect(self.exports.screenshot_dialog)
@@ -346,6 +349,7 @@ class MainWindow(QMainWindow):
             ("stop", panel.stop_button),
         ):
             self.menu_actions[key].setEnabled(button.isEnabled())
+        self.menu_actions["occlude"].setEnabled(not self.occlusion.available())
 
     def _estimate(self) -> str:
         """How long a new run of the form's parameters would take at the steps/s of the last
@@ -405,6 +409,20 @@ class MainWindow(QMainWindow):
             )
             self.plots.clear()
             self.notifier.status(f"Starting a run in {out}")
+        self._start_job(job)
+
+    def launch(self, make_run, status: str) -> None:
+        """Start another kind of run (``make_run()`` -> (annealer, run directory), called in
+        the worker: the what-if of an occlusion) in the window's run loop."""
+        if self.controller.active:
+            return
+        gc.freeze()  # as start_run
+        self._origin = None  # not the document's run: Start makes a new one
+        self.plots.clear()
+        self.notifier.status(status)
+        self._start_job(AnnealJob(make_run=make_run, live=self.recipe, gate=self.render_gate))
+
+    def _start_job(self, job: AnnealJob) -> None:
         self._warned.clear()
         # the Inspect tab held the previous tree's results: gone, and the tree with them
         self.tree, self.tree_values = None, {}

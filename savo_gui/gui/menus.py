@@ -164,6 +164,17 @@ def build_menus(w) -> None:
     _act(w, r, "pause", "&Pause", w.controller.pause, "F6")
     _act(w, r, "resume", "&Resume", w.controller.resume, "F7")
     _act(w, r, "stop", "S&top", w.controller.stop, "F8")
+    r.addSeparator()
+    _act(
+        w,
+        r,
+        "occlude",
+        "&What if an inlet is blocked...",
+        w.occlusion.ask,
+        None,
+        "Anneal the open run's forest again without one inlet (or with its flow reduced), "
+        "as a run of its own, and show the territories before and after side by side",
+    )
 
     x = mb.addMenu("E&xport")
     for kind, (text, _filter, _ending) in EXPORTS.items():

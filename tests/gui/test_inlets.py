@@ -18,6 +18,7 @@ from savo_gui.gui.anneal_worker import best_of
 from savo_gui.gui.inlet_table import FLOW, MODE, NAME
 from savo_gui.gui.ortho_view import ADD_HINT, inlet_rgb
 from savo_gui.gui.tree_colours import TERRITORY_RGB, UNASSIGNED_RGB
+from savo_gui.io.rundir import RunDirectory
 from savo_gui.model.forest import ROOT_NAME, Forest, Inlet
 from savo_gui.model.tree import VascularTree
 
@@ -392,3 +393,36 @@ def test_the_inlets_of_a_run_under_way_cannot_change(demo_window, qtbot):
     assert w.inlet_table.isEnabled()
     _click(qtbot, view, p)
     assert w.doc.inlets != before  # stopped: the click moves the root again
+
+
+def test_what_if_an_inlet_is_blocked_shows_the_territories_before_and_after(
+    demo_window, qtbot, tmp_path
+):
+    w = demo_window
+    root = w.doc.root_mm.copy()
+    inlets = (Inlet("ICA-L", root), Inlet("BA", root + (0.0, -25.0, 0.0)))
+    out = tmp_path / "two"
+    ann, rd = runs.NewRun(out, w.doc.tissue, inlets, quick(steps=40_000, n_end=64), 0)()
+    while not ann.done:
+        rd.record(ann.run(20_000))
+    rd.finish(ann)
+    assert not w.menu_actions["occlude"].isEnabled()  # no run open yet
+    assert w.inputs.open_run_dir(out), w.notifier.texts()
+    assert w.menu_actions["occlude"].isEnabled()
+
+    assert w.occlusion.start("BA")
+    qtbot.waitUntil(lambda: w.controller.state == "finished", timeout=120_000)
+    qtbot.waitUntil(lambda: w.occlusion.dialog is not None, timeout=120_000)
+    after = RunDirectory.open(w.doc.run_dir)
+    assert after.path != out and [i.name for i in after.inlets] == ["ICA-L"]
+    assert (after.path / "territory_shift.nii.gz").is_file()
+    d = w.occlusion.dialog
+    before_img, after_img = d.images
+    # labels: 0 outside the tissue, 1 ICA-L, 2 BA; after the block no tissue is BA's
+    assert set(np.unique(before_img)) == {0, 1, 2}
+    assert set(np.unique(after_img)) == {0, 1}
+    assert np.array_equal(before_img > 0, after_img > 0)  # the same tissue
+    changed_ml = float(w.occlusion.shift.changed.sum() * w.occlusion.shift.voxel_ml)
+    assert changed_ml > 1.0 and "BA -> ICA-L" in d.summary.text()
+    assert f"{changed_ml:.1f} ml" in d.summary.text()
+    d.close()
