@@ -30,21 +30,32 @@ from PySide6.QtWidgets import (
 )
 
 from savo_gui.core.annealer import Annealer
+from savo_gui.model.forest import Forest
 
 from .anneal_worker import AnnealJob
 from .controller import AnnealController
 from .document import Document
 from .exports import ExportActions
+from .inlet_table import InletTable
 from .inputs import InputActions
 from .inspect_panel import InspectPanel
 from .menus import build_menus
 from .mesh_builder import MeshBuilder, MeshRequest
 from .notifier import NO_TREE, USER_ERRORS, Notifier
+from .occlusion_view import OcclusionActions
 from .ortho_view import OrthoViewer
 from .param_form import ParamForm
 from .plots import LivePlots
 from .run_panel import RunPanel, format_duration
-from .runs import create_run, new_run_path, offer_key, resume_candidate, resume_run, run_source
+from .runs import (
+    NewRun,
+    create_run,
+    new_run_path,
+    offer_key,
+    resume_candidate,
+    resume_run,
+    run_source,
+)
 from .runs_panel import ResumeOffer, RunsPanel
 from .settings import AppSettings
 from .threads import RenderGate
@@ -112,6 +123,7 @@ class MainWindow(QMainWindow):
         self.render_gate = RenderGate()
         self.view3d = TreeView3D(gate=self.render_gate)
         self.form = ParamForm(self.doc.params)
+        self.inlet_table = InletTable(self.doc)
         self.run_panel = RunPanel()
         self.tissue_label = TissueLabel(self.doc)  # the tissue a run anneals, as prepared
         self.run_panel.folder_edit.setText(self.settings.runs_folder())
@@ -123,6 +135,7 @@ class MainWindow(QMainWindow):
         self._offer_made = False  # the offer to resume a run is made once, at launch
         self.inputs = InputActions(self)
         self.exports = ExportActions(self)
+        self.occlusion = OcclusionActions(self)
         self._build_layout()
         build_menus(self)
         self._connect()
@@ -151,6 +164,7 @@ class MainWindow(QMainWindow):
         col.setContentsMargins(0, 0, 0, 0)
         col.addWidget(self.tissue_label)
         col.addWidget(self.run_panel)
+        col.addWidget(self.inlet_table)
         col.addWidget(self.form, 1)
         # the progress line grows as a run goes (steps, rate, ETA, temperature): it wraps
         # instead of widening the dock (and with it the window)
@@ -206,7 +220,9 @@ class MainWindow(QMainWindow):
         self.slices.status.connect(self.notifier.status)
         self.slices.slicesMoved.connect(self.view3d.set_slice_planes)
         self.doc.tissueChanged.connect(self._on_tissue)
-        self.doc.rootChanged.connect(self._on_root)
+        self.doc.inletsChanged.connect(self._on_root)
+        self.inlet_table.chosen.connect(self.slices.show_inlet)
+        self.inlet_table.addRequested.connect(self.slices.arm_add)
         self.doc.runDirChanged.connect(self._update_start)
         self.form.paramsChanged.connect(self._on_params)
         self.form.paramsCommitted.connect(self.doc.push_params)
@@ -219,6 +235,7 @@ class MainWindow(QMainWindow):
         self.run_panel.browseRequested.connect(self._browse_runs_folder)
         self.run_panel.seed_spin.valueChanged.connect(self._on_seed)
         self.controller.stateChanged.connect(self._on_state)
+        self.controller.stateChanged.connect(self.occlusion.on_state)
         self.controller.updated.connect(self._on_update)
         self.controller.failed.connect(self._on_failed)
         self.view3d.screenshotRequested.connect(self.exports.screenshot_dialog)
@@ -245,6 +262,7 @@ class MainWindow(QMainWindow):
         t = self.doc.tissue
         self.tree = None
         self.tree_values = {}
+        self.slices.set_tree(None)
         self.plots.clear()
         self.inspect.clear()
         if t is not None:
@@ -255,7 +273,7 @@ class MainWindow(QMainWindow):
 
     def _on_root(self) -> None:
         # what the root's place means is the line under the slice views (OrthoViewer)
-        self.view3d.set_root(self.doc.root_mm)
+        self.view3d.set_inlets(self.doc.inlets, self.doc.selected)
         self._update_start()
 
     def _on_params(self, params) -> None:
@@ -289,8 +307,7 @@ class MainWindow(QMainWindow):
         return (
             o["params"] == self.doc.params.to_dict()
             and o["seed"] == self.doc.seed
-            and self.doc.root_mm is not None
-            and np.allclose(o["root_mm"], self.doc.root_mm)
+            and o["inlets"] == self.doc.inlets
         )
 
     def _why_not(self) -> str:
@@ -298,9 +315,9 @@ class MainWindow(QMainWindow):
             return "open a tissue or the demo (File menu)"
         if self.doc.root_mm is None:
             return "click in a slice view to set the root"
-        root = self.doc.root_status()
-        if root.blocks_start:
-            return root.reason
+        why = self.doc.start_refusal()
+        if why:
+            return why
         if not self.form.valid:
             return "fix the marked parameters"
         return ""
@@ -316,6 +333,8 @@ class MainWindow(QMainWindow):
         )
         # the parameters of a run under way cannot change: the form waits for the next run
         self.form.setEnabled(not self.controller.active)
+        self.inlet_table.setEnabled(not self.controller.active)  # nor its inlets
+        self.slices.set_inlets_locked(self.controller.active)
         self.form.setToolTip(
             "The parameters of the run under way; stop it to change them for the next run"
             if self.controller.active
@@ -330,6 +349,7 @@ class MainWindow(QMainWindow):
             ("stop", panel.stop_button),
         ):
             self.menu_actions[key].setEnabled(button.isEnabled())
+        self.menu_actions["occlude"].setEnabled(not self.occlusion.available())
 
     def _estimate(self) -> str:
         """How long a new run of the form's parameters would take at the steps/s of the last
@@ -368,13 +388,13 @@ class MainWindow(QMainWindow):
             self._origin = {
                 "params": self.doc.params.to_dict(),
                 "seed": self.doc.seed,
-                "root_mm": np.array(self.doc.root_mm, dtype=float),
+                "inlets": self.doc.inlets,
             }
             job = AnnealJob(
-                make_run=_NewRun(
+                make_run=NewRun(
                     out,
                     self.doc.tissue,
-                    self.doc.root_mm,
+                    self.doc.inlets,
                     self.doc.params,
                     self.doc.seed,
                     run_source(
@@ -389,6 +409,20 @@ class MainWindow(QMainWindow):
             )
             self.plots.clear()
             self.notifier.status(f"Starting a run in {out}")
+        self._start_job(job)
+
+    def launch(self, make_run, status: str) -> None:
+        """Start another kind of run (``make_run()`` -> (annealer, run directory), called in
+        the worker: the what-if of an occlusion) in the window's run loop."""
+        if self.controller.active:
+            return
+        gc.freeze()  # as start_run
+        self._origin = None  # not the document's run: Start makes a new one
+        self.plots.clear()
+        self.notifier.status(status)
+        self._start_job(AnnealJob(make_run=make_run, live=self.recipe, gate=self.render_gate))
+
+    def _start_job(self, job: AnnealJob) -> None:
         self._warned.clear()
         # the Inspect tab held the previous tree's results: gone, and the tree with them
         self.tree, self.tree_values = None, {}
@@ -559,6 +593,7 @@ class MainWindow(QMainWindow):
         self._shown_level = req.level
         self._shown_fill = float(req.extras.get("fill_mm2", 0.0))
         self.tree_values = req.extras
+        self.slices.set_tree(req.tree, req.extras.get("territory"))
         self.view3d.show_detail(req.level)
         self.view3d.set_tree_mesh(req.mesh, on_drawn=on_drawn)
 
@@ -660,7 +695,7 @@ class MainWindow(QMainWindow):
             source = run_source(
                 self.doc.tissue, self.doc.angiogram, self.doc.angiogram_path, self.doc.tissue_source
             )
-            rd = create_run(out, ann.tissue, ann.root_mm, ann.params, ann.seed, source)
+            rd = create_run(out, ann.tissue, ann.params, ann.seed, source, inlets=ann.inlets)
             rd.finish(ann)
         except USER_ERRORS as e:
             self.notifier.user_error("Saving the run", e)
@@ -673,6 +708,7 @@ class MainWindow(QMainWindow):
     def show_tree(self, tree) -> None:
         self.tree = tree
         self._shown_level = None
+        self._shown_fill = 0.0  # another tree: its coarsest level is drawn, whatever the last cost
         self._show_still(tree)
         self._tree_settled()
 
@@ -693,13 +729,19 @@ class MainWindow(QMainWindow):
             self.notifier.status(NO_TREE)
             return
         self._inspect_stale = False
-        self.inspect.show_tree(self.tree, self.doc.tissue, self.doc.params, self.doc.seed)
+        tree = self.tree
+        if isinstance(tree, Forest):  # the morphometry is per tree: the selected inlet's
+            k = min(self.doc.selected or 0, tree.n_inlets - 1)
+            if tree.n_inlets > 1:
+                self.notifier.status(f"Inspect: the tree of inlet {tree.inlets[k].name}")
+            tree = tree.trees[k]
+        self.inspect.show_tree(tree, self.doc.tissue, self.doc.params, self.doc.seed)
 
-    def set_origin(self, params: dict, seed: int, root_mm, finished: bool) -> None:
+    def set_origin(self, params: dict, seed: int, inlets, finished: bool) -> None:
         self._origin = {
             "params": params,
             "seed": seed,
-            "root_mm": np.asarray(root_mm, float),
+            "inlets": tuple(inlets),
             "finished": finished,
         }
         self._update_start()
@@ -786,18 +828,6 @@ def _finer(level):
     if level is None:
         return "none"
     return None if level <= 0 else level - 1
-
-
-class _NewRun:
-    """Creates the run directory and the annealer (called in the worker thread)."""
-
-    def __init__(self, out, tissue, root_mm, params, seed, source=None):
-        self.out, self.tissue, self.root_mm = Path(out), tissue, np.array(root_mm, float)
-        self.params, self.seed, self.source = params, int(seed), source
-
-    def __call__(self):
-        rd = create_run(self.out, self.tissue, self.root_mm, self.params, self.seed, self.source)
-        return Annealer(self.tissue, self.root_mm, self.params, self.seed), rd
 
 
 class _ResumeRun:

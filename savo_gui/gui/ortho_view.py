@@ -1,8 +1,12 @@
 """Three linked orthogonal slice views of the document's tissue and angiogram.
 
 A shared crosshair (the cursor, a continuous voxel index) picks the slice of every view;
-clicking sets the root through the document's undo stack; the line under the views says where
-the root is and whether Start can use it (coloured by :attr:`RootStatus.level`); the readout
+clicking moves the selected inlet (the root, for one) through the document's undo stack, a
+click on an inlet's marker selects it and a drag moves it; A (or Add inlet in the inlet
+table) makes the next click add an inlet, Delete removes the selected one. Every inlet is
+drawn in its colour (:func:`~savo_gui.model.forest.inlet_colour`). The line under the views
+says where the selected inlet is and whether Start can use it (coloured by
+:attr:`RootStatus.level`); the readout
 shows the voxel index, world mm and value under the pointer (and clears when the pointer leaves
 the image); the go-to box moves the cursor to a typed world point.
 The window (the width of the grey ramp) and level (its centre) are numbers to read and type,
@@ -30,9 +34,10 @@ from PySide6.QtWidgets import (
 )
 
 from savo_gui.io.angiogram import maximum_intensity_projection
+from savo_gui.model.forest import Forest, inlet_colour
 
 from .document import Document
-from .slice_view import SliceView
+from .slice_view import InletMark, SliceView
 from .slicing import (
     PLANE_COLOURS,
     WINDOW_PRESETS,
@@ -43,8 +48,10 @@ from .slicing import (
     preset_window,
     window_level,
 )
+from .tree_colours import INLET_RGB, TERRITORY_RGB, UNASSIGNED_RGB
+from .tree_geometry import drawable
 
-__all__ = ["OrthoViewer", "BACKGROUNDS"]
+__all__ = ["OrthoViewer", "BACKGROUNDS", "ADD_HINT", "inlet_rgb", "slab_pieces", "SLAB_MM"]
 
 #: background choices: label map as grey values, the angiogram slice, the angiogram's MIP
 BACKGROUNDS = ("labels", "angiogram", "angiogram MIP")
@@ -57,6 +64,45 @@ ROOT_LINE_COLOURS = {
     "error": ("#8b0000", "#ffd4d1"),
 }
 READOUT_HINT = "point at a slice for its values"
+#: the line under the views while the next click adds an inlet
+ADD_HINT = (
+    "Add inlet: click in a slice view where the artery enters (Shift+click only moves the "
+    "crosshair; Esc cancels)."
+)
+
+
+#: the slice views draw the tree's vessels within this distance (mm) of the slice shown
+SLAB_MM = 2.0
+
+
+def slab_pieces(a, b, normal: int, lo: float, hi: float):
+    """The parts of segments ``a[m]`` -> ``b[m]`` ((M, 3) points) whose coordinate ``normal``
+    lies in [lo, hi]: ``(start, end, kept)``, ``kept`` the indices of the segments that
+    reach into the slab."""
+    za, zb = a[:, normal], b[:, normal]
+    dz = zb - za
+    flat = dz == 0
+    with np.errstate(divide="ignore", invalid="ignore"):
+        t_lo = np.where(flat, 0.0, (lo - za) / np.where(flat, 1.0, dz))
+        t_hi = np.where(flat, 1.0, (hi - za) / np.where(flat, 1.0, dz))
+    t0 = np.clip(np.minimum(t_lo, t_hi), 0.0, 1.0)
+    t1 = np.clip(np.maximum(t_lo, t_hi), 0.0, 1.0)
+    reach = np.where(flat, (za >= lo) & (za <= hi), t1 > t0)
+    kept = np.flatnonzero(reach)
+    d = (b - a)[kept]
+    return a[kept] + t0[kept, None] * d, a[kept] + t1[kept, None] * d, kept
+
+
+#: said when a click, a drag or a key would change the inlets of the run under way
+LOCKED_HINT = (
+    "The inlets of the run under way cannot change: stop it to move, add or delete one "
+    "(the click moved the crosshair)"
+)
+
+
+def inlet_rgb(k: int) -> tuple[int, int, int]:
+    """Inlet ``k``'s colour, 0..255 (the slice markers, the 3-D trees, the inlet table)."""
+    return tuple(int(round(255 * c)) for c in inlet_colour(k))
 
 
 class OrthoViewer(QWidget):
@@ -82,19 +128,30 @@ class OrthoViewer(QWidget):
         self._mips: dict[str, np.ndarray] = {}
         self._value_range: tuple[float, float] = (0.0, 2.0)
         self._slices_sent = None
+        #: the next click (not Shift+click) adds an inlet (A, or Add inlet)
+        self.adding = False
+        #: a run is under way: its inlets stay as they are (clicks only move the crosshair)
+        self.inlets_locked = False
+        #: the tree's segments (world mm ends, RGB, radius mm) for the slices (set_tree)
+        self._segments: tuple | None = None
+        self._segment_voxels: tuple | None = None  # (grid, ends in its voxel indices)
         self._build()
         for v in self.views.values():
             v.clicked.connect(self._on_clicked)
             v.hovered.connect(self._on_hovered)
-            v.rootDragged.connect(self._on_root_dragged)
-            v.rootDropped.connect(self._on_root_dropped)
+            v.inletPicked.connect(self.show_inlet)
+            v.inletDragged.connect(self._on_inlet_dragged)
+            v.inletDropped.connect(self._on_inlet_dropped)
+            v.addRequested.connect(self.arm_add)
+            v.deleteRequested.connect(self.delete_selected)
+            v.cancelRequested.connect(self.cancel_add)
             v.stepRequested.connect(self._on_step)
             v.windowDragged.connect(self._on_window_drag)
         doc.tissueChanged.connect(self._on_tissue)
         doc.angiogramChanged.connect(self._on_angiogram)
-        doc.rootChanged.connect(self._refresh_marks)
-        doc.rootRestored.connect(self._follow_root)
-        for sig in (doc.rootChanged, doc.tissueChanged, doc.angiogramChanged):
+        doc.inletsChanged.connect(self._refresh_marks)
+        doc.inletsRestored.connect(self._follow_root)
+        for sig in (doc.inletsChanged, doc.tissueChanged, doc.angiogramChanged):
             sig.connect(self._show_root_status)
         self._show_root_status()
 
@@ -121,10 +178,20 @@ class OrthoViewer(QWidget):
         self.opacity_slider.valueChanged.connect(self._render_all)
         form.addRow("Overlay", self.opacity_slider)
         self._build_window_controls(form)
-        self.pick_root_box = QCheckBox("Click sets the root")
+        self.tree_box = QCheckBox("Show the tree on the slices")
+        self.tree_box.setChecked(True)
+        self.tree_box.setToolTip(
+            f"The vessels within {SLAB_MM:g} mm of each slice, each in its inlet's colour (one "
+            "tree: in its territories' colours, as in the 3-D view)"
+        )
+        self.tree_box.toggled.connect(self._refresh_marks)
+        form.addRow(self.tree_box)
+        self.pick_root_box = QCheckBox("Click moves the selected inlet")
         self.pick_root_box.setChecked(True)
         self.pick_root_box.setToolTip(
-            "Off: clicks only move the crosshair (Shift+click always does)"
+            "A click moves the selected inlet (the root) there; off: clicks only move the "
+            "crosshair (Shift+click always does). A then a click adds an inlet; a click on an "
+            "inlet's marker selects it, a drag moves it; Delete removes the selected one"
         )
         form.addRow(self.pick_root_box)
         self.goto_edit = QLineEdit()
@@ -378,15 +445,73 @@ class OrthoViewer(QWidget):
         g = self.grid
         if g is None or self.cursor_ijk is None:
             return
-        root_ijk = None if self.doc.root_mm is None else g.world_mm_to_voxel(self.doc.root_mm)
-        for v in self.views.values():
-            v.set_marks(self.cursor_ijk, root_ijk)
+        marks = [
+            InletMark(g.world_mm_to_voxel(i.xyz_mm), i.name, inlet_rgb(k), k == self.doc.selected)
+            for k, i in enumerate(self.doc.inlets)
+        ]
+        for name, v in self.views.items():
+            v.set_marks(self.cursor_ijk, marks)
+            v.set_vessels(*self._vessels_near(name))
+
+    # --- the tree on the slices ---
+    def set_tree(self, tree, territory=None) -> None:
+        """Draw ``tree`` (a model tree or a Forest; None: none) on the slices: a forest of
+        several inlets each tree in its inlet's colour, one tree by ``territory`` (per node,
+        as the 3-D mesh's) in the 3-D view's territory colours."""
+        self._segment_voxels = None
+        if tree is None:
+            self._segments = None
+        else:
+            several = isinstance(tree, Forest) and tree.n_inlets > 1
+            t = drawable(tree)
+            parent = np.asarray(t.parent)
+            kids = np.flatnonzero(parent >= 0)
+            xyz = np.asarray(t.xyz_mm, dtype=float)
+            if several:
+                rgb = INLET_RGB[np.asarray(t.inlet)[kids] % len(INLET_RGB)]
+            else:
+                palette = np.vstack([UNASSIGNED_RGB, TERRITORY_RGB])
+                terr = np.zeros(len(parent), int) if territory is None else np.asarray(territory)
+                rgb = palette[np.clip(terr[kids], 0, len(palette) - 1)]
+            self._segments = (
+                xyz[parent[kids]],
+                xyz[kids],
+                rgb,
+                np.asarray(t.radius_mm, dtype=float)[kids],
+            )
+        self._refresh_marks()
+
+    def _vessels_near(self, name: str):
+        """(start, end, rgb, radius) of the vessel pieces within SLAB_MM of view ``name``'s
+        slice, in display voxel indices (None, ... when there are none to draw)."""
+        if self._segments is None or not self.tree_box.isChecked() or self.grid is None:
+            return None, None, None, None
+        g, pl = self.grid, self.planes[name]
+        if self._segment_voxels is None or self._segment_voxels[0] is not g:
+            a_mm, b_mm, rgb, radius = self._segments
+            self._segment_voxels = (g, g.world_mm_to_voxel(a_mm), g.world_mm_to_voxel(b_mm))
+        _g, a, b = self._segment_voxels
+        _a, _b, rgb, radius = self._segments
+        half = SLAB_MM / float(g.voxel_size_mm[pl.normal])
+        k = self._slice_of(name)
+        lo, hi = k - half, k + half
+        za, zb = a[:, pl.normal], b[:, pl.normal]
+        near = np.flatnonzero((np.minimum(za, zb) <= hi) & (np.maximum(za, zb) >= lo))
+        p, q, kept = slab_pieces(a[near], b[near], pl.normal, lo, hi)
+        return p, q, rgb[near[kept]], radius[near[kept]]
 
     def _show_root_status(self) -> None:
         st = self.doc.root_status()
-        fg, bg = ROOT_LINE_COLOURS[st.level]
-        self.root_line.setText(st.text)
-        self.root_line.setProperty("level", st.level)
+        level, text = st.level, st.text
+        if self.adding:
+            level, text = "none", ADD_HINT
+        elif len(self.doc.inlets) > 1:
+            # which inlet the line is about: the selected one, in the slices' colour
+            k = self.doc.selected
+            text = f"{k + 1} of {len(self.doc.inlets)} inlets. {text}"
+        fg, bg = ROOT_LINE_COLOURS[level]
+        self.root_line.setText(text)
+        self.root_line.setProperty("level", level)
         self.root_line.setStyleSheet(
             f"QLabel#root_state {{ color: {fg}; background: {bg}; padding: 4px 6px; "
             "border-radius: 3px; }"
@@ -441,22 +566,87 @@ class OrthoViewer(QWidget):
         self.goto_edit.setStyleSheet("")
         self.set_cursor_world(xyz)
 
+    def show_inlet(self, k: int) -> None:
+        """Select inlet ``k`` and bring the crosshair (and the slices) to it."""
+        self.doc.select(k)
+        if self.doc.root_mm is not None:
+            self.set_cursor_world(self.doc.root_mm)
+
     def _follow_root(self) -> None:
         """Undo or redo moved the root: show it (the crosshair on it, its slices)."""
         if self.doc.root_mm is not None:
             self.set_cursor_world(self.doc.root_mm)
 
     # --- clicks and drags ---
+    def set_inlets_locked(self, on: bool) -> None:
+        """While a run is under way its inlets cannot change (as its parameters cannot)."""
+        self.inlets_locked = bool(on)
+        if on and self.adding:
+            self._set_adding(False)
+
+    def _locked(self) -> bool:
+        if self.inlets_locked:
+            self.status.emit(LOCKED_HINT)
+        return self.inlets_locked
+
     def _on_clicked(self, ijk, navigate_only: bool) -> None:
         self.set_cursor_voxel(ijk)
-        if self.pick_root_box.isChecked() and not navigate_only:
+        if navigate_only or (self.pick_root_box.isChecked() or self.adding) and self._locked():
+            return
+        if self.adding:
+            self._set_adding(False)
+            self.doc.add_inlet(self.grid.voxel_to_world_mm(ijk))
+            self.status.emit(
+                f"Added inlet {self.doc.selected_inlet.name}: rename it in the inlet table "
+                "(Edit > Undo takes it back)"
+            )
+        elif self.pick_root_box.isChecked():
             self.doc.push_root(self.grid.voxel_to_world_mm(ijk))
 
-    def _on_root_dragged(self, ijk) -> None:
-        self.doc.drag_root(self.grid.voxel_to_world_mm(ijk))
+    def _on_inlet_dragged(self, k: int, ijk) -> None:
+        if not self.inlets_locked:
+            self.doc.drag_inlet(k, self.grid.voxel_to_world_mm(ijk))
 
-    def _on_root_dropped(self, ijk) -> None:
-        self.doc.drop_root(self.grid.voxel_to_world_mm(ijk))
+    def _on_inlet_dropped(self, k: int, ijk) -> None:
+        if not self._locked():
+            self.doc.drop_inlet(k, self.grid.voxel_to_world_mm(ijk))
+
+    # --- adding and deleting inlets ---
+    def arm_add(self) -> None:
+        """The next click in a slice view (not Shift+click) adds an inlet there."""
+        if self.doc.tissue is None:
+            self.status.emit("Add inlet: open a tissue or the demo first (File menu)")
+            return
+        if self._locked():
+            return
+        self._set_adding(True)
+        self.status.emit(ADD_HINT)
+
+    def cancel_add(self) -> None:
+        if self.adding:
+            self._set_adding(False)
+            self.status.emit("Add inlet cancelled")
+
+    def _set_adding(self, on: bool) -> None:
+        self.adding = bool(on)
+        for v in self.views.values():
+            if on:
+                v.setCursor(Qt.CursorShape.CrossCursor)
+            else:
+                v.unsetCursor()
+        self._show_root_status()
+
+    def delete_selected(self) -> None:
+        """Delete the selected inlet (one undo step)."""
+        k = self.doc.selected
+        if k is None:
+            self.status.emit("No inlet to delete")
+            return
+        if self._locked():
+            return
+        name = self.doc.inlets[k].name
+        self.doc.delete_inlet(k)
+        self.status.emit(f"Deleted inlet {name} (Edit > Undo brings it back)")
 
     def _on_hovered(self, ijk) -> None:
         """The pointer is over ``ijk``, or (None) has left the image."""
@@ -493,6 +683,7 @@ class OrthoViewer(QWidget):
             "window": [float(self.window[0]), float(self.window[1])],
             "window_preset": self.window_preset,
             "pick_root": self.pick_root_box.isChecked(),
+            "tree_on_slices": self.tree_box.isChecked(),
         }
 
     def restore_view_state(self, state: dict) -> None:
@@ -502,6 +693,8 @@ class OrthoViewer(QWidget):
             self.opacity_slider.setValue(round(float(state["overlay_opacity"]) * 100))
         if "pick_root" in state:
             self.pick_root_box.setChecked(bool(state["pick_root"]))
+        if "tree_on_slices" in state:
+            self.tree_box.setChecked(bool(state["tree_on_slices"]))
         if state.get("window"):
             key = state.get("window_preset")
             self._set_window(*state["window"], key if key in WINDOW_PRESETS else None)

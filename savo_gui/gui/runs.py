@@ -23,6 +23,7 @@ __all__ = [
     "short_name",
     "run_source",
     "create_run",
+    "NewRun",
     "resume_run",
     "open_run",
     "RunInfo",
@@ -96,9 +97,25 @@ def run_source(tissue, angiogram, angiogram_path, tissue_source: dict | None = N
     return source
 
 
-def create_run(out, tissue, root_mm, params, seed, source: dict | None = None) -> RunDirectory:
+def create_run(out, tissue, params, seed, source: dict | None = None, *, inlets) -> RunDirectory:
+    """A new run directory for ``inlets`` (a sequence of Inlet; one named "root" is the run of
+    a single root, bit for bit)."""
     Path(out).parent.mkdir(parents=True, exist_ok=True)
-    return RunDirectory.create(out, tissue, root_mm, params, seed, source=source)
+    return RunDirectory.create(out, tissue, None, params, seed, source=source, inlets=inlets)
+
+
+class NewRun:
+    """Creates the run directory and its annealer (called in the anneal's worker thread)."""
+
+    def __init__(self, out, tissue, inlets, params, seed, source=None):
+        self.out, self.tissue, self.inlets = Path(out), tissue, tuple(inlets)
+        self.params, self.seed, self.source = params, int(seed), source
+
+    def __call__(self):
+        rd = create_run(
+            self.out, self.tissue, self.params, self.seed, self.source, inlets=self.inlets
+        )
+        return rd.new_annealer(), rd
 
 
 def resume_candidate(
@@ -142,13 +159,14 @@ def resume_run(path):
 class RunInfo:
     path: Path
     tissue: object
-    root_mm: object
+    #: its inlets (tuple of Inlet): one named "root" for a run of one root
+    inlets: tuple
     params: object
     seed: int
     state: str
     step: int
     steps: int
-    tree: object | None  # the best tree (model VascularTree), if one was written
+    tree: object | None  # the best tree (model VascularTree, or Forest), if one was written
     #: progress.csv as chunk reports, up to the step the run resumes from (for the plots)
     history: list
     #: the angiogram shown when the run was made: a file, :data:`DEMO_ANGIOGRAM` or None
@@ -161,11 +179,14 @@ def open_run(path) -> RunInfo:
     rd = RunDirectory.open(path)
     status = rd.status()
     step = int(status.get("step", 0))
-    tree = rd.read_tree() if (rd.path / "tree.csv").is_file() else None
+    inlets = tuple(rd.inlets)
+    tree = None
+    if (rd.path / "tree.csv").is_file():
+        tree = rd.read_forest() if len(inlets) > 1 else rd.read_tree()
     return RunInfo(
         path=Path(path),
         tissue=rd.tissue,
-        root_mm=rd.root_mm,
+        inlets=inlets,
         params=rd.params,
         seed=int(rd.seed),
         state=str(status.get("state", "unknown")),
