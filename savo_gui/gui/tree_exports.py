@@ -70,6 +70,8 @@ def _export_as(vt: VascularTree, target: Path, fmt: str, **kw) -> list[Path]:
             if not res.paths:
                 why = res.skipped.get(fmt, "nothing to write")
                 raise ValueError(f"{target}: not written ({why})")
+            if len(res.paths) > 1:  # a forest: one file per inlet, or a volume and its tables
+                return _move_all(res.paths, target)
             (src,) = res.paths
             if target.name.lower().endswith(".nii") and src.name.endswith(".gz"):
                 with gzip.open(src, "rb") as fin, atomic_path(target) as tmp_out:
@@ -82,6 +84,23 @@ def _export_as(vt: VascularTree, target: Path, fmt: str, **kw) -> list[Path]:
             e.filename = str(target)
         raise
     return [target]
+
+
+def _move_all(paths, target: Path) -> list[Path]:
+    """Several files written as ``export...`` in a temporary folder, renamed beside
+    ``target`` with its stem in place of ``export`` (``brain.swc`` -> ``brain_ICA-L.swc``,
+    ``brain_BA.swc``; a label volume keeps its tables beside it)."""
+    name = target.name
+    for suf in (".nii.gz", ".tree.csv", ".nii", ".swc", ".vtp", ".csv"):
+        if name.lower().endswith(suf):
+            name = name[: -len(suf)]
+            break
+    out = []
+    for src in paths:
+        dest = target.with_name(name + src.name[len("export") :])
+        os.replace(src, dest)
+        out.append(dest)
+    return out
 
 
 def write_povray(
