@@ -472,7 +472,7 @@ def cmd_run(args) -> int:
         source = tissue_source(args, tissue)
         print(f"savo: tissue {source['tissue_name']}: {tissue_facts(tissue)}", file=sys.stderr)
         if warm is not None:
-            check_initial(warm[0], params.n_end, [i.xyz_mm for i in inlets])
+            check_initial(warm[0], params.n_end, np.array([i.xyz_mm for i in inlets]) * 1e-3)
         else:
             check_terminals_fit(tissue, params.n_end)  # before anything is written
         check_inlet_flows(tissue, params, inlets)

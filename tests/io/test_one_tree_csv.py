@@ -10,7 +10,13 @@ import pytest
 from savo_gui.core.annealer import Annealer
 from savo_gui.core.params import Params
 from savo_gui.io.rundir import RunDirectory, score_tree
-from savo_gui.io.treecsv import TREE_CSV_COLUMNS, TreeCSVError, read_tree_csv, write_tree_csv
+from savo_gui.io.treecsv import (
+    TREE_CSV_COLUMNS,
+    TreeCSVError,
+    read_tree_csv,
+    write_forest,
+    write_tree_csv,
+)
 from savo_gui.model.tree import VascularTree
 
 ROOT = (-10.0, -6.0, -4.0)
@@ -45,17 +51,21 @@ def test_the_run_directory_writes_rows_in_engine_order_and_reads_the_model_tree(
     rd = RunDirectory.create(tmp_path / "run", tissue, ROOT, ann.params, 5)
     rd.write_best(ann)
     lines = (rd.path / "tree.csv").read_text().splitlines()
-    assert lines[0] == HEADER
+    assert lines[0] == HEADER + ",inlet"  # a run directory's names the inlet of every row
     arr = ann.best_arrays()
     for i, line in enumerate(lines[1:]):
         f = line.split(",")
         assert int(f[0]) == i and int(f[1]) == arr.parent[i]
         assert f[2] == f"{arr.pos[i, 0] * 1e3:.17g}"
+        assert f[-1] == "root"
     back = rd.read_tree()
     assert isinstance(back, VascularTree) and back.name == "run"
-    # write(read(f)) == f, and the score of the file is the score of the engine's tree
-    again = write_tree_csv(back, tmp_path / "again.csv")
+    # write(read(f)) == f (the forest's writer keeps the inlet column; the tree's writer the
+    # other eight), and the score of the file is the score of the engine's tree
+    again = write_forest(tmp_path / "again.csv", rd.read_forest())
     assert again.read_bytes() == (rd.path / "tree.csv").read_bytes()
+    eight = write_tree_csv(back, tmp_path / "eight.csv").read_text().splitlines()
+    assert eight == [ln.rsplit(",", 1)[0] for ln in lines]
     assert score_tree(back, tissue, ann.params) == score_tree(ann.best_tree(), tissue, ann.params)
 
 
