@@ -29,7 +29,7 @@ from savo_gui.io.rundir import RunService, run_chunks
 
 from .threads import RenderGate, background_priority
 
-__all__ = ["AnnealJob", "AnnealUpdate", "AnnealFailed", "anneal_updates"]
+__all__ = ["AnnealJob", "AnnealUpdate", "AnnealFailed", "anneal_updates", "best_of"]
 
 
 #: the worker thread runs this much nicer than the GUI thread (Linux: per thread), and in the
@@ -83,6 +83,14 @@ class AnnealUpdate:
     saved: bool = True  # whether the last checkpoint attempt succeeded
     #: when the run ends: the final tree's cost.json (None if it could not be written)
     cost: dict | None = None
+
+
+def best_of(annealer):
+    """The annealer's best: its forest (``best_forest()``) when it grows several trees, else
+    its one tree (as before inlets, coloured by its sub-territories)."""
+    if len(getattr(annealer, "inlets", None) or ()) > 1:
+        return annealer.best_forest()
+    return annealer.best_tree()
 
 
 def anneal_updates(job: AnnealJob):
@@ -149,7 +157,7 @@ def _run(job: AnnealJob, annealer, rundir):
             now = time.perf_counter()
             interval = max(job.tree_seconds, getattr(job.live, "min_interval_s", 0.0))
             if report.done or (now - last_tree >= interval and report.best_step != last_best_step):
-                upd.tree = annealer.best_tree()
+                upd.tree = best_of(annealer)
                 last_tree, last_best_step = now, report.best_step
             if (yield upd) == "stop":
                 yield AnnealUpdate("saving", report=report, run_dir=run_path)
@@ -159,7 +167,7 @@ def _run(job: AnnealJob, annealer, rundir):
         yield AnnealUpdate(
             phase,
             report=report if phase == "stopped" else None,
-            tree=annealer.best_tree(),
+            tree=best_of(annealer),
             notes=result["notes"],
             run_dir=run_path,
             saved=result["saved"],

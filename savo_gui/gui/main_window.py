@@ -40,6 +40,7 @@ from .inspect_panel import InspectPanel
 from .menus import build_menus
 from .mesh_builder import MeshBuilder, MeshRequest
 from .notifier import NO_TREE, USER_ERRORS, Notifier
+from .occlusion_actions import OcclusionActions
 from .ortho_view import OrthoViewer
 from .param_form import ParamForm
 from .plots import LivePlots
@@ -123,6 +124,7 @@ class MainWindow(QMainWindow):
         self._offer_made = False  # the offer to resume a run is made once, at launch
         self.inputs = InputActions(self)
         self.exports = ExportActions(self)
+        self.occlusion = OcclusionActions(self)  # Run > What if an inlet is blocked
         self._build_layout()
         build_menus(self)
         self._connect()
@@ -236,6 +238,10 @@ class MainWindow(QMainWindow):
         self.resume_offer.resumeRequested.connect(self.resume_run_dir)
         self.resume_offer.openRequested.connect(self.inputs.open_run_dir)
         self.resume_offer.declined.connect(self._on_offer_declined)
+        self.controller.stateChanged.connect(self.occlusion.on_state)
+        self.doc.runDirChanged.connect(self.occlusion.refresh)
+        self.runs_panel.table.selectionModel().selectionChanged.connect(self.occlusion.refresh)
+        self.runs_panel.scanned.connect(self.occlusion.refresh)
 
     def _show_status(self, text: str) -> None:
         self.statusBar().showMessage(text, 15000)
@@ -352,11 +358,6 @@ class MainWindow(QMainWindow):
             return
         if self.controller.active:
             return
-        # every object alive now (Qt, VTK, matplotlib, numba and the volumes) to the permanent
-        # generation: a full garbage collection during the run, which holds the GIL and so
-        # every Python thread, then walks only what the run made (one of the whole heap took
-        # 86 ms as the anneal started: docs/gui.md)
-        gc.freeze()
         if self.resumable():
             path = Path(self.doc.run_dir)
             job = AnnealJob(make_run=_ResumeRun(path), live=self.recipe, gate=self.render_gate)
@@ -389,6 +390,16 @@ class MainWindow(QMainWindow):
             )
             self.plots.clear()
             self.notifier.status(f"Starting a run in {out}")
+        self.start_job(job)
+
+    def start_job(self, job: AnnealJob) -> None:
+        """Run ``job`` as the window's anneal (Start, and Run > What if an inlet is
+        blocked): the live view, the progress line and the plots follow it."""
+        # every object alive now (Qt, VTK, matplotlib, numba and the volumes) to the permanent
+        # generation: a full garbage collection during the run, which holds the GIL and so
+        # every Python thread, then walks only what the run made (one of the whole heap took
+        # 86 ms as the anneal started: docs/gui.md)
+        gc.freeze()
         self._warned.clear()
         # the Inspect tab held the previous tree's results: gone, and the tree with them
         self.tree, self.tree_values = None, {}
@@ -739,6 +750,7 @@ class MainWindow(QMainWindow):
         self.inspect.shutdown()
         self.exports.shutdown()  # Export all stops after its current file; POV-Ray is stopped
         self.runs_panel.shutdown()
+        self.occlusion.shutdown()
         if self.controller.active:
             self.controller.stop()
             t0 = time.perf_counter()

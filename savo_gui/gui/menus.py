@@ -130,6 +130,7 @@ def build_menus(w) -> None:
     mirror = _act(w, v, "mirror", "Mirror to the whole brain", w.view3d.set_mirrored)
     mirror.setCheckable(True)
     w.view3d.mirror_box.toggled.connect(mirror.setChecked)
+    w.doc.tissueChanged.connect(partial(_offer_mirror, w))
     slices = _act(w, v, "slice_planes", "Slices in the 3-D view", w.view3d.set_slices_shown)
     slices.setCheckable(True)
     slices.setChecked(w.view3d.slices_shown)
@@ -164,6 +165,27 @@ def build_menus(w) -> None:
     _act(w, r, "pause", "&Pause", w.controller.pause, "F6")
     _act(w, r, "resume", "&Resume", w.controller.resume, "F7")
     _act(w, r, "stop", "S&top", w.controller.stop, "F8")
+    r.addSeparator()
+    _act(
+        w,
+        r,
+        "occlude",
+        "What if an inlet is &blocked...",
+        w.occlusion.open_dialog,
+        None,
+        "Block an inlet (or reduce its flow) of the selected or open run and anneal again",
+    )
+    _act(
+        w,
+        r,
+        "territory_shift",
+        "Show the territory shift",
+        w.occlusion.show_shift,
+        None,
+        "The territories before and after a what-if occlusion side by side",
+    )
+    r.aboutToShow.connect(w.occlusion.refresh)
+    w.occlusion.refresh()
 
     x = mb.addMenu("E&xport")
     for kind, (text, _filter, _ending) in EXPORTS.items():
@@ -200,6 +222,34 @@ def build_menus(w) -> None:
     )
     _act(w, h, "notices", "Demo data notices", partial(_show_notices, w))
     _act(w, h, "about", "&About SAVO Studio", partial(_about, w), "F1")
+
+
+#: why View > Mirror to the whole brain is not offered for a tissue of both hemispheres
+NO_MIRROR = "The tissue holds both hemispheres already: there is nothing to mirror"
+
+
+def both_hemispheres(tissue) -> bool:
+    """Whether ``tissue`` reaches well across the midline (world x = 0) on both sides: a
+    whole brain, which mirroring a hemisphere would only double."""
+    lo, hi = (float(v[0]) for v in tissue.bounds_mm)
+    width = hi - lo
+    return width > 0 and min(-lo, hi) > 0.2 * width
+
+
+def _offer_mirror(w) -> None:
+    """View > Mirror (and the 3-D view's Mirror box) only for a single hemisphere."""
+    t = w.doc.tissue
+    whole = t is not None and both_hemispheres(t)
+    mirror = w.menu_actions["mirror"]
+    if whole and w.view3d.mirrored:
+        w.view3d.set_mirrored(False)
+    for item in (mirror, w.view3d.mirror_box):
+        item.setEnabled(not whole)
+    mirror.setToolTip(NO_MIRROR if whole else "Mirror the hemisphere about the mid-sagittal plane")
+    mirror.setStatusTip(mirror.toolTip())
+    w.view3d.mirror_box.setToolTip(
+        NO_MIRROR if whole else "Mirror the hemisphere about the mid-sagittal plane (whole brain)"
+    )
 
 
 def _fill_recent(w) -> None:

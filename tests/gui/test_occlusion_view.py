@@ -1,0 +1,220 @@
+"""Run > What if an inlet is blocked...: the dialog lists the run's inlets (and refuses a run
+of one), the occluded run anneals as any run without stalling the window, and the before/after
+view shows both territories with a table whose ml add up to the tissue that changed supplier."""
+
+from __future__ import annotations
+
+import os
+import shutil
+
+import numpy as np
+import pytest
+from gui_helpers import quick
+from PySide6.QtCore import QElapsedTimer, QTimer
+
+from savo_gui.core.tissue import Tissue
+from savo_gui.gui.occlusion_dialog import OcclusionDialog
+from savo_gui.gui.occlusion_view import TABLE_HEADERS, slice_rgb
+from savo_gui.io.rundir import RunDirectory, execute
+from savo_gui.model.forest import Inlet, inlet_colour
+
+NAMES = ("ICA-L", "ICA-R", "BA")
+
+
+def _rgb(k: int) -> np.ndarray:
+    return np.array([round(255 * c) for c in inlet_colour(k)], np.uint8)
+
+
+@pytest.fixture(scope="session")
+def forest_run(tmp_path_factory):
+    """A finished run of three inlets on a small synthetic brain (a 56 x 40 x 28 mm slab of
+    grey matter around white), 64 terminals: made once, copied by each test."""
+    labels = np.ones((28, 20, 14), np.uint8)
+    labels[6:22, 5:15, 4:10] = 2
+    affine = np.diag([2.0, 2.0, 2.0, 1.0])
+    affine[:3, 3] = (-28.0, -20.0, -14.0)
+    tissue = Tissue(labels, affine, name="three-inlet slab")
+    inlets = (
+        Inlet(NAMES[0], (-16.0, 10.0, 0.0)),
+        Inlet(NAMES[1], (16.0, 10.0, 0.0)),
+        Inlet(NAMES[2], (0.0, -12.0, 0.0)),
+    )
+    out = tmp_path_factory.mktemp("forest") / "slab-run"
+    rd = RunDirectory.create(out, tissue, None, quick(steps=40_000, n_end=64), 2, inlets=inlets)
+    result = execute(rd)
+    assert result["state"] == "finished", result
+    return out
+
+
+@pytest.fixture
+def runs_copy(forest_run, tmp_path):
+    """The forest run copied into the window's runs folder (conftest's settings)."""
+    dest = tmp_path / "runs" / forest_run.name
+    shutil.copytree(forest_run, dest)
+    return dest
+
+
+def _scan(w, qtbot):
+    n = w.runs_panel.n_scans
+    w.runs_panel.refresh()
+    qtbot.waitUntil(lambda: w.runs_panel.n_scans > n, timeout=10_000)
+
+
+def test_the_dialog_lists_the_runs_inlets_with_their_flows_and_checks_the_choices(
+    window, runs_copy, tmp_path
+):
+    d = OcclusionDialog(runs_copy, rate=(50_000.0, 64), parent=window)
+    try:
+        assert d.refusal == ""
+        names = [d.inlet_combo.itemData(i) for i in range(d.inlet_combo.count())]
+        assert names == list(NAMES)
+        flows = {c.name: c.flow_ml_per_min for c in d.choices}
+        assert all(f is not None and f > 0 for f in flows.values()), flows
+        assert f"{flows['ICA-L']:.0f} ml/min" in d.inlet_combo.itemText(0)
+        assert d.start_button.isEnabled(), d.problem()
+        assert d.out_edit.text() == str(runs_copy.with_name(f"{runs_copy.name}-without-ICA-L"))
+        assert d.steps_spin.value() == 40_000
+        assert "About" in d.estimate_label.text()
+
+        # another inlet: the suggested folder follows
+        d.inlet_combo.setCurrentIndex(2)
+        assert d.out_edit.text().endswith("-without-BA")
+        req = d.request()
+        assert (req.inlet, req.flow_ml_per_min, req.steps) == ("BA", None, 40_000)
+
+        # a reduced flow must be below the inlet's flow now
+        d.reduced_radio.setChecked(True)
+        assert d.flow_spin.isEnabled()
+        d.flow_spin.setValue(flows["BA"] + 10)
+        assert not d.start_button.isEnabled()
+        assert "carries" in d.error_label.text() and "less than that" in d.error_label.text()
+        d.flow_spin.setValue(flows["BA"] / 2)
+        assert d.start_button.isEnabled(), d.problem()
+        assert "-BA-at-" in d.out_edit.text()
+
+        # a folder that cannot be written, and one that holds something else
+        locked = tmp_path / "locked"
+        locked.mkdir()
+        os.chmod(locked, 0o500)
+        try:
+            d.out_edit.setText(str(locked / "new-run"))
+            d.out_edit.textEdited.emit(d.out_edit.text())
+            if os.geteuid() != 0:
+                assert "cannot be written" in d.error_label.text()
+                assert not d.start_button.isEnabled() and d.request() is None
+        finally:
+            os.chmod(locked, 0o700)
+        (tmp_path / "busy").mkdir()
+        (tmp_path / "busy" / "notes.txt").write_text("mine")
+        d.out_edit.setText(str(tmp_path / "busy"))
+        d.out_edit.textEdited.emit(d.out_edit.text())
+        assert "not empty" in d.error_label.text()
+    finally:
+        d.close()
+
+
+def test_a_run_of_one_inlet_is_refused_in_the_dialog_and_the_menu(window, finished_run, qtbot):
+    d = OcclusionDialog(finished_run, parent=window)
+    try:
+        assert "one inlet" in d.refusal and "two or more inlets" in d.refusal
+        assert d.error_label.text() == d.refusal
+        assert not d.start_button.isEnabled() and d.request() is None
+        assert d.inlet_combo.count() == 0
+    finally:
+        d.close()
+    w = window
+    w.run_panel.folder_edit.setText(str(finished_run.parent))
+    _scan(w, qtbot)
+    w.runs_panel.select([finished_run])
+    act = w.menu_actions["occlude"]
+    assert w.menu_words["occlude"] == "Run > What if an inlet is blocked"
+    assert not act.isEnabled()
+    assert "one inlet" in act.toolTip()
+
+
+def test_blocking_an_inlet_from_the_menu_shows_before_and_after_without_stalling(
+    window, runs_copy, qtbot
+):
+    w = window
+    _scan(w, qtbot)
+    act = w.menu_actions["occlude"]
+    assert not act.isEnabled()  # nothing selected or open
+    w.runs_panel.select([runs_copy])
+    assert act.isEnabled(), act.toolTip()
+
+    act.trigger()
+    d = w.occlusion.dialog
+    assert d is not None and d.isVisible()
+    d.steps_spin.setValue(20_000)
+    out = runs_copy.with_name(f"{runs_copy.name}-without-ICA-L")
+    assert d.out_edit.text() == str(out)
+
+    gaps, clock = [], QElapsedTimer()
+    clock.start()
+    tick = QTimer()
+    tick.setInterval(5)
+    tick.timeout.connect(lambda: gaps.append(clock.restart()))
+    tick.start()
+    states = []
+    w.controller.stateChanged.connect(states.append)
+    with qtbot.waitSignal(w.occlusion.shown, timeout=120_000) as got:
+        d.start_button.click()
+    tick.stop()
+    view = got.args[0]
+    assert not w.notifier.texts("error"), w.notifier.texts()
+    # an ordinary run of the window: its progress and state went through the controller
+    assert "running" in states and states[-1] == "finished"
+    assert w.doc.run_dir == out
+    gaps = gaps[3:]  # the first ticks include the click's own work (the dialog closing)
+    assert max(gaps) < 250, f"the GUI thread stalled {max(gaps)} ms during the what-if run"
+
+    for f in ("territory_shift.nii.gz", "feed_path_mm.nii.gz", "territory_shift.csv"):
+        assert (out / f).is_file(), f
+    res = view.result
+    assert res.names == NAMES and res.inlet == "ICA-L"
+    inside = res.before >= 0
+    # before: every inlet fed some tissue; after: the blocked one feeds none
+    assert set(np.unique(res.before[inside])) == {0, 1, 2}
+    assert 0 not in set(np.unique(res.after[inside]))
+    # all of ICA-L's tissue changed supplier
+    assert res.changed[res.before == 0].all()
+
+    # the pictures: the same slice, ICA-L's colour on the left only, the changed tissue at
+    # full colour on the right
+    axis, index = view.axis(), view.slider.value()
+    left, right = view.before_pic.rgb, view.after_pic.rgb
+    np.testing.assert_array_equal(left, slice_rgb(res, "before", axis, index))
+    assert left.shape == right.shape
+    ica_l = np.all(left == _rgb(0), axis=2)
+    assert ica_l.any()
+    assert not np.all(right == _rgb(0), axis=2).any()
+    full = np.zeros(right.shape[:2], bool)
+    for k in (1, 2):
+        full |= np.all(right == _rgb(k), axis=2)
+    changed = np.flipud(np.take(res.changed, index, axis=axis).T)
+    np.testing.assert_array_equal(full, changed)  # full colour exactly where it changed
+    assert view.before_pic.pixmap().width() >= left.shape[1]
+
+    # the table: clinician words, and its ml add up to the tissue that changed supplier
+    heads = [view.table.horizontalHeaderItem(c).text() for c in range(view.table.columnCount())]
+    assert heads == list(TABLE_HEADERS)
+    assert {view.table.item(r, 0).text() for r in range(view.table.rowCount() - 1)} >= {"ICA-L"}
+    ml = view.table_ml()
+    assert sum(ml) == pytest.approx(res.changed_ml, abs=0.05 * len(ml) + 1e-9)
+    assert res.changed_ml == pytest.approx(float(res.changed.sum()) * res.voxel_ml)
+    assert res.changed_ml > 0
+
+    # the 3-D view: the shifted tissue and the new forest (two trees)
+    actors = w.view3d.plotter.actors
+    assert "territory_shift" in actors and "occlusion_forest" in actors
+    pts = actors["territory_shift"].GetMapper().GetInput()
+    assert pts.GetNumberOfPoints() == min(int(res.changed.sum()), 60_000)
+    view.show_3d_box.setChecked(False)
+    assert "territory_shift" not in w.view3d.plotter.actors
+
+    # the view can be shown again for the selected what-if run
+    w.runs_panel.refresh()
+    _scan(w, qtbot)
+    w.runs_panel.select([out])
+    assert w.menu_actions["territory_shift"].isEnabled()
+    assert w.menu_actions["occlude"].isEnabled()  # two inlets left: another what-if of it
