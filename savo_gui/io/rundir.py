@@ -87,8 +87,10 @@ STATES = ("created", "running", "stopped", "finished", "failed")
 #: what params.toml's optional ``[source]`` table may say about the inputs a run was made
 #: from (docs/run-directory.md): the tissue's name, and the angiogram shown beside it (a
 #: file's absolute path, or "demo" for the embedded demo's vessel map), and how the tissue was
-#: prepared from which files (io.preparation.TissuePreparation.as_source)
-SOURCE_KEYS = ("tissue_name", "angiogram", *PREPARATION_SOURCE_KEYS)
+#: prepared from which files (io.preparation.TissuePreparation.as_source); a what-if
+#: occlusion (io.occlusion.prepare) adds the run it was made from, the inlet and what was done
+OCCLUSION_SOURCE_KEYS = ("occluded_from", "occluded_inlet", "occlusion")
+SOURCE_KEYS = ("tissue_name", "angiogram", *PREPARATION_SOURCE_KEYS, *OCCLUSION_SOURCE_KEYS)
 
 
 class RunDirError(RuntimeError):
