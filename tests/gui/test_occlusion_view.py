@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import os
 import shutil
+import threading
 
 import numpy as np
 import pytest
@@ -13,6 +14,7 @@ from gui_helpers import quick
 from PySide6.QtCore import QElapsedTimer, QTimer
 
 from savo_gui.core.tissue import Tissue
+from savo_gui.gui import occlusion_actions
 from savo_gui.gui.occlusion_dialog import OcclusionDialog
 from savo_gui.gui.occlusion_view import TABLE_HEADERS, slice_rgb
 from savo_gui.io.rundir import RunDirectory, execute
@@ -133,9 +135,23 @@ def test_a_run_of_one_inlet_is_refused_in_the_dialog_and_the_menu(window, finish
 
 
 def test_blocking_an_inlet_from_the_menu_shows_before_and_after_without_stalling(
-    window, runs_copy, qtbot
+    window, runs_copy, qtbot, monkeypatch
 ):
     w = window
+    # the new run's making and the territory shift: in worker threads, never the GUI thread
+    threads = {}
+
+    def watched(name, fn):
+        def call(*args, **kw):
+            threads[name] = threading.get_ident()
+            return fn(*args, **kw)
+
+        return call
+
+    monkeypatch.setattr(occlusion_actions, "prepare", watched("prepare", occlusion_actions.prepare))
+    monkeypatch.setattr(
+        occlusion_actions, "compute_shift", watched("shift", occlusion_actions.compute_shift)
+    )
     _scan(w, qtbot)
     act = w.menu_actions["occlude"]
     assert not act.isEnabled()  # nothing selected or open
@@ -145,28 +161,38 @@ def test_blocking_an_inlet_from_the_menu_shows_before_and_after_without_stalling
     act.trigger()
     d = w.occlusion.dialog
     assert d is not None and d.isVisible()
-    d.steps_spin.setValue(20_000)
     out = runs_copy.with_name(f"{runs_copy.name}-without-ICA-L")
     assert d.out_edit.text() == str(out)
 
+    d.steps_spin.setValue(300_000)  # a few seconds of annealing to watch the window through
     gaps, clock = [], QElapsedTimer()
-    clock.start()
     tick = QTimer()
     tick.setInterval(5)
     tick.timeout.connect(lambda: gaps.append(clock.restart()))
-    tick.start()
     states = []
-    w.controller.stateChanged.connect(states.append)
-    with qtbot.waitSignal(w.occlusion.shown, timeout=120_000) as got:
-        d.start_button.click()
+
+    def on_state(state):
+        states.append(state)
+        if state == "running":  # from here the anneal, then the territory shift, run
+            clock.start()
+            tick.start()
+
+    w.controller.stateChanged.connect(on_state)
+    with qtbot.waitSignal(w.occlusion.shown, timeout=180_000) as got:
+        d.start_button.click()  # the window takes the run's tissue (its slices, its surface)
     tick.stop()
     view = got.args[0]
     assert not w.notifier.texts("error"), w.notifier.texts()
     # an ordinary run of the window: its progress and state went through the controller
     assert "running" in states and states[-1] == "finished"
     assert w.doc.run_dir == out
-    gaps = gaps[3:]  # the first ticks include the click's own work (the dialog closing)
-    assert max(gaps) < 250, f"the GUI thread stalled {max(gaps)} ms during the what-if run"
+    assert w.plots.steps and w.plots.steps[-1] == 300_000  # the live plots followed it
+    assert set(threads) == {"prepare", "shift"}
+    assert threading.get_ident() not in threads.values()
+    assert len(gaps) > 100
+    # the anneal and the territory shift ran without holding the window (50 ms is a stall;
+    # the margin is for a loaded machine)
+    assert max(gaps) < 100, f"the GUI thread stalled {max(gaps)} ms during the what-if run"
 
     for f in ("territory_shift.nii.gz", "feed_path_mm.nii.gz", "territory_shift.csv"):
         assert (out / f).is_file(), f
@@ -207,8 +233,14 @@ def test_blocking_an_inlet_from_the_menu_shows_before_and_after_without_stalling
     # the 3-D view: the shifted tissue and the new forest (two trees)
     actors = w.view3d.plotter.actors
     assert "territory_shift" in actors and "occlusion_forest" in actors
-    pts = actors["territory_shift"].GetMapper().GetInput()
-    assert pts.GetNumberOfPoints() == min(int(res.changed.sum()), 60_000)
+    for name in ("territory_shift", "occlusion_forest"):
+        actors[name].mapper.Update()  # (the window is not shown: nothing has rendered yet)
+    pts = actors["territory_shift"].mapper.dataset
+    assert pts.n_points == min(int(res.changed.sum()), 60_000)
+    vessels = actors["occlusion_forest"].mapper.dataset
+    # one line per vessel of the two trees left, in their inlets' colours (not ICA-L's)
+    assert vessels.n_cells == sum(t.n_nodes - 1 for t in res.forest.trees)
+    assert {tuple(c) for c in vessels.cell_data["rgb"]} == {tuple(_rgb(1)), tuple(_rgb(2))}
     view.show_3d_box.setChecked(False)
     assert "territory_shift" not in w.view3d.plotter.actors
 
@@ -218,3 +250,18 @@ def test_blocking_an_inlet_from_the_menu_shows_before_and_after_without_stalling
     w.runs_panel.select([out])
     assert w.menu_actions["territory_shift"].isEnabled()
     assert w.menu_actions["occlude"].isEnabled()  # two inlets left: another what-if of it
+
+
+def test_mirror_is_not_offered_for_the_whole_brain(window):
+    w = window
+    mirror = w.menu_actions["mirror"]
+    assert w.inputs.open_demo("whole-brain"), w.notifier.texts()
+    assert not mirror.isEnabled() and not w.view3d.mirror_box.isEnabled()
+    assert "both hemispheres" in mirror.toolTip()
+    mirror.trigger()
+    assert not w.view3d.mirrored
+    assert w.inputs.open_demo("left-hemisphere"), w.notifier.texts()
+    assert mirror.isEnabled() and w.view3d.mirror_box.isEnabled()
+    assert "both hemispheres" not in mirror.toolTip()
+    mirror.trigger()
+    assert w.view3d.mirrored
