@@ -255,7 +255,7 @@ class OcclusionActions(QObject):
         for name in (SHIFT_ACTOR, FOREST_ACTOR):
             plotter.remove_actor(name, render=False)
         if on and self.result is not None:
-            points, vessels = shift_actors(self.result)
+            points, vessels = self.result.meshes or shift_actors(self.result)
             if points.n_points:
                 plotter.add_mesh(
                     points, name=SHIFT_ACTOR, scalars="rgb", rgb=True, point_size=3.0,

@@ -40,6 +40,8 @@ from savo_gui.io.occlusion import SHIFT_FILES, write_shift
 from savo_gui.io.rundir import RunDirectory
 from savo_gui.model.forest import inlet_colour
 
+from .slicing import SlicePlane, planes_for
+
 __all__ = [
     "ShiftResult",
     "compute_shift",
@@ -57,8 +59,9 @@ TABLE_HEADERS = (
     "Vessel path to the tissue before (mm)",
     "Vessel path to the tissue now (mm)",
 )
-#: slice orientations: name -> voxel axis held fixed
-AXES = {"Axial": 2, "Coronal": 1, "Sagittal": 0}
+#: slice orientations as the combo box names them -> the slice views' planes (radiological, as
+#: the window's slice views: :mod:`~.slicing`)
+AXES = {"Axial": "axial", "Coronal": "coronal", "Sagittal": "sagittal"}
 #: how much of an unchanged voxel's colour shows on the right (the changed tissue stands out)
 UNCHANGED_SHADE = 0.35
 _OUTSIDE = np.array([18, 18, 22], np.uint8)
@@ -87,6 +90,8 @@ class ShiftResult:
     #: voxel -> world mm (the tissue's affine) and the new forest, for the 3-D view
     affine: np.ndarray
     forest: object
+    #: :func:`shift_actors`'s meshes, made in the worker too
+    meshes: tuple = ()
 
     @property
     def changed_ml(self) -> float:
@@ -132,7 +137,7 @@ def compute_shift(before_run, after_run) -> ShiftResult:
     changed = np.zeros(tissue.shape, bool)
     changed[idx] = shift.changed
     a = np.asarray(tissue.affine, float)[:3, :3]
-    return ShiftResult(
+    res = ShiftResult(
         before_run=Path(before_run),
         after_run=Path(after_run),
         names=names,
@@ -147,19 +152,21 @@ def compute_shift(before_run, after_run) -> ShiftResult:
         affine=np.asarray(tissue.affine, float),
         forest=after_rd.read_forest(),
     )
+    res.meshes = shift_actors(res)
+    return res
 
 
 def _palette(n: int) -> np.ndarray:
     return np.array([[round(255 * c) for c in inlet_colour(k)] for k in range(n)], np.uint8)
 
 
-def slice_rgb(res: ShiftResult, which: str, axis: int, index: int) -> np.ndarray:
-    """The ``which`` ("before" or "after") territories on slice ``index`` of voxel ``axis``
-    as an RGB image (rows top to bottom: superior or anterior up), changed voxels at full
-    colour on the right and the rest shaded."""
+def slice_rgb(res: ShiftResult, which: str, plane: SlicePlane, index: int) -> np.ndarray:
+    """The ``which`` ("before" or "after") territories on slice ``index`` of ``plane``
+    as an RGB image laid out as the window's slice views, the tissue that changed supplier
+    at full colour and the rest shaded on the after picture."""
     vol = res.before if which == "before" else res.after
-    lab = np.take(vol, index, axis=axis)
-    ch = np.take(res.changed, index, axis=axis)
+    lab = plane.image(vol, index)
+    ch = plane.image(res.changed, index)
     pal = _palette(len(res.names))
     rgb = np.empty(lab.shape + (3,), np.uint8)
     rgb[:] = _OUTSIDE
@@ -168,8 +175,17 @@ def slice_rgb(res: ShiftResult, which: str, axis: int, index: int) -> np.ndarray
     if which == "after":
         dim = inside & ~ch
         rgb[dim] = (rgb[dim] * UNCHANGED_SHADE + _OUTSIDE * (1 - UNCHANGED_SHADE)).astype(np.uint8)
-    # voxel axes (i, j) of the slice -> image (x right, y up)
-    return np.ascontiguousarray(np.flipud(np.transpose(rgb, (1, 0, 2))))
+    return np.ascontiguousarray(rgb)
+
+
+_SIDE = {
+    "R": "right",
+    "L": "left",
+    "A": "front",
+    "P": "back",
+    "S": "top of the head",
+    "I": "feet side",
+}
 
 
 class _SlicePicture(QLabel):
@@ -233,6 +249,7 @@ class BeforeAfterView(QWidget):
         bar.addWidget(self.slider, 1)
         self.slice_label = QLabel("")
         bar.addWidget(self.slice_label)
+        self.planes = planes_for(result.changed.shape, result.affine)
         self.show_3d_box = QCheckBox("Show in the 3-D view")
         self.show_3d_box.setToolTip(
             "The tissue that changed supplier as points in its new artery's colour, with the "
@@ -255,6 +272,9 @@ class BeforeAfterView(QWidget):
             col.addWidget(pic, 1)
             pics.addLayout(col, 1)
         lay.addLayout(pics, 1)
+        self.edges_label = QLabel("")
+        self.edges_label.setAlignment(Qt.AlignmentFlag.AlignCenter)
+        lay.addWidget(self.edges_label)
 
         lay.addWidget(QLabel("<b>Tissue that changed supplier</b>"))
         self.table = QTableWidget(0, len(TABLE_HEADERS))
@@ -313,12 +333,12 @@ class BeforeAfterView(QWidget):
         return [float(self.table.item(r, 2).text()) for r in range(self.table.rowCount() - 1)]
 
     # --- the slices ---
-    def axis(self) -> int:
-        return AXES[self.axis_combo.currentText()]
+    def plane(self) -> SlicePlane:
+        return self.planes[AXES[self.axis_combo.currentText()]]
 
     def _on_axis(self, _name: str) -> None:
-        axis = self.axis()
-        n = self.result.changed.shape[axis]
+        plane = self.plane()
+        axis, n = plane.normal, plane.n_slices
         self.slider.blockSignals(True)
         self.slider.setRange(0, n - 1)
         # the slice with the most tissue that changed supplier
@@ -329,12 +349,16 @@ class BeforeAfterView(QWidget):
         self._draw()
 
     def _draw(self, *_args) -> None:
-        axis, index = self.axis(), self.slider.value()
-        sp = [s for a, s in enumerate(self.result.spacing_mm) if a != axis]
-        aspect = sp[1] / sp[0]
+        plane, index = self.plane(), self.slider.value()
+        w_mm, h_mm = plane.pixel_aspect(self.result.spacing_mm)
         for which, pic in (("before", self.before_pic), ("after", self.after_pic)):
-            pic.show_rgb(slice_rgb(self.result, which, axis, index), aspect)
-        ml = float(np.take(self.result.changed, index, axis=axis).sum()) * self.result.voxel_ml
+            pic.show_rgb(slice_rgb(self.result, which, plane, index), h_mm / w_mm)
+        e = plane.edge_labels(self.result.affine)
+        self.edges_label.setText(
+            f"Both pictures: the subject's {_SIDE[e['left']]} on the left, "
+            f"{_SIDE[e['top']]} at the top"
+        )
+        ml = float(plane.image(self.result.changed, index).sum()) * self.result.voxel_ml
         self.slice_label.setText(
             f"slice {index + 1} of {self.slider.maximum() + 1}: {ml:.1f} ml changed"
         )

@@ -207,9 +207,9 @@ def test_blocking_an_inlet_from_the_menu_shows_before_and_after_without_stalling
 
     # the pictures: the same slice, ICA-L's colour on the left only, the changed tissue at
     # full colour on the right
-    axis, index = view.axis(), view.slider.value()
+    plane, index = view.plane(), view.slider.value()
     left, right = view.before_pic.rgb, view.after_pic.rgb
-    np.testing.assert_array_equal(left, slice_rgb(res, "before", axis, index))
+    np.testing.assert_array_equal(left, slice_rgb(res, "before", plane, index))
     assert left.shape == right.shape
     ica_l = np.all(left == _rgb(0), axis=2)
     assert ica_l.any()
@@ -217,7 +217,7 @@ def test_blocking_an_inlet_from_the_menu_shows_before_and_after_without_stalling
     full = np.zeros(right.shape[:2], bool)
     for k in (1, 2):
         full |= np.all(right == _rgb(k), axis=2)
-    changed = np.flipud(np.take(res.changed, index, axis=axis).T)
+    changed = plane.image(res.changed, index)
     np.testing.assert_array_equal(full, changed)  # full colour exactly where it changed
     assert view.before_pic.pixmap().width() >= left.shape[1]
 
