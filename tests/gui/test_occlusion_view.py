@@ -265,3 +265,42 @@ def test_mirror_is_not_offered_for_the_whole_brain(window):
     assert "both hemispheres" not in mirror.toolTip()
     mirror.trigger()
     assert w.view3d.mirrored
+
+
+def test_a_reduced_flow_run_stopped_and_resumed_still_ends_in_the_shift(window, runs_copy, qtbot):
+    w = window
+    _scan(w, qtbot)
+    w.runs_panel.select([runs_copy])
+    d = w.occlusion.open_dialog()
+    d.inlet_combo.setCurrentIndex(2)  # BA
+    d.reduced_radio.setChecked(True)
+    ba = d.choice()
+    flow = ba.flow_ml_per_min / 2
+    d.flow_spin.setValue(flow)
+    d.steps_spin.setValue(3_000_000)
+    req = d.request()
+    assert (
+        req is not None
+        and req.inlet == "BA"
+        and req.flow_ml_per_min == pytest.approx(flow, abs=0.05)
+    )
+    d.start_button.click()
+    qtbot.waitUntil(lambda: w.controller.state == "running", timeout=60_000)
+    w.controller.stop()
+    qtbot.waitUntil(lambda: w.controller.state == "stopped", timeout=60_000)
+    assert w.occlusion.view is None  # not finished: no shift yet
+    assert not (req.out / "territory_shift.csv").exists()
+    assert w.run_panel.start_button.text().lower().startswith("resume"), (
+        w.run_panel.start_button.text()
+    )
+    with qtbot.waitSignal(w.occlusion.shown, timeout=180_000) as got:
+        w.start_run()  # Start resumes the what-if run, as any stopped run
+    res = got.args[0].result
+    assert not w.notifier.texts("error"), w.notifier.texts()
+    assert res.names == NAMES and res.inlet == "BA" and "reduced" in res.occlusion
+    inside = res.before >= 0
+    # BA keeps tissue (its reduced flow), less than before
+    assert 0 < (res.after[inside] == 2).sum() < (res.before[inside] == 2).sum()
+    rd = RunDirectory.open(req.out)
+    assert [i.name for i in rd.inlets] == list(NAMES)
+    assert rd.inlets[2].flow_mode == "prescribed"
