@@ -10,6 +10,7 @@ written (the inlet, the flow, the folder). The run itself is made by
 
 from __future__ import annotations
 
+import json
 import os
 from dataclasses import dataclass
 from pathlib import Path
@@ -64,6 +65,8 @@ class OcclusionRequest:
 @dataclass(frozen=True)
 class InletChoice:
     name: str
+    #: whether the run prescribes its flow (a prescribed inlet's tree keeps its terminals)
+    prescribed: bool
     #: its flow in the run's best forest (ml/min) and terminal count; None if not known
     flow_ml_per_min: float | None
     n_terminals: int | None
@@ -74,13 +77,13 @@ def read_inlet_choices(run) -> tuple[InletChoice, ...]:
     inlets = read_run_inlets(run)
     flows = {}
     try:
-        import json
-
         for row in json.loads((Path(run) / "cost.json").read_text()).get("per_inlet") or ():
             flows[row["name"]] = (float(row["flow_ml_per_min"]), int(row["n_terminals"]))
     except (OSError, ValueError, KeyError, TypeError):
         pass
-    return tuple(InletChoice(i.name, *flows.get(i.name, (None, None))) for i in inlets)
+    return tuple(
+        InletChoice(i.name, i.prescribed, *flows.get(i.name, (None, None))) for i in inlets
+    )
 
 
 def occlusion_refusal(run) -> str:
@@ -317,6 +320,11 @@ class OcclusionDialog(QDialog):
         c = self.choice()
         if c is None:
             return "The run has no inlets to choose from"
+        if all(o.prescribed for o in self.choices if o is not c):
+            return (
+                f"Every other inlet's flow is prescribed in this run, so none can take over "
+                f"{c.name}'s tissue: make one of them free (in a new run) first"
+            )
         flow = self.flow()
         if flow is not None and c.flow_ml_per_min is not None and c.n_terminals:
             per_terminal = c.flow_ml_per_min / c.n_terminals

@@ -115,6 +115,24 @@ def test_the_dialog_lists_the_runs_inlets_with_their_flows_and_checks_the_choice
         d.close()
 
 
+def test_an_inlet_whose_every_neighbour_is_prescribed_is_refused(window, runs_copy, tmp_path):
+    rd = RunDirectory.open(runs_copy)
+    inlets = [rd.inlets[0], *(Inlet(i.name, i.xyz_mm, "prescribed", 10.0) for i in rd.inlets[1:])]
+    out = tmp_path / "prescribed"
+    made = RunDirectory.create(out, rd.tissue, None, rd.params, 1, inlets=inlets)
+    made.write_status("stopped", 0, "")
+    d = OcclusionDialog(out, parent=window)
+    try:
+        assert d.refusal == ""
+        assert d.choice().name == "ICA-L"
+        assert "prescribed" in d.error_label.text() and "ICA-L" in d.error_label.text()
+        assert not d.start_button.isEnabled()
+        d.inlet_combo.setCurrentIndex(1)  # ICA-R: ICA-L is free and can take its tissue
+        assert "prescribed" not in d.error_label.text()
+    finally:
+        d.close()
+
+
 def test_a_run_of_one_inlet_is_refused_in_the_dialog_and_the_menu(window, finished_run, qtbot):
     d = OcclusionDialog(finished_run, parent=window)
     try:
