@@ -358,6 +358,11 @@ class MainWindow(QMainWindow):
             return
         if self.controller.active:
             return
+        # every object alive now (Qt, VTK, matplotlib, numba and the volumes) to the permanent
+        # generation: a full garbage collection during the run, which holds the GIL and so
+        # every Python thread, then walks only what the run made (one of the whole heap took
+        # 86 ms as the anneal started: docs/gui.md)
+        gc.freeze()
         if self.resumable():
             path = Path(self.doc.run_dir)
             job = AnnealJob(make_run=_ResumeRun(path), live=self.recipe, gate=self.render_gate)
@@ -390,16 +395,20 @@ class MainWindow(QMainWindow):
             )
             self.plots.clear()
             self.notifier.status(f"Starting a run in {out}")
-        self.start_job(job)
+        self._start_job(job)
 
-    def start_job(self, job: AnnealJob) -> None:
-        """Run ``job`` as the window's anneal (Start, and Run > What if an inlet is
-        blocked): the live view, the progress line and the plots follow it."""
-        # every object alive now (Qt, VTK, matplotlib, numba and the volumes) to the permanent
-        # generation: a full garbage collection during the run, which holds the GIL and so
-        # every Python thread, then walks only what the run made (one of the whole heap took
-        # 86 ms as the anneal started: docs/gui.md)
-        gc.freeze()
+    def launch(self, make_run, status: str) -> None:
+        """Start another kind of run (``make_run()`` -> (annealer, run directory), called in
+        the worker: the what-if of an occlusion) in the window's run loop."""
+        if self.controller.active:
+            return
+        gc.freeze()  # as start_run
+        self._origin = None  # not the document's run: Start makes a new one
+        self.plots.clear()
+        self.notifier.status(status)
+        self._start_job(AnnealJob(make_run=make_run, live=self.recipe, gate=self.render_gate))
+
+    def _start_job(self, job: AnnealJob) -> None:
         self._warned.clear()
         # the Inspect tab held the previous tree's results: gone, and the tree with them
         self.tree, self.tree_values = None, {}

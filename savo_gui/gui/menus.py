@@ -180,7 +180,7 @@ def build_menus(w) -> None:
         r,
         "territory_shift",
         "Show the territory shift",
-        w.occlusion.show_shift,
+        w.occlusion.show_target_shift,
         None,
         "The territories before and after a what-if occlusion side by side",
     )

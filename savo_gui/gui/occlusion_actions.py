@@ -33,7 +33,7 @@ from savo_gui.io.rundir import (
 )
 from savo_gui.model.forest import InletError
 
-from .anneal_worker import AnnealFailed, AnnealJob
+from .anneal_worker import AnnealFailed
 from .occlusion_dialog import OcclusionDialog, OcclusionRequest, occlusion_refusal
 from .occlusion_view import BeforeAfterView, ShiftResult, compute_shift, shift_actors
 
@@ -88,7 +88,18 @@ class OcclusionActions(QObject):
         self._worker = None
         self._closing = False
 
+    @property
+    def busy(self) -> bool:
+        """Whether the territory shift is being gathered (its worker not yet done)."""
+        return self._worker is not None
+
     # --- which run, and whether the menu offers it ---
+    def available(self) -> str:
+        """Why Run > What if an inlet is blocked cannot start now ("" when it can)."""
+        if self.w.controller.active:
+            return "Stop the anneal first"
+        return occlusion_refusal(self.target())
+
     def target(self) -> Path | None:
         """The run selected in the Runs panel (one), else the open run directory."""
         sel = self.w.runs_panel.selected_paths()
@@ -102,14 +113,14 @@ class OcclusionActions(QObject):
         run = self.target()
         occlude = acts.get("occlude")
         if occlude is not None:
-            why = "Stop the anneal first" if self.w.controller.active else occlusion_refusal(run)
+            why = self.available()
             occlude.setEnabled(not why)
             occlude.setToolTip(why or f"Block an inlet of {run.name} and anneal again")
             occlude.setStatusTip(occlude.toolTip())
         shift = acts.get("territory_shift")
         if shift is not None:
             source = occluded_source(run)
-            ok = source is not None and self._worker is None and not self.w.controller.active
+            ok = source is not None and not self.busy and not self.w.controller.active
             shift.setEnabled(ok)
             shift.setToolTip(
                 f"The territories of {Path(source['occluded_from']).name} and of {run.name} "
@@ -175,12 +186,12 @@ class OcclusionActions(QObject):
         w.doc.set_params(params)
         w.run_panel.seed_spin.setValue(int(rd.seed))
         w.doc.seed = int(rd.seed)
-        w.set_origin(params.to_dict(), int(rd.seed), left[0].xyz_mm, finished=False)
-        w.plots.clear()
         what = "blocked" if not req.flow_ml_per_min else f"at {req.flow_ml_per_min:g} ml/min"
-        job = AnnealJob(make_run=OccludedRun(req), live=w.recipe, gate=w.render_gate)
-        w.start_job(job)
-        w.notifier.status(f"What if {req.inlet} is {what}: annealing the forest in {req.out}")
+        w.launch(
+            OccludedRun(req), f"What if {req.inlet} is {what}: annealing the forest in {req.out}"
+        )
+        # after a Stop, Start resumes the new run (its parameters, seed and inlets are shown)
+        w.set_origin(params.to_dict(), int(rd.seed), left[0].xyz_mm, finished=False)
         return True
 
     def on_state(self, state: str) -> None:
@@ -192,6 +203,10 @@ class OcclusionActions(QObject):
                 self.show_shift(run)
 
     # --- the territory shift ---
+    def show_target_shift(self) -> bool:
+        """Run > Show the territory shift: of the selected (or open) what-if run."""
+        return self.show_shift(self.target())
+
     def show_shift(self, after_run=None) -> bool:
         """Write and show the territory shift of the occluded run ``after_run`` (default
         :meth:`target`), gathered in a worker thread."""
