@@ -42,7 +42,7 @@ from .inspect_panel import InspectPanel
 from .menus import build_menus
 from .mesh_builder import MeshBuilder, MeshRequest
 from .notifier import NO_TREE, USER_ERRORS, Notifier
-from .occlusion_view import OcclusionActions
+from .occlusion_actions import OcclusionActions
 from .ortho_view import OrthoViewer
 from .param_form import ParamForm
 from .plots import LivePlots
@@ -135,7 +135,7 @@ class MainWindow(QMainWindow):
         self._offer_made = False  # the offer to resume a run is made once, at launch
         self.inputs = InputActions(self)
         self.exports = ExportActions(self)
-        self.occlusion = OcclusionActions(self)
+        self.occlusion = OcclusionActions(self)  # Run > What if an inlet is blocked
         self._build_layout()
         build_menus(self)
         self._connect()
@@ -235,7 +235,6 @@ class MainWindow(QMainWindow):
         self.run_panel.browseRequested.connect(self._browse_runs_folder)
         self.run_panel.seed_spin.valueChanged.connect(self._on_seed)
         self.controller.stateChanged.connect(self._on_state)
-        self.controller.stateChanged.connect(self.occlusion.on_state)
         self.controller.updated.connect(self._on_update)
         self.controller.failed.connect(self._on_failed)
         self.view3d.screenshotRequested.connect(self.exports.screenshot_dialog)
@@ -253,6 +252,10 @@ class MainWindow(QMainWindow):
         self.resume_offer.resumeRequested.connect(self.resume_run_dir)
         self.resume_offer.openRequested.connect(self.inputs.open_run_dir)
         self.resume_offer.declined.connect(self._on_offer_declined)
+        self.controller.stateChanged.connect(self.occlusion.on_state)
+        self.doc.runDirChanged.connect(self.occlusion.refresh)
+        self.runs_panel.table.selectionModel().selectionChanged.connect(self.occlusion.refresh)
+        self.runs_panel.scanned.connect(self.occlusion.refresh)
 
     def _show_status(self, text: str) -> None:
         self.statusBar().showMessage(text, 15000)
@@ -781,6 +784,7 @@ class MainWindow(QMainWindow):
         self.inspect.shutdown()
         self.exports.shutdown()  # Export all stops after its current file; POV-Ray is stopped
         self.runs_panel.shutdown()
+        self.occlusion.shutdown()
         if self.controller.active:
             self.controller.stop()
             t0 = time.perf_counter()
