@@ -33,7 +33,6 @@ from savo_gui.io.rundir import (
 )
 from savo_gui.model.forest import Inlet, InletError
 
-from ..model.forest import Inlet
 from .anneal_worker import AnnealFailed
 from .occlusion_dialog import OcclusionDialog, OcclusionRequest, occlusion_refusal
 from .occlusion_view import BeforeAfterView, ShiftResult, compute_shift, shift_actors
