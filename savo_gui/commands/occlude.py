@@ -42,6 +42,13 @@ def register(sub):
     )
     p.add_argument("--out", required=True, metavar="DIR", help="the new run directory")
     p.add_argument("--steps", type=_count, help="annealing steps of the new run (default: RUN's)")
+    p.add_argument(
+        "--restart-temperature",
+        choices=("low", "as-run"),
+        default="as-run",
+        help="start the re-anneal at the run's own starting temperature (as-run, the default) "
+        "or cold (low: the measured schedule from an acceptance of 0.05)",
+    )
     p.add_argument("--chunk", type=_count, help="steps per progress row")
     p.add_argument("--quiet", action="store_true", help="no progress bar")
     p.set_defaults(func=cmd_occlude)
@@ -58,7 +65,7 @@ def cmd_occlude(args) -> int:
         lock = DirectoryLock(out, LockOwner.current(f"savo occlude --out {out}"))
         for note in lock.acquire():
             print(f"savo: {note}", file=sys.stderr)
-        rd = prepare(run, args.inlet, out, args.flow_ml_min, args.steps)
+        rd = prepare(run, args.inlet, out, args.flow_ml_min, args.steps, args.restart_temperature)
         left = ", ".join(i.name for i in rd.inlets)
         what = rd.source.get("occlusion", "blocked")
         print(f"savo: {args.inlet} {what}; the forest of {left} -> {rd.path}", file=sys.stderr)

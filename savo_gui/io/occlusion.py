@@ -54,6 +54,8 @@ __all__ = [
     "write_shift",
     "TerritoryShift",
     "SHIFT_FILES",
+    "RESTARTS",
+    "restart_params",
 ]
 
 #: what write_shift adds to the new run directory
@@ -110,17 +112,43 @@ def occluded_start(ann, name: str, flow_ml_per_min: float | None = None):
     return tree, inlets
 
 
+#: the measured schedule's acceptance of the median uphill pumping change at the start of an
+#: occlusion's re-anneal with ``restart="low"`` (docs/choices.md #18: measured, it did not keep
+#: the other trees any better than the run's own schedule, so it is an option, not the default)
+RESTART_ACCEPT = 0.05
+RESTARTS = ("low", "as-run")
+
+
+def restart_params(params, restart: str = "as-run"):
+    """The parameters of an occlusion's re-anneal: the run's, started cold (``"low"``: the
+    measured schedule from acceptance :data:`RESTART_ACCEPT`) or as the run was (``"as-run"``)."""
+    if restart not in RESTARTS:
+        raise ParamError(f"restart {restart!r}: choose one of {', '.join(RESTARTS)}")
+    if restart == "as-run":
+        return params
+    return params.replace(t_schedule="measured", t_init_accept=RESTART_ACCEPT)
+
+
 def prepare(
-    run: RunDirectory, name: str, out, flow_ml_per_min: float | None = None, steps=None
+    run: RunDirectory,
+    name: str,
+    out,
+    flow_ml_per_min: float | None = None,
+    steps=None,
+    restart: str = "as-run",
 ) -> RunDirectory:
     """RUN2 (``out``): a run directory starting from ``run``'s best forest with inlet
-    ``name`` blocked or reduced (see the module). Reusing ``out`` resumes it."""
+    ``name`` blocked or reduced (see the module), re-annealed with the run's schedule, or
+    from a low temperature (``restart="low"``, :func:`restart_params`). Reusing ``out``
+    resumes it."""
     out = Path(out)
     if out.resolve() == run.path.resolve():
         raise RunDirError("give another --out folder: the occluded run is a run of its own")
     ann = run.resume()
     tree, inlets = occluded_start(ann, name, flow_ml_per_min)
-    params = run.params if steps is None else run.params.replace(steps=int(steps))
+    params = restart_params(run.params, restart)
+    if steps is not None:
+        params = params.replace(steps=int(steps))
     what = "blocked" if not flow_ml_per_min else f"reduced to {flow_ml_per_min:g} ml/min"
     source = {
         **run.source,
@@ -226,7 +254,8 @@ def write_shift(before_run: RunDirectory, after_run: RunDirectory) -> TerritoryS
         vol,
         tissue.affine,
         names,
-        [inlet_colour(after.index(n)) for n in names],
+        # each artery keeps its colour of the run before (ICA-R stays blue with ICA-L gone)
+        [inlet_colour(before.index(n) if n in before.names else after.index(n)) for n in names],
     )
     path = np.zeros(tissue.shape, np.float32)
     path[tuple(shift.ijk.T)] = shift.path_after_mm
