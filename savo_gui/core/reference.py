@@ -43,6 +43,13 @@ class ReferenceCost:
     blood_volume_m3: float = 0.0
     #: per inlet (in node order of the inlets; one for the paper's tree)
     per_inlet: tuple = ()
+    #: b of every voxel (int64, the tissue's shape): how many supply spheres hold its centre
+    supply_count: np.ndarray | None = None
+
+    def supply_penalty(self, labels: np.ndarray) -> np.ndarray:
+        """Each voxel's part of C_s (10 uncovered, (b - 1)^2 covered; 0 outside tissue)."""
+        b = self.supply_count
+        return np.where(labels > 0, np.where(b == 0, 10, (b - 1) ** 2), 0)
 
     def total(self, p: Params) -> float:
         return p.a_wv * (self.c_w + self.c_v) + p.a_o * self.c_o + p.a_s * self.c_s
@@ -233,4 +240,5 @@ def full_cost(parent, pos_m, tissue: Tissue, params: Params) -> ReferenceCost:
         overlap_voxels=int(np.count_nonzero(b > 1)),
         blood_volume_m3=volume,
         per_inlet=per_inlet,
+        supply_count=count,
     )

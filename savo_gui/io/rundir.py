@@ -123,16 +123,21 @@ def disk_error(e: OSError, path, need_bytes: int | None = None) -> RunDirError:
     return RunDirError(f"cannot write {path} ({e.strerror or e})")
 
 
-def score_forest(forest: Forest, tissue: Tissue, params: Params) -> dict:
+def score_forest(
+    forest: Forest, tissue: Tissue, params: Params, inlet_labels: np.ndarray | None = None
+) -> dict:
     """:func:`score_tree` of a forest (every tree together, in the engine's node numbering),
-    plus ``per_inlet``: each inlet's name, terminals, flow (ml/min), inlet radius (mm) and its
-    segments' C_w, C_v, C_o with their weighted forms. C_s belongs to the forest as a whole
-    (the supply spheres of every tree meet in the same voxels)."""
+    plus ``per_inlet``: each inlet's name, terminals, flow (ml/min), inlet radius (mm), its
+    segments' C_w, C_v, C_o and, with ``inlet_labels`` (the territories: label k + 1 where
+    inlet k feeds the voxel), the C_s of the voxels of its territory and their count, with the
+    weighted forms. The per-inlet terms add up to the totals (C_s exactly)."""
     nodes, _ = forest.node_table()
     rc = full_cost(nodes.parent, nodes.xyz_mm * 1e-3, tissue, params)
     out = _cost_dict(rc, tissue, params)
+    penalty = None if inlet_labels is None else rc.supply_penalty(tissue.labels)
     per = []
-    for inlet, tree, ic in zip(forest.inlets, forest.trees, rc.per_inlet):
+    for k, (inlet, tree, ic) in enumerate(zip(forest.inlets, forest.trees, rc.per_inlet)):
+        mine = None if penalty is None else inlet_labels == k + 1
         top = tree.children(0)
         per.append(
             {
@@ -146,6 +151,11 @@ def score_forest(forest: Forest, tissue: Tissue, params: Params) -> dict:
                 "C_w": ic.c_w,
                 "C_v": ic.c_v,
                 "C_o": ic.c_o,
+                "C_s": None if mine is None else int(penalty[mine].sum()),
+                "territory_voxels": None if mine is None else int(np.count_nonzero(mine)),
+                "uncovered_voxels": None
+                if mine is None
+                else int(np.count_nonzero(mine & (rc.supply_count == 0))),
                 "weighted": {
                     "A_wv(C_w+C_v)": params.a_wv * (ic.c_w + ic.c_v),
                     "A_o C_o": params.a_o * ic.c_o,
@@ -672,16 +682,16 @@ class RunDirectory:
         best forest so far."""
         forest = ann.best_forest()
         write_forest(self.path / "tree.csv", forest)
-        cost = score_forest(forest, self.tissue, self.params)
-        cost["step"] = ann.best_step
-        atomic_write_text(self.path / "cost.json", json.dumps(cost, indent=1) + "\n")
-        write_territories(
+        terr = write_territories(
             self.path,
             self.tissue,
             forest,
             q_grey_per_s=self.params.q_grey_per_s,
             q_white_per_s=self.params.q_white_per_s,
         )
+        cost = score_forest(forest, self.tissue, self.params, terr.territories.inlet_labels)
+        cost["step"] = ann.best_step
+        atomic_write_text(self.path / "cost.json", json.dumps(cost, indent=1) + "\n")
         return cost
 
     def finish(self, ann: Annealer, state: str | None = None, message: str = "") -> dict:

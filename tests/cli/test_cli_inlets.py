@@ -72,6 +72,10 @@ def test_a_forest_run_directory_lists_its_inlets_and_every_term_per_inlet(forest
     assert sum(p["n_terminals"] for p in per) == 24
     for term in ("C_w", "C_v", "C_o"):
         assert sum(p[term] for p in per) == pytest.approx(cost[term], rel=1e-12)
+    # C_s by territory: each voxel's penalty goes to the inlet feeding it, exactly
+    assert sum(p["C_s"] for p in per) == cost["C_s"]
+    assert sum(p["territory_voxels"] for p in per) == cost["n_tissue_voxels"]
+    assert sum(p["uncovered_voxels"] for p in per) == cost["uncovered_voxels"]
     # the prescribed inlet carries its flow to one terminal
     f_term = cost["per_inlet"][0]["flow_ml_per_min"] / per[0]["n_terminals"]
     assert abs(per[2]["flow_ml_per_min"] - 5.0) <= f_term
