@@ -43,6 +43,11 @@ def new_inlet_name(taken) -> str:
     return f"inlet {k}"
 
 
+def inlet_called(name: str) -> str:
+    """``inlet BA``, but ``inlet 4`` (not ``inlet inlet 4``) for the automatic names."""
+    return name if name.lower().startswith("inlet") else f"inlet {name}"
+
+
 class SetInletsCommand(QUndoCommand):
     """Change the inlets from ``old`` to ``new`` (tuples of Inlet), the selection with them:
     one add, move, rename, flow edit or delete."""
@@ -204,7 +209,7 @@ class Document(QObject):
         """Add an inlet at ``xyz_mm`` (named :func:`new_inlet_name` unless given), selected."""
         name = name or new_inlet_name(i.name for i in self.inlets)
         self.push_inlets(
-            self.inlets + (Inlet(name, xyz_mm),), len(self.inlets), f"Add inlet {name}"
+            self.inlets + (Inlet(name, xyz_mm),), len(self.inlets), f"Add {inlet_called(name)}"
         )
 
     def move_inlet(self, k: int, xyz_mm) -> None:
@@ -223,7 +228,8 @@ class Document(QObject):
         inlet = self.inlets[k]
         new = inlet.renamed(name)  # raises InletError
         if new.name != inlet.name:
-            self.push_inlets(self._replaced(k, new), k, f"Rename inlet {inlet.name} to {new.name}")
+            text = f"Rename {inlet_called(inlet.name)} to {new.name}"
+            self.push_inlets(self._replaced(k, new), k, text)
 
     def set_inlet_flow(self, k: int, flow_mode: str, flow_ml_per_min=None) -> None:
         """Inlet ``k``'s flow: "free", or "prescribed" at ``flow_ml_per_min`` (InletError for
@@ -237,7 +243,8 @@ class Document(QObject):
     def delete_inlet(self, k: int) -> None:
         name = self.inlets[k].name
         rest = self.inlets[:k] + self.inlets[k + 1 :]
-        self.push_inlets(rest, min(k, len(rest) - 1) if rest else None, f"Delete inlet {name}")
+        selected = min(k, len(rest) - 1) if rest else None
+        self.push_inlets(rest, selected, f"Delete {inlet_called(name)}")
 
     # --- the selected inlet (the root, for one inlet) ---
     def push_root(self, root_mm, text: str | None = None) -> None:

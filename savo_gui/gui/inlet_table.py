@@ -115,7 +115,7 @@ class InletTable(QWidget):
                 # items and widgets are updated in place (one being edited may be the sender)
                 swatch = self._item(k, COLOUR, editable=False)
                 # a decoration, not the background: the selection's colour would hide that
-                swatch.setData(Qt.ItemDataRole.DecorationRole, QColor(*inlet_rgb(k)))
+                swatch.setData(Qt.ItemDataRole.DecorationRole, QColor(*inlet_rgb(k, inlet.name)))
                 swatch.setToolTip("The colour of this inlet's tree and marker")
                 name = self._item(k, NAME, editable=True)
                 name.setText(inlet.name)
@@ -149,6 +149,8 @@ class InletTable(QWidget):
             self._fit_height()
             self.delete_button.setEnabled(bool(inlets))
             self.add_button.setEnabled(self.doc.tissue is not None)
+            if getattr(self, "_locked", False):
+                self.set_locked(True)
         finally:
             self._filling = False
 
@@ -168,6 +170,28 @@ class InletTable(QWidget):
                 item.setFlags(Qt.ItemFlag.ItemIsEnabled | Qt.ItemFlag.ItemIsSelectable)
             self.table.setItem(row, column, item)
         return item
+
+    def set_locked(self, locked: bool) -> None:
+        """While a run is under way its inlets cannot change: nothing here edits them, but the
+        rows stay in colour (the swatches are the key to the trees in the views)."""
+        self._locked = bool(locked)
+        self.table.setEditTriggers(
+            QAbstractItemView.EditTrigger.NoEditTriggers
+            if locked
+            else QAbstractItemView.EditTrigger.DoubleClicked
+            | QAbstractItemView.EditTrigger.EditKeyPressed
+            | QAbstractItemView.EditTrigger.AnyKeyPressed
+        )
+        for r in range(self.table.rowCount()):
+            for col in (MODE, FLOW):
+                w = self.table.cellWidget(r, col)
+                if w is not None:
+                    w.setEnabled(not locked and (col == MODE or self.doc.inlets[r].prescribed))
+        self.add_button.setEnabled(not locked and self.doc.tissue is not None)
+        self.delete_button.setEnabled(not locked and bool(self.doc.inlets))
+        self.table.setToolTip(
+            "The inlets of the run under way (stop it to change them)" if locked else ""
+        )
 
     def _mode_box(self, k: int) -> QComboBox:
         box = QComboBox()

@@ -254,6 +254,7 @@ class MainWindow(QMainWindow):
         self.resume_offer.declined.connect(self._on_offer_declined)
         self.controller.stateChanged.connect(self.occlusion.on_state)
         self.doc.runDirChanged.connect(self.occlusion.refresh)
+        self.doc.tissueChanged.connect(self.occlusion.dismiss)
         self.runs_panel.table.selectionModel().selectionChanged.connect(self.occlusion.refresh)
         self.runs_panel.scanned.connect(self.occlusion.refresh)
 
@@ -336,7 +337,7 @@ class MainWindow(QMainWindow):
         )
         # the parameters of a run under way cannot change: the form waits for the next run
         self.form.setEnabled(not self.controller.active)
-        self.inlet_table.setEnabled(not self.controller.active)  # nor its inlets
+        self.inlet_table.set_locked(self.controller.active)  # nor its inlets
         self.slices.set_inlets_locked(self.controller.active)
         self.form.setToolTip(
             "The parameters of the run under way; stop it to change them for the next run"

@@ -198,9 +198,20 @@ class OcclusionActions(QObject):
         w.set_origin(params.to_dict(), int(rd.seed), left, finished=False)
         return True
 
+    def dismiss(self, *_args) -> None:
+        """Close the before/after view and take its overlay off the 3-D view (another tissue
+        was opened, or another run started: the shift no longer belongs to what is shown)."""
+        if self.view is not None:
+            self.view.close()
+            self.view = None
+        if self.result is not None:
+            self.show_in_3d(False)
+
     def on_state(self, state: str) -> None:
         """An occluded run that finishes (here or resumed later): its territory shift."""
         self.refresh()
+        if state == "running" and occluded_source(self.w.doc.run_dir) is None:
+            self.dismiss()  # an ordinary run started: the old shift is not about it
         if state == "finished" and not self._closing:
             run = self.w.doc.run_dir
             if occluded_source(run) is not None:

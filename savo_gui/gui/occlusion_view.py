@@ -98,7 +98,7 @@ class ShiftResult:
         return float(self.changed.sum()) * self.voxel_ml
 
     def colour(self, name: str) -> tuple:
-        return inlet_colour(self.names.index(name))
+        return inlet_colour(self.names.index(name), name)
 
 
 def _read_rows(path: Path) -> list[dict]:
@@ -156,8 +156,10 @@ def compute_shift(before_run, after_run) -> ShiftResult:
     return res
 
 
-def _palette(n: int) -> np.ndarray:
-    return np.array([[round(255 * c) for c in inlet_colour(k)] for k in range(n)], np.uint8)
+def _palette(names) -> np.ndarray:
+    return np.array(
+        [[round(255 * c) for c in inlet_colour(k, n)] for k, n in enumerate(names)], np.uint8
+    )
 
 
 def slice_rgb(res: ShiftResult, which: str, plane: SlicePlane, index: int) -> np.ndarray:
@@ -167,7 +169,7 @@ def slice_rgb(res: ShiftResult, which: str, plane: SlicePlane, index: int) -> np
     vol = res.before if which == "before" else res.after
     lab = plane.image(vol, index)
     ch = plane.image(res.changed, index)
-    pal = _palette(len(res.names))
+    pal = _palette(res.names)
     rgb = np.empty(lab.shape + (3,), np.uint8)
     rgb[:] = _OUTSIDE
     inside = lab >= 0
@@ -228,9 +230,13 @@ class BeforeAfterView(QWidget):
             f"What if {result.inlet} is {result.occlusion}: tissue that changed supplier"
         )
         lay = QVBoxLayout(self)
+        lost = sum(r["ml"] for r in result.rows if r["from"] == result.inlet)
+        others = result.changed_ml - lost
         head = QLabel(
-            f"<b>{result.inlet} {result.occlusion}</b>: {result.changed_ml:.1f} ml of tissue "
-            f"changed supplier ({result.before_run.name} -> {result.after_run.name}). "
+            f"<b>{result.inlet} {result.occlusion}</b>: {lost:.1f} ml of the tissue it fed is "
+            f"now fed by other arteries; {others:.1f} ml more moved between the other arteries "
+            "as the trees were annealed again "
+            f"({result.before_run.name} -> {result.after_run.name}). "
             "Left: who fed the tissue before; right: who feeds it now, the tissue that "
             "changed supplier in full colour."
         )
@@ -294,7 +300,7 @@ class BeforeAfterView(QWidget):
     def _legend_html(self) -> str:
         parts = []
         for k, name in enumerate(self.result.names):
-            c = QColor.fromRgbF(*inlet_colour(k)).name()
+            c = QColor.fromRgbF(*inlet_colour(k, name)).name()
             gone = (
                 " (blocked)"
                 if name == self.result.inlet and "blocked" in self.result.occlusion
@@ -323,6 +329,10 @@ class BeforeAfterView(QWidget):
                 it.setToolTip(f"{row['voxels']:,} voxels")
                 self.table.setItem(r, c, it)
         total = QTableWidgetItem("All tissue that changed supplier")
+        total.setToolTip(
+            f"Of which {sum(r['ml'] for r in rows if r['from'] == self.result.inlet):.1f} ml "
+            f"was fed by {self.result.inlet}"
+        )
         self.table.setItem(len(rows), 0, total)
         ml = QTableWidgetItem(f"{sum(r['ml'] for r in rows):.1f}")
         ml.setTextAlignment(Qt.AlignmentFlag.AlignRight | Qt.AlignmentFlag.AlignVCenter)
@@ -386,7 +396,7 @@ def shift_actors(res: ShiftResult) -> tuple[pv.PolyData, pv.PolyData]:
         ijk = ijk[:: int(np.ceil(len(ijk) / MAX_POINTS))]
     xyz = ijk @ res.affine[:3, :3].T + res.affine[:3, 3]
     pts = pv.PolyData(xyz.astype(np.float32))
-    pal = _palette(len(res.names))
+    pal = _palette(res.names)
     pts["rgb"] = pal[res.after[tuple(ijk.T)]] if len(ijk) else np.zeros((0, 3), np.uint8)
     points, lines, colours, off = [], [], [], 0
     for name, tree in zip(res.forest.names, res.forest.trees):

@@ -36,7 +36,7 @@ from PySide6.QtWidgets import (
 from savo_gui.io.angiogram import maximum_intensity_projection
 from savo_gui.model.forest import Forest, inlet_colour
 
-from .document import Document
+from .document import Document, inlet_called
 from .slice_view import InletMark, SliceView
 from .slicing import (
     PLANE_COLOURS,
@@ -48,7 +48,7 @@ from .slicing import (
     preset_window,
     window_level,
 )
-from .tree_colours import INLET_RGB, TERRITORY_RGB, UNASSIGNED_RGB
+from .tree_colours import TERRITORY_RGB, UNASSIGNED_RGB
 from .tree_geometry import drawable
 
 __all__ = ["OrthoViewer", "BACKGROUNDS", "ADD_HINT", "inlet_rgb", "slab_pieces", "SLAB_MM"]
@@ -100,9 +100,10 @@ LOCKED_HINT = (
 )
 
 
-def inlet_rgb(k: int) -> tuple[int, int, int]:
-    """Inlet ``k``'s colour, 0..255 (the slice markers, the 3-D trees, the inlet table)."""
-    return tuple(int(round(255 * c)) for c in inlet_colour(k))
+def inlet_rgb(k: int, name: str | None = None) -> tuple[int, int, int]:
+    """Inlet ``k``'s colour, 0..255 (the slice markers, the 3-D trees, the inlet table): a
+    named artery's own (``model.forest.inlet_colour``)."""
+    return tuple(int(round(255 * c)) for c in inlet_colour(k, name))
 
 
 class OrthoViewer(QWidget):
@@ -446,7 +447,9 @@ class OrthoViewer(QWidget):
         if g is None or self.cursor_ijk is None:
             return
         marks = [
-            InletMark(g.world_mm_to_voxel(i.xyz_mm), i.name, inlet_rgb(k), k == self.doc.selected)
+            InletMark(
+                g.world_mm_to_voxel(i.xyz_mm), i.name, inlet_rgb(k, i.name), k == self.doc.selected
+            )
             for k, i in enumerate(self.doc.inlets)
         ]
         for name, v in self.views.items():
@@ -468,7 +471,8 @@ class OrthoViewer(QWidget):
             kids = np.flatnonzero(parent >= 0)
             xyz = np.asarray(t.xyz_mm, dtype=float)
             if several:
-                rgb = INLET_RGB[np.asarray(t.inlet)[kids] % len(INLET_RGB)]
+                own = np.array([inlet_rgb(k, n) for k, n in enumerate(tree.names)], np.uint8)
+                rgb = own[np.asarray(t.inlet)[kids]]
             else:
                 palette = np.vstack([UNASSIGNED_RGB, TERRITORY_RGB])
                 terr = np.zeros(len(parent), int) if territory is None else np.asarray(territory)
@@ -597,7 +601,7 @@ class OrthoViewer(QWidget):
             self._set_adding(False)
             self.doc.add_inlet(self.grid.voxel_to_world_mm(ijk))
             self.status.emit(
-                f"Added inlet {self.doc.selected_inlet.name}: rename it in the inlet table "
+                f"Added {inlet_called(self.doc.selected_inlet.name)}: rename it in the inlet table "
                 "(Edit > Undo takes it back)"
             )
         elif self.pick_root_box.isChecked():

@@ -101,6 +101,7 @@ def drawable(tree):
         n_terminals=np.concatenate([t.n_terminals for t in tree.trees]),
         inlet=np.concatenate([np.full(t.n_nodes, k) for k, t in enumerate(tree.trees)]),
         n_inlets=tree.n_inlets,
+        names=tree.names,
     )
 
 
@@ -136,6 +137,8 @@ def tree_mesh(
     }
     mesh = _tree_mesh(tree, arrays, radius_scale, n_sides, lines_up_to, hide_up_to)
     mesh.field_data["n_inlets"] = np.array([getattr(tree, "n_inlets", 1)], dtype=np.int64)
+    # the inlets' names: a named artery keeps its colour whatever its place (forest.inlet_colour)
+    mesh.field_data["inlet_names"] = np.array(list(getattr(tree, "names", ("root",))))
     return mesh
 
 

@@ -37,11 +37,11 @@ from vtkmodules.vtkCommonMath import vtkMatrix4x4
 from vtkmodules.vtkRenderingAnnotation import vtkCornerAnnotation
 from vtkmodules.vtkRenderingFreeType import vtkVectorText
 
-from savo_gui.model.forest import ROOT_NAME, Inlet
+from savo_gui.model.forest import ROOT_NAME, Inlet, inlet_colour
 
 from .slicing import PLANE_COLOURS, direction_letter
 from .threads import RenderGate
-from .tree_colours import INLET_RGB, MIRROR_TERRITORY_RGB, TERRITORY_RGB, UNASSIGNED_RGB
+from .tree_colours import MIRROR_TERRITORY_RGB, TERRITORY_RGB, UNASSIGNED_RGB
 from .tree_geometry import (
     live_detail,
     mirror_plane_x,
@@ -196,13 +196,14 @@ def slice_outlines(outlines: dict) -> pv.PolyData:
     return mesh
 
 
-def _inlet_lut(n: int) -> vtkLookupTable:
-    """Inlet k (0..n-1) in :data:`~.tree_colours.INLET_RGB` (cycling)."""
+def _inlet_lut(names) -> vtkLookupTable:
+    """Inlet k (0..n-1) in its colour (``model.forest.inlet_colour``: a named artery's own)."""
+    n = len(names)
     lut = vtkLookupTable()
     lut.SetNumberOfTableValues(n)
     lut.SetTableRange(-0.5, n - 0.5)
-    for k in range(n):
-        lut.SetTableValue(k, *(INLET_RGB[k % len(INLET_RGB)] / 255.0), 1.0)
+    for k, name in enumerate(names):
+        lut.SetTableValue(k, *inlet_colour(k, name), 1.0)
     lut.Build()
     return lut
 
@@ -346,6 +347,7 @@ class TreeView3D(QWidget):
         self._root_actor = None  # the selected inlet's sphere
         self._inlet_actors: list = []  # one sphere per inlet
         self._n_inlets = 1  # of the tree shown (its mesh's field data n_inlets)
+        self._inlet_names: tuple = ("root",)  # and their names (their colours)
         self._mirror_matrix = vtkMatrix4x4()
         self._lateral_sign = -1.0
         self.colour_mode = "territory"
@@ -417,7 +419,7 @@ class TreeView3D(QWidget):
             sphere = pv.Sphere(
                 radius=2.0 if chosen else 1.5, center=tuple(float(v) for v in inlet.xyz_mm)
             )
-            colour = "black" if len(inlets) == 1 else tuple(INLET_RGB[k % len(INLET_RGB)] / 255)
+            colour = "black" if len(inlets) == 1 else inlet_colour(k, inlet.name)
             actor = self.plotter.add_mesh(sphere, color=colour, name=f"inlet_{k}", render=False)
             self._inlet_actors.append(actor)
             if chosen:
@@ -515,8 +517,14 @@ class TreeView3D(QWidget):
             self._on_drawn.append(on_drawn)
         self._tree.shallow_copy(mesh)
         n = mesh.field_data["n_inlets"] if "n_inlets" in mesh.field_data else [1]
-        by_inlet = int(n[0]) != self._n_inlets
+        names = (
+            tuple(str(x) for x in mesh.field_data["inlet_names"])
+            if "inlet_names" in mesh.field_data
+            else tuple(f"inlet {k + 1}" for k in range(int(n[0])))
+        )
+        by_inlet = int(n[0]) != self._n_inlets or names != self._inlet_names
         self._n_inlets = int(n[0])
+        self._inlet_names = names
         if self._tree_actor is None:
             self._add_tree_actors()
         elif by_inlet:  # a forest after a tree, or the other way: other colours
@@ -560,7 +568,7 @@ class TreeView3D(QWidget):
             mapper.SetColorModeToMapScalars()
             mapper.SetInterpolateScalarsBeforeMapping(False)
             if self.by_inlet:
-                lut = _inlet_lut(self._n_inlets)
+                lut = _inlet_lut(self._inlet_names)
             elif self.colour_mode == "territory":
                 lut = _territory_lut(MIRROR_TERRITORY_RGB if mirror else TERRITORY_RGB)
             else:

@@ -255,7 +255,7 @@ def write_shift(before_run: RunDirectory, after_run: RunDirectory) -> TerritoryS
         tissue.affine,
         names,
         # each artery keeps its colour of the run before (ICA-R stays blue with ICA-L gone)
-        [inlet_colour(before.index(n) if n in before.names else after.index(n)) for n in names],
+        [inlet_colour(before.index(n) if n in before.names else after.index(n), n) for n in names],
     )
     path = np.zeros(tissue.shape, np.float32)
     path[tuple(shift.ijk.T)] = shift.path_after_mm

@@ -421,10 +421,14 @@ def _forest_parts(forest: Forest, colour_by: str, node_rgb):
         raise ValueError(f"colour_by must be 'inlet', 'territory' or 'radius', got {colour_by!r}")
     # a forest's own colours are its inlets' (territory colours come as node_rgb)
     parts = [
-        (t, np.tile(inlet_colour(k), (t.n_nodes, 1)), np.tile(inlet_colour(k), (t.n_nodes, 1)))
+        (
+            t,
+            np.tile(inlet_colour(k, forest.names[k]), (t.n_nodes, 1)),
+            np.tile(inlet_colour(k, forest.names[k]), (t.n_nodes, 1)),
+        )
         for k, t in enumerate(trees)
     ]
-    key = [(inl.name, np.array(inlet_colour(k))) for k, inl in enumerate(forest.inlets)]
+    key = [(inl.name, np.array(inlet_colour(k, inl.name))) for k, inl in enumerate(forest.inlets)]
     return parts, key
 
 

@@ -30,7 +30,7 @@ from ..analysis.territories_anatomy import territory_name_colour
 from ..analysis.territories_forest import ForestTerritories, forest_territories
 from ..core.atomic import atomic_write_text
 from ..core.tissue import Tissue
-from ..model.forest import Forest, inlet_colour
+from ..model.forest import Forest, inlet_colours
 from .trees import write_label_nifti
 
 __all__ = [
@@ -130,7 +130,7 @@ def write_labelled_volume(path, labels, affine, names, colours) -> list[Path]:
 
 def inlet_label_table(forest: Forest) -> tuple[list[str], list[tuple]]:
     """Names and colours of the inlet labels 1..K (the inlets' own colours)."""
-    return list(forest.names), [inlet_colour(k) for k in range(forest.n_inlets)]
+    return list(forest.names), inlet_colours(forest.names)
 
 
 def named_label_table(ft: ForestTerritories) -> tuple[list[str], list[tuple]]:

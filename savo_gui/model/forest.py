@@ -36,6 +36,8 @@ __all__ = [
     "ROOT_NAME",
     "INLET_COLOURS",
     "inlet_colour",
+    "inlet_colours",
+    "NAMED_COLOURS",
     "check_inlets",
     "InletError",
     "inlet_of_nodes",
@@ -57,9 +59,22 @@ INLET_COLOURS = (
 )
 
 
-def inlet_colour(k: int) -> tuple[float, float, float]:
-    """The default colour of the k-th inlet (cycling through ``INLET_COLOURS``)."""
+#: arteries whose colour does not depend on their place in a list (so that ICA-R stays blue
+#: when ICA-L is blocked, in every view and file): the palette's index by name, upper case
+NAMED_COLOURS = {"ICA-L": 0, "ICA-R": 1, "BA": 2, "VA-L": 3, "VA-R": 4, "ROOT": 0}
+
+
+def inlet_colour(k: int, name: str | None = None) -> tuple[float, float, float]:
+    """The colour of the k-th inlet: a named artery's own (:data:`NAMED_COLOURS`: ICA-L red,
+    ICA-R blue, BA green, ...), any other name's by its place (cycling ``INLET_COLOURS``)."""
+    if name is not None and str(name).strip().upper() in NAMED_COLOURS:
+        return INLET_COLOURS[NAMED_COLOURS[str(name).strip().upper()]]
     return INLET_COLOURS[k % len(INLET_COLOURS)]
+
+
+def inlet_colours(names) -> list[tuple[float, float, float]]:
+    """:func:`inlet_colour` of every inlet of a list of names (or of Inlets)."""
+    return [inlet_colour(k, getattr(n, "name", n)) for k, n in enumerate(names)]
 
 
 def inlet_of_nodes(parent) -> np.ndarray:

@@ -276,8 +276,11 @@ def test_a_forest_of_three_trees_is_drawn_in_its_three_inlets_colours(demo_windo
     qtbot.waitUntil(lambda: w.inspect.result is not None and not w.inspect.busy, timeout=60_000)
     assert w.inspect.territory_table.rowCount() == 3
 
-    # a forest of one inlet is coloured as a single tree, by its territories (yellow first)
-    w.show_tree(Forest.single(forest.trees[0]))
+    # a forest of one inlet is coloured as a single tree, by its territories (yellow first);
+    # the document's inlets too (their markers would be the other inlets' colours)
+    single = Forest.single(forest.trees[0])
+    w.doc.set_inlets(single.inlets, 0)
+    w.show_tree(single)
     qtbot.waitUntil(lambda: w.detail_settled, timeout=60_000)
     assert not w.view3d.by_inlet
     assert w.view3d._tree_actor.GetMapper().GetArrayName() == "territory"
@@ -372,7 +375,11 @@ def test_the_inlets_of_a_run_under_way_cannot_change(demo_window, qtbot):
     before = w.doc.inlets
     w.start_run()
     qtbot.waitUntil(lambda: w.controller.state == "running", timeout=60_000)
-    assert not w.inlet_table.isEnabled()
+    t = w.inlet_table
+    # locked, but in colour: the swatches are the key to the trees while the run is drawn
+    assert t.isEnabled() and t.table.editTriggers() == t.table.EditTrigger.NoEditTriggers
+    assert not t.add_button.isEnabled() and not t.delete_button.isEnabled()
+    assert not t.table.cellWidget(0, 3).isEnabled()
     p, _at = _on_slice(w, "axial", 30, 20)
     _click(qtbot, view, p)
     assert w.doc.inlets == before  # the click moved the crosshair only
@@ -389,6 +396,7 @@ def test_the_inlets_of_a_run_under_way_cannot_change(demo_window, qtbot):
     assert w.doc.inlets == before
     w.controller.stop()
     qtbot.waitUntil(lambda: w.controller.state == "stopped", timeout=60_000)
-    assert w.inlet_table.isEnabled()
+    assert t.add_button.isEnabled() and t.table.cellWidget(0, 3).isEnabled()
+    assert t.table.editTriggers() != t.table.EditTrigger.NoEditTriggers
     _click(qtbot, view, p)
     assert w.doc.inlets != before  # stopped: the click moves the root again
