@@ -282,6 +282,13 @@ def test_blocking_an_inlet_from_the_menu_shows_before_and_after_without_stalling
     assert again.args[0] is not view and again.args[0].result.changed_ml == res.changed_ml
     assert w.menu_actions["occlude"].isEnabled()  # two inlets left: another what-if of it
 
+    # another tissue opened: the what-if's overlay leaves the 3-D view, its view closes
+    assert "territory_shift" in w.view3d.plotter.actors
+    w.doc.set_tissue(w.doc.tissue, {"kind": "labels", "paths": []}, root_mm=(0.0, 0.0, 0.0))
+    assert "territory_shift" not in w.view3d.plotter.actors
+    assert "occlusion_forest" not in w.view3d.plotter.actors
+    assert w.occlusion.view is None
+
 
 def test_mirror_is_not_offered_for_the_whole_brain(window):
     w = window
