@@ -55,7 +55,7 @@ __all__ = ["OrthoViewer", "BACKGROUNDS", "ADD_HINT", "inlet_rgb", "slab_pieces",
 
 #: background choices: label map as grey values, the angiogram slice, the angiogram's MIP
 BACKGROUNDS = ("labels", "angiogram", "angiogram MIP")
-_LABEL_NAMES = {0: "outside", 1: "grey", 2: "white"}
+_LABEL_NAMES = {0: "outside the tissue", 1: "grey matter", 2: "white matter"}
 #: the root line's text and background for each level of :class:`~.root_status.RootStatus`
 ROOT_LINE_COLOURS = {
     "none": ("#505050", "#ececec"),
@@ -671,7 +671,7 @@ class OrthoViewer(QWidget):
         lab = int(t.labels[tuple(tv)])
         text = (
             f"tissue voxel ({tv[0]}, {tv[1]}, {tv[2]})\nworld ({x:.1f}, {y:.1f}, {z:.1f}) mm\n"
-            f"label {lab} ({_LABEL_NAMES.get(lab, '?')})"
+            f"{_LABEL_NAMES.get(lab, f'label {lab}')}"
         )
         if self.doc.angiogram is not None:
             text += f"\nangiogram {float(self.doc.angiogram.data[tuple(idx)]):.4g}"
