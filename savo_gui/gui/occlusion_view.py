@@ -16,6 +16,7 @@ An artery keeps its colour in both pictures: colours follow the *original* run's
 from __future__ import annotations
 
 import csv
+import json
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -156,6 +157,26 @@ def compute_shift(before_run, after_run) -> ShiftResult:
     return res
 
 
+def _flows(run: Path) -> dict:
+    """Each inlet's flow (ml/min) in a run's cost.json (empty when it cannot be read)."""
+    try:
+        cost = json.loads((Path(run) / "cost.json").read_text())
+        return {p["name"]: float(p["flow_ml_per_min"]) for p in cost.get("per_inlet", [])}
+    except (OSError, ValueError, KeyError, TypeError):
+        return {}
+
+
+def _flow_line(result: ShiftResult) -> str:
+    """``Flow (ml/min): ICA-L 300 -> blocked, ICA-R 290 -> 520, BA 150 -> 150``."""
+    before, after = _flows(result.before_run), _flows(result.after_run)
+    parts = []
+    for name in result.names:
+        b = f"{before[name]:.0f}" if name in before else "?"
+        a = f"{after[name]:.0f}" if name in after else "blocked"
+        parts.append(f"{name} {b} -> {a}")
+    return "Flow (ml/min), before -> now: " + ", ".join(parts)
+
+
 def _palette(names) -> np.ndarray:
     return np.array(
         [[round(255 * c) for c in inlet_colour(k, n)] for k, n in enumerate(names)], np.uint8
@@ -242,6 +263,11 @@ class BeforeAfterView(QWidget):
         )
         head.setWordWrap(True)
         lay.addWidget(head)
+        flows = QLabel(_flow_line(result))
+        flows.setWordWrap(True)
+        flows.setToolTip("Each artery's flow (ml/min) before and after, from the runs' cost.json")
+        lay.addWidget(flows)
+        self.flows = flows
         self.legend = QLabel(self._legend_html())
         lay.addWidget(self.legend)
 

@@ -48,7 +48,11 @@ VOXEL_CHOICES = (
     ("2 mm (as the paper)", 2.0),
     ("3 mm", 3.0),
 )
-_HEMISPHERES = (("Both", "both"), ("Left", "left"), ("Right", "right"))
+_HEMISPHERES = (
+    ("Both", "both"),
+    ("Left (the subject's left, x < midline)", "left"),
+    ("Right (the subject's right, x > midline)", "right"),
+)
 _MIDLINES = (
     ("At x = 0 mm (MNI space)", 0.0),
     ("Estimated from the image's symmetry", "estimate"),

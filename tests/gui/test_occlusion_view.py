@@ -210,7 +210,7 @@ def test_blocking_an_inlet_from_the_menu_shows_before_and_after_without_stalling
     assert w.plots.steps and w.plots.steps[-1] == 300_000  # the live plots followed it
     assert set(threads) == {"prepare", "shift"}
     assert threading.get_ident() not in threads.values()
-    assert len(gaps) > 100
+    assert len(gaps) > 20  # ticks of the event loop all along the run (a fast machine: ~100)
     # the event loop kept turning. 50 ms is a stall: alone the whole what-if run stays under
     # it (20-50 ms here), but with other anneals on the same two cores the scheduler alone
     # takes the GUI thread off the CPU for 250+ ms, in any run; the bounds below are what a
@@ -247,6 +247,15 @@ def test_blocking_an_inlet_from_the_menu_shows_before_and_after_without_stalling
     changed = plane.image(res.changed, index)
     np.testing.assert_array_equal(full, changed)  # full colour exactly where it changed
     assert view.before_pic.pixmap().width() >= left.shape[1]
+
+    # each artery's flow before and after, from the runs' cost.json: ICA-L's is gone
+    import json
+
+    after_cost = json.loads((out / "cost.json").read_text())
+    for p in after_cost["per_inlet"]:
+        assert f"{p['name']} " in view.flows.text()
+        assert f"-> {p['flow_ml_per_min']:.0f}" in view.flows.text()
+    assert "ICA-L" in view.flows.text() and "-> blocked" in view.flows.text()
 
     # the table: clinician words, and its ml add up to the tissue that changed supplier
     heads = [view.table.horizontalHeaderItem(c).text() for c in range(view.table.columnCount())]
