@@ -606,6 +606,14 @@ class OrthoViewer(QWidget):
             )
         elif self.pick_root_box.isChecked():
             self.doc.push_root(self.grid.voxel_to_world_mm(ijk))
+            self._say_moved()
+
+    def _say_moved(self) -> None:
+        """The status bar names what a click or a drop moved (Edit > Undo takes it back)."""
+        inlet = self.doc.selected_inlet
+        if inlet is not None:
+            where = ", ".join(f"{v:.1f}" for v in inlet.xyz_mm)
+            self.status.emit(f"Moved {inlet_called(inlet.name)} to ({where}) mm (Edit > Undo)")
 
     def _on_inlet_dragged(self, k: int, ijk) -> None:
         if not self.inlets_locked:
@@ -614,6 +622,7 @@ class OrthoViewer(QWidget):
     def _on_inlet_dropped(self, k: int, ijk) -> None:
         if not self._locked():
             self.doc.drop_inlet(k, self.grid.voxel_to_world_mm(ijk))
+            self._say_moved()
 
     # --- adding and deleting inlets ---
     def arm_add(self) -> None:

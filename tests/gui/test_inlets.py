@@ -71,6 +71,7 @@ def test_inlets_are_added_moved_selected_renamed_and_deleted_by_clicks_with_undo
     _click(qtbot, view, p_move)
     assert np.abs(_positions(w)[1] - at_move).max() <= tol
     np.testing.assert_allclose(_positions(w)[0], root)
+    assert "Moved inlet 2 to (" in w.notifier.texts()  # and the status bar says so
 
     # a click on the root's marker selects it and moves nothing
     before = _positions(w)
