@@ -173,6 +173,10 @@ def test_the_runs_panel_lists_every_run_with_state_size_steps_and_best_terms(
     w = make_window()
     w.runs_dock.show()
     w.runs_dock.raise_()
+    # the window's first paint (its 3-D view's first render, a few hundred ms on llvmpipe) is
+    # not the reading of the runs: let it happen before the event loop is timed
+    qtbot.waitExposed(w)
+    qtbot.wait(300)
     before = w.runs_panel.n_scans
     gaps, clock = [], QElapsedTimer()
     clock.start()
