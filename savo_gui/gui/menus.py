@@ -121,6 +121,10 @@ def build_menus(w) -> None:
     e.addAction(undo)
     e.addAction(redo)
     w.menu_actions["undo"], w.menu_actions["redo"] = undo, redo
+    # say what was undone or redone (the step just undone is the one Redo would do again)
+    stack = w.doc.undo_stack
+    undo.triggered.connect(lambda: w.notifier.status(f"Undone: {stack.redoText()}"))
+    redo.triggered.connect(lambda: w.notifier.status(f"Redone: {stack.undoText()}"))
     # an edit still in its box (the menu takes no focus from it) is one step before undoing
     e.aboutToShow.connect(w.form.commit)
 

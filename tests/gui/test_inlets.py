@@ -103,6 +103,7 @@ def test_inlets_are_added_moved_selected_renamed_and_deleted_by_clicks_with_undo
     undo, redo = w.menu_actions["undo"], w.menu_actions["redo"]
     undo.trigger()  # the delete
     assert [i.name for i in w.doc.inlets] == [ROOT_NAME, "BA"] and w.doc.selected == 1
+    assert "Undone: Delete inlet BA" in w.notifier.texts()  # the status bar says what
     np.testing.assert_allclose(_positions(w)[1], dragged)
     undo.trigger()  # the rename
     assert w.doc.inlets[1].name == "inlet 2"
