@@ -13,12 +13,9 @@ from __future__ import annotations
 import sys
 from pathlib import Path
 
-from ..core.annealer import CheckpointError, RootError
-from ..core.params import ParamError
-from ..core.tissue import TissueError
-from ..io.lock import DirectoryLock, LockHeld, LockOwner
-from ..io.rundir import RunDirectory, RunDirError, disk_error
-from .run import _count, _run_with_progress
+from ..io.lock import DirectoryLock, LockOwner
+from ..io.rundir import RunDirectory
+from .run import USER_ERRORS, _count, _run_with_progress, user_error_exit
 
 
 def register(sub):
@@ -83,12 +80,8 @@ def cmd_occlude(args) -> int:
             file=sys.stderr,
         )
         return 0
-    except (ParamError, TissueError, RootError, RunDirError, CheckpointError, LockHeld) as e:
-        print(f"savo: error: {e}", file=sys.stderr)
-        return 2
-    except OSError as e:
-        print(f"savo: error: {disk_error(e, Path(e.filename or args.out))}", file=sys.stderr)
-        return 2
+    except (*USER_ERRORS, OSError) as e:
+        return user_error_exit(e, args.out)
     finally:
         if lock is not None:
             lock.release()

@@ -493,18 +493,24 @@ def cmd_run(args) -> int:
         return _run_with_progress(
             rd, args.chunk, lock, quiet=args.quiet, from_previous=args.resume_from_previous
         )
-    except (
-        ParamError, TissueError, RootError, RunDirError, CheckpointError, LockHeld,
-        *_TREE_ERRORS,
-    ) as e:  # fmt: skip
-        print(f"savo: error: {e}", file=sys.stderr)
-        return 2
-    except OSError as e:
-        print(f"savo: error: {disk_error(e, Path(e.filename or args.out))}", file=sys.stderr)
-        return 2
+    except (*USER_ERRORS, *_TREE_ERRORS, OSError) as e:
+        return user_error_exit(e, args.out)
     finally:
         if lock is not None:
             lock.release()
+
+
+#: what a run-directory command reports in one line with exit status 2 (the user's input, a
+#: held lock, a refused checkpoint: not a bug)
+USER_ERRORS = (ParamError, TissueError, RootError, RunDirError, CheckpointError, LockHeld)
+
+
+def user_error_exit(e: BaseException, out) -> int:
+    """Print ``e`` in one line (a failed write as :func:`disk_error` words it): exit status 2."""
+    if isinstance(e, OSError):
+        e = disk_error(e, Path(e.filename or out))
+    print(f"savo: error: {e}", file=sys.stderr)
+    return 2
 
 
 #: what a tree given to --init-tree can be refused with (a message for the user)
