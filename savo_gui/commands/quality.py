@@ -20,6 +20,7 @@ A run that finishes its schedule inside the budget is reproducible bit for bit f
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
 import resource
 import sys
@@ -516,17 +517,43 @@ def add_quality_arguments(p: argparse.ArgumentParser):
     )
     g.add_argument("--suite-tissues", help="comma-separated suite tissues (default: all of them)")
     g.add_argument(
+        "--suite-methods",
+        help="comma-separated suite methods (default: all of them; docs/quality.md lists them)",
+    )
+    g.add_argument(
+        "--merge",
+        action="store_true",
+        help="lay this run's tissues and methods over --out's suite.json instead of replacing "
+        "it (a suite run in parts, or on several cores at once)",
+    )
+    g.add_argument(
         "--suite-results", help="folder of the cached svv trees (default bench/results/suite)"
     )
 
 
 def cmd_suite(args: argparse.Namespace) -> int:
-    from .suite import SUITE, suite_benchmark, suite_tissue_table
+    from .suite import (
+        SUITE,
+        merge_suite,
+        suite_benchmark,
+        suite_claims_table,
+        suite_methods,
+        suite_tissue_table,
+    )
 
     names = args.suite_tissues.split(",") if args.suite_tissues else list(SUITE)
     unknown = [n for n in names if n not in SUITE]
     if unknown:
         print(f"savo: error: unknown suite tissue(s) {', '.join(unknown)}", file=sys.stderr)
+        return 2
+    methods = args.suite_methods.split(",") if args.suite_methods else None
+    bad = [m for m in methods or () if m not in suite_methods()]
+    if bad:
+        print(
+            f"savo: error: unknown suite method(s) {', '.join(bad)}; the methods are "
+            f"{', '.join(suite_methods())}",
+            file=sys.stderr,
+        )
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
@@ -534,18 +561,57 @@ def cmd_suite(args: argparse.Namespace) -> int:
     n_end = int(args.n_end) if args.n_end else None
     steps = int(args.steps) if args.steps else None
     res = suite_benchmark(names, budget_s=args.budget_s, seed=args.seed, clock=args.clock,
-                          n_end=n_end, steps=steps, n_points=args.points,
+                          n_end=n_end, steps=steps, n_points=args.points, methods=methods,
                           results=args.suite_results, progress=log,
                           tree_dir=out if args.save_trees else None)  # fmt: skip
     res["load_average"] = list(_loadavg())
-    atomic_write_text(out / "suite.json", json.dumps(res, indent=1))
-    md = "\n\n".join(suite_tissue_table(n, r) for n, r in res["tissues"].items())
-    atomic_write_text(out / "suite.md", md + "\n")
+    for rec in res["tissues"].values():  # which code and load gave each tissue's figures
+        rec["commit"] = _commit()
+        rec["load_average"] = res["load_average"]
+    with _suite_lock(out):  # parts on several cores merge one after the other
+        if args.merge and (out / "suite.json").exists():
+            res = merge_suite(json.loads((out / "suite.json").read_text()), res)
+        atomic_write_text(out / "suite.json", json.dumps(res, indent=1))
+        md = "\n\n".join(suite_tissue_table(n, r) for n, r in res["tissues"].items())
+        md += "\n\n### The claims\n\n" + suite_claims_table(res)
+        atomic_write_text(out / "suite.md", md + "\n")
     if args.json:
         print(json.dumps(res))
     else:
         print(f"wrote {out / 'suite.json'} and {out / 'suite.md'}")
     return 0
+
+
+@contextlib.contextmanager
+def _suite_lock(out: Path):
+    """An exclusive lock on ``out``'s suite.json for its read-merge-write."""
+    import fcntl
+
+    with open(out / ".suite.lock", "w") as fh:
+        fcntl.flock(fh, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(fh, fcntl.LOCK_UN)
+
+
+def _commit() -> str | None:
+    """The source's git commit (and "+dirty" if changed), None outside a git checkout."""
+    import subprocess
+
+    repo = Path(__file__).resolve().parents[2]
+    try:
+
+        def git(*a):
+            return subprocess.run(
+                ["git", "-C", str(repo), *a], capture_output=True, text=True, check=True
+            ).stdout.strip()
+
+        rev = git("rev-parse", "--short", "HEAD")
+        dirty = git("status", "--porcelain", "-uno")
+    except (OSError, subprocess.CalledProcessError):
+        return None
+    return rev + ("+dirty" if dirty else "")
 
 
 def cmd_quality(args: argparse.Namespace) -> int:

@@ -4,10 +4,10 @@ Each :class:`SuiteTissue` is an analytic shape (an implicit function in world mm
 grid of its own affine (rotation and anisotropic voxels: an oblique acquisition), grey matter
 the tissue within ``grey_mm`` of its surface (or of one face), white the rest, with a root
 inside or outside the tissue and a number of terminals; ``mni-left-2mm`` is the shared MNI
-hemisphere. :func:`make_tissue` builds one (deterministic: no random numbers), and the svv
-baselines (``bench/svv_suite.sh``) are grown in exactly these volumes;
-:func:`suite_table` lists them (docs/quality.md). :func:`suite_benchmark` is
-``savo bench --quality --suite``.
+hemisphere (``mni-left-2mm-16k`` the same with 16,384 terminals). :func:`make_tissue` builds
+one (deterministic: no random numbers), and the svv baselines (``bench/svv_suite.sh``) are
+grown in exactly these volumes; :func:`suite_table` lists them (docs/quality.md).
+:func:`suite_benchmark` is ``savo bench --quality --suite``.
 """
 
 from __future__ import annotations
@@ -18,9 +18,17 @@ from pathlib import Path
 import numpy as np
 from scipy import ndimage
 
+from ..core.params import Params
 from ..core.tissue import GREY, WHITE, Tissue
 
-__all__ = ["SuiteTissue", "SUITE", "make_tissue", "suite_table"]
+__all__ = [
+    "SuiteTissue",
+    "SUITE",
+    "make_tissue",
+    "merge_suite",
+    "suite_claims_table",
+    "suite_table",
+]
 
 REPO = Path(__file__).resolve().parents[2]
 PEER = REPO.parent / "shared" / "data" / "peers" / "svv_mni_left_2mm_4000"
@@ -42,7 +50,8 @@ class SuiteTissue:
 
     name: str
     doc: str
-    #: "ellipsoid", "sphere", "torus", "slab", "bean" or "mni"
+    #: "ellipsoid" (its x < 0 half), "full-ellipsoid", "sphere", "torus", "slab", "bean" or
+    #: "mni"
     shape: str
     #: shape parameters (mm)
     size: tuple = ()
@@ -133,6 +142,20 @@ SUITE: dict[str, SuiteTissue] = {
             feature="concavity",
         ),
         SuiteTissue(
+            "fine-ellipsoid",
+            "a whole ellipsoid on an oblique 1 mm grid (the suite's finest voxels), a 2 mm grey "
+            "shell over white matter, root inside the white matter off its centre",
+            "full-ellipsoid",
+            (30.0, 24.0, 18.0),
+            (1.0, 1.0, 1.0),
+            (("x", 10.0), ("y", -20.0)),
+            grey_mm=2.0,
+            root_mm=(8.0, -4.0, 3.0),
+            root="inside",
+            n_end=2048,
+            feature="1 mm voxels",
+        ),
+        SuiteTissue(
             "mni-left-2mm",
             "the MNI ICBM152 left hemisphere at 2 mm (shared data), root at the left ICA "
             "terminus below its base; CCO baseline: the shared svv tree (svv 0.0.57, 4000 "
@@ -143,6 +166,16 @@ SUITE: dict[str, SuiteTissue] = {
             n_end=4000,
             feature="real anatomy",
         ),
+        SuiteTissue(
+            "mni-left-2mm-16k",
+            "the same MNI left hemisphere and root with 16,384 terminals (about 6.6 tissue "
+            "voxels per terminal); CCO baseline grown by bench/svv_suite.sh",
+            "mni",
+            root_mm=(-14.0, 3.0, -21.0),
+            root="outside",
+            n_end=16384,
+            feature="real anatomy, 16,384 terminals",
+        ),
     )
 }
 
@@ -152,6 +185,9 @@ def _inside(t: SuiteTissue, x, y, z) -> np.ndarray:
     if t.shape == "ellipsoid":  # the x < 0 half
         a, b, c = s
         m = ((x / a) ** 2 + (y / b) ** 2 + (z / c) ** 2 <= 1.0) & (x <= 0)
+    elif t.shape == "full-ellipsoid":
+        a, b, c = s
+        m = (x / a) ** 2 + (y / b) ** 2 + (z / c) ** 2 <= 1.0
     elif t.shape == "sphere":
         m = x**2 + y**2 + z**2 <= s[0] ** 2
     elif t.shape == "torus":
@@ -252,7 +288,7 @@ SVV_COMMAND = "bash bench/svv_suite.sh [NAME ...]"
 def baseline_path(name: str, results=None) -> Path:
     """The tissue's cached svv tree (for the MNI hemisphere, the shared one unless regrown)."""
     p = Path(results or SUITE_RESULTS) / name / "svv-tree.csv"
-    if not p.exists() and SUITE[name].shape == "mni":
+    if not p.exists() and SUITE[name].shape == "mni" and SUITE[name].n_end == 4000:
         return PEER / "tree.csv"
     return p
 
@@ -266,16 +302,22 @@ def suite_methods() -> dict[str, dict]:
     free (claim c: what covering the tissue costs from CCO's own topology). The
     ``-no-exclusion`` variants set A_o = 0: CCO does not keep its wide vessels out of the
     tissue's depth (its trees carry an A_o C_o far above their pumping term), and these say
-    what the pumping term is when SAVO is let off that constraint too (claim c)."""
+    what the pumping term is when SAVO is let off that constraint too (claim c).
+    ``cco-fixed-ceiling`` is claim (b) as a strict improvement on every term: CCO's terminals
+    fixed (the same C_s), A_o = 0 and no move accepted that raises C_o above CCO's tree's
+    (``exclusion_ceiling = "initial"``), so the pumping term is minimised among trees no
+    worse than CCO's on the other two."""
     from .quality import _fast
 
     fast = _fast()
     fixed = {**fast, "terminal_positions": "fixed"}
+    ceiling = {**fixed, "a_o": 0.0, "exclusion_ceiling": "initial"}
     return {
         "savo-fast": {"overrides": fast, "start": "own"},
         "savo-fast-no-exclusion": {"overrides": {**fast, "a_o": 0.0}, "start": "own"},
         "cco-fixed": {"overrides": fixed, "start": "cco"},
         "cco-fixed-no-exclusion": {"overrides": {**fixed, "a_o": 0.0}, "start": "cco"},
+        "cco-fixed-ceiling": {"overrides": ceiling, "start": "cco"},
         "cco-free": {"overrides": fast, "start": "cco"},
     }
 
@@ -394,6 +436,13 @@ def _claims(rec: dict, key: str) -> dict:
             ),
         }
     out = {"per_method": per}
+    if "cco-fixed-ceiling" in rec["methods"]:
+        s = rec["methods"]["cco-fixed-ceiling"]["rescored"]
+        out["b_every_term"] = bool(
+            per["cco-fixed-ceiling"]["A_wv_below"]
+            and s["C_s"] == cs
+            and s["C_o"] <= b["C_o"] * (1.0 + 1e-9)
+        )
     if "savo-fast" in per:
         out["a"] = per["savo-fast"]["C_s_below"]
         out["c_savo_fast_pumping_below"] = per["savo-fast"]["A_wv_below"]
@@ -416,8 +465,65 @@ LABELS = {
     "savo-fast-no-exclusion": "savo-fast, A_o = 0, own start",
     "cco-fixed": "from CCO's tree, terminals fixed",
     "cco-fixed-no-exclusion": "from CCO's tree, terminals fixed, A_o = 0",
+    "cco-fixed-ceiling": "from CCO's tree, terminals fixed, A_o = 0, C_o no worse than CCO's",
     "cco-free": "from CCO's tree, terminals free",
 }
+
+
+#: the paper's exclusion weight: every tree's C_o is shown weighted by it, whatever A_o its run
+#: used (an A_o = 0 run's tree still has an exclusion cost under the paper's)
+_PAPER_A_O = Params().a_o
+
+
+def suite_claims_table(res: dict) -> str:
+    """The claims, one row per tissue (docs/quality.md, "The claims")."""
+    rows = [
+        "| tissue | N_end | (a) C_s: savo-fast / CCO | (b) from CCO's tree, its terminals fixed, "
+        "A_o = 0, C_o no worse: A_wv / CCO's | its C_o / CCO's | (b) terminals fixed, "
+        "paper's cost: A_wv + A_o C_o / CCO's | (c) A_wv: savo-fast / CCO | (c) A_wv: "
+        "savo-fast with A_o = 0 / CCO |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+
+    def term(rec, m, key, fmt):
+        r = rec["methods"].get(m)
+        return "–" if r is None else format(r["rescored"][key], fmt)
+
+    for name, rec in res["tissues"].items():
+        b = rec["baseline"]
+        fixed = rec["methods"].get("cco-fixed")
+        paper = (
+            "–"
+            if fixed is None
+            else f"{fixed['rescored']['A_wv(C_w+C_v)'] + _PAPER_A_O * fixed['rescored']['C_o']:.3g}"
+        )
+        co = rec["methods"].get("cco-fixed-ceiling")
+        co = "–" if co is None else f"{co['rescored']['C_o'] / b['C_o']:.4f}"
+        rows.append(
+            f"| {name} | {b['n_end']:,} | {term(rec, 'savo-fast', 'C_s', ',')} / {b['C_s']:,} | "
+            f"{term(rec, 'cco-fixed-ceiling', 'A_wv(C_w+C_v)', '.2f')} / "
+            f"{b['A_wv(C_w+C_v)']:.2f} | {co} | {paper} / "
+            f"{b['A_wv(C_w+C_v)'] + _PAPER_A_O * b['C_o']:.3g} | "
+            f"{term(rec, 'savo-fast', 'A_wv(C_w+C_v)', '.2f')} / {b['A_wv(C_w+C_v)']:.2f} | "
+            f"{term(rec, 'savo-fast-no-exclusion', 'A_wv(C_w+C_v)', '.2f')} / "
+            f"{b['A_wv(C_w+C_v)']:.2f} |"
+        )
+    return "\n".join(rows)
+
+
+def merge_suite(old: dict, new: dict) -> dict:
+    """``new``'s tissues and methods laid over ``old``'s (a suite run in parts: one tissue or
+    method at a time, or on two cores); the claims are judged again on the merged methods."""
+    out = {**old, **{k: v for k, v in new.items() if k != "tissues"}}
+    tissues = dict(old.get("tissues", {}))
+    for name, rec in new["tissues"].items():
+        if name in tissues:
+            methods = {**tissues[name]["methods"], **rec["methods"]}
+            rec = {**tissues[name], **rec, "methods": methods}
+        rec["claims"] = _claims(rec, "cpu_s" if out.get("clock", "cpu") == "cpu" else "wall_s")
+        tissues[name] = rec
+    out["tissues"] = tissues
+    return out
 
 
 def suite_tissue_table(name: str, rec: dict) -> str:
@@ -430,11 +536,11 @@ def suite_tissue_table(name: str, rec: dict) -> str:
         f"({'x'.join(f'{v:g}' for v in rec['voxel_mm'])} mm), grey {rec['grey_ml']:.0f} ml, "
         f"white {rec['white_ml']:.0f} ml, root {rec['root']}.",
         "",
-        "| tree | terminals | A_wv (C_w + C_v) | C_s | uncovered voxels | A_o C_o | steps | "
-        "CPU s | CPU s to C_s < CCO's | to A_wv < CCO's | to both |",
+        "| tree | terminals | A_wv (C_w + C_v) | C_s | uncovered voxels | A_o C_o (A_o = 1e15) | "
+        "steps | CPU s | CPU s to C_s < CCO's | to A_wv < CCO's | to both |",
         "|---|---|---|---|---|---|---|---|---|---|---|",
         f"| svv CCO | {b['n_end']:,} | {b['A_wv(C_w+C_v)']:.2f} | {b['C_s']:,} | "
-        f"{b['uncovered_voxels']:,} | {b['A_o C_o']:.3g} | | "
+        f"{b['uncovered_voxels']:,} | {_PAPER_A_O * b['C_o']:.3g} | | "
         f"{'' if grow is None else f'{grow:.0f} (grown, wall)'} | | | |",
     ]
     per = rec.get("claims", {}).get("per_method", {})
@@ -443,7 +549,7 @@ def suite_tissue_table(name: str, rec: dict) -> str:
         c = per.get(m, {})
         rows.append(
             f"| {LABELS.get(m, m)} | {r['n_end']:,} | {s['A_wv(C_w+C_v)']:.2f} | {s['C_s']:,} | "
-            f"{s['uncovered_voxels']:,} | {s['A_o C_o']:.3g} | {r['steps_done']:.3g} | "
+            f"{s['uncovered_voxels']:,} | {_PAPER_A_O * s['C_o']:.3g} | {r['steps_done']:.3g} | "
             f"{r['cpu_s']:.1f} | {_fmt_t(c.get('C_s_time_s'))} | "
             f"{_fmt_t(c.get('A_wv_time_s'))} | {_fmt_t(c.get('both_time_s'))} |"
         )

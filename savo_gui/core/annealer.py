@@ -396,6 +396,8 @@ class Annealer:
         self._resync()
         self.xs[K.X_ATBEST] = 1
         self.fs[K.F_BCW : K.F_BCO + 1] = self.fs[K.F_CW : K.F_CO + 1]
+        # the exclusion ceiling is the initial tree's own C_o, as the engine sums it
+        self.fs[K.F_COMAX] = self.fs[K.F_CO] if p.exclusion_ceiling == "initial" else np.inf
         self.xs[K.X_BCS] = self.xs[K.X_CS]
         self.xs[K.X_BSTEP] = 0
         self.knn = self._neighbours() if p.w_swap_local > 0 else _NO_KNN
@@ -714,7 +716,7 @@ class Annealer:
         self.tree = TreeArrays(*(np.ascontiguousarray(d["tree_" + f]) for f in TreeArrays._fields))
         self.best = TreeArrays(*(np.ascontiguousarray(d["best_" + f]) for f in TreeArrays._fields))
         self.rng = np.ascontiguousarray(d["rng"]).astype(np.uint64)
-        self.fs = _by_name(d["fs"], d["fs_names"], K.FS_NAMES, np.float64, "fs")
+        self.fs = _by_name(d["fs"], d["fs_names"], K.FS_NAMES, np.float64, "fs", K.FS_DEFAULTS)
         self.xs = _by_name(d["xs"], d["xs_names"], K.XS_NAMES, np.int64, "xs")
         self.counts = np.zeros((len(K.COUNT_NAMES), N_KINDS), np.int64)
         names = [str(x) for x in d["kind_names"]]
@@ -858,15 +860,20 @@ def _checkpoint_inlets(d: dict) -> tuple[Inlet, ...]:
     return tuple(out)
 
 
-def _by_name(values, names, want: tuple[str, ...], dtype, what: str) -> np.ndarray:
-    """A state array in this version's slot order, from a checkpoint's values and names."""
+def _by_name(values, names, want: tuple[str, ...], dtype, what: str, defaults=None):
+    """A state array in this version's slot order, from a checkpoint's values and names;
+    a slot named in ``defaults`` that an older checkpoint lacks takes its default."""
     got = [str(x) for x in names]
+    vals = list(np.asarray(values))
+    for name, value in (defaults or {}).items():
+        if name in want and name not in got:
+            got.append(name)
+            vals.append(value)
     if sorted(got) != sorted(want):
         raise CheckpointError(
             f"checkpoint's {what} holds {', '.join(got)}; this version needs "
             f"{', '.join(want)}: it was written by another version of SAVO Studio"
         )
-    vals = np.asarray(values)
     return np.ascontiguousarray([vals[got.index(n)] for n in want], dtype=dtype)
 
 

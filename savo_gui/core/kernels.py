@@ -35,8 +35,12 @@ from .rng import randbelow
 # constants below are derived from the names, and checkpoints store the names beside the values
 # (Annealer.state_dict). Add a scalar by adding its name (and a constant if a kernel uses it).
 #: float scalars of the annealer state (array ``fs``)
-FS_NAMES = ("T", "alpha", "C_w", "C_v", "C_o", "best_C_w", "best_C_v", "best_C_o")
-F_T, F_ALPHA, F_CW, F_CV, F_CO, F_BCW, F_BCV, F_BCO = range(len(FS_NAMES))
+#: ``C_o_max``: no move is accepted that would take C_o above it (Params.exclusion_ceiling;
+#: +inf when off)
+FS_NAMES = ("T", "alpha", "C_w", "C_v", "C_o", "best_C_w", "best_C_v", "best_C_o", "C_o_max")
+F_T, F_ALPHA, F_CW, F_CV, F_CO, F_BCW, F_BCV, F_BCO, F_COMAX = range(len(FS_NAMES))
+#: float scalars a checkpoint written before they existed lacks, and the value they take
+FS_DEFAULTS = {"C_o_max": math.inf}
 N_FS = len(FS_NAMES)
 #: integer scalars of the annealer state (array ``xs``); ``n_dirty`` counts the nodes changed
 #: since the best snapshot was last brought up to date

@@ -23,6 +23,7 @@ from .kernels import (
     F_BCV,
     F_BCW,
     F_CO,
+    F_COMAX,
     F_CV,
     F_CW,
     F_T,
@@ -226,7 +227,9 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n
                     )
         if feasible:
             dcost = a_wv * (dcw + dcv) + a_o * dco + a_s * ds
-            if dcost <= 0.0:
+            if fs[F_CO] + dco > fs[F_COMAX]:
+                pass  # above the exclusion ceiling (Params.exclusion_ceiling): rejected
+            elif dcost <= 0.0:
                 accepted = True
             elif temp > 0.0:
                 accepted = uniform(rng) < math.exp(-dcost / temp)

@@ -372,6 +372,17 @@ class Params:
         section=_NEW_MOVES,
     )
 
+    exclusion_ceiling: str = _f(
+        "off",
+        "'off': the paper; 'initial': no move is accepted that would raise the exclusion "
+        "cost C_o above the initial tree's. With fixed terminals and A_o = 0 the run then "
+        "minimises pumping among trees no worse than their start on every term (a strict "
+        "improvement on another tool's tree: docs/quality.md)",
+        choices=("off", "initial"),
+        label="Exclusion no worse than the start",
+        section=_NEW_MOVES,
+    )
+
     # --- temperature schedule beyond the paper ---
     t_schedule: str = _f(
         "paper",
