@@ -183,8 +183,11 @@ def run_method(
     ``tree_csv``: the final best tree is written there, as a run directory's tree.csv;
     ``initial``: a warm start's engine tree, :class:`~savo_gui.core.annealer.Annealer`).
 
-    Points are taken about every ``budget_s / n_points`` seconds; the time spent measuring
-    them (a from-scratch recount of the supply spheres) is left out of both clocks.
+    Points are taken about every ``horizon / n_points`` seconds, the horizon being the budget
+    or, when the schedule will end sooner, the time it will take at the speed measured so far
+    (so a short run gets as many points as a long one); the time spent measuring them (a
+    from-scratch recount of the supply spheres) is left out of both clocks. The chunks do not
+    change the anneal (a run is the same step for step however it is cut).
     """
     w0 = time.perf_counter()
     c0 = time.process_time()
@@ -205,8 +208,7 @@ def run_method(
         return pt
 
     curve = [measure()]
-    interval = budget_s / max(n_points, 1)
-    chunk = 100_000
+    chunk = 10_000
     cut = False
     while not ann.done:
         wall, cpu = now()
@@ -219,7 +221,8 @@ def run_method(
         dt = time.perf_counter() - t
         sps = rep.steps_per_second if dt > 0 else 1e6
         left = budget_s - (used + dt)
-        target = min(interval, max(left, 0.05))
+        horizon = min(budget_s, used + dt + (ann.steps_total - ann.step) / max(sps, 1.0))
+        target = min(horizon / max(n_points, 1), max(left, 0.05))
         chunk = int(min(max(sps * target, 10_000), 50_000_000))
         curve.append(measure())
     final = curve[-1]

@@ -126,5 +126,28 @@ def test_the_suite_benchmark_judges_each_claim_in_a_tiny_run(tmp_path):
     assert c["b"] == (
         rec["methods"]["cco-fixed"]["rescored"]["A_wv(C_w+C_v)"] < b["A_wv(C_w+C_v)"] * S._BELOW
     )
+    # the exclusion ceiling: the same supply, C_o never above CCO's, so "every term" is judged
+    ceil = rec["methods"]["cco-fixed-ceiling"]
+    assert {p["C_s"] for p in ceil["curve"]} == {b["C_s"]}
+    assert ceil["rescored"]["C_o"] <= b["C_o"] * (1 + 1e-9)
+    assert c["b_every_term"] == (ceil["rescored"]["A_wv(C_w+C_v)"] < b["A_wv(C_w+C_v)"] * S._BELOW)
     table = S.suite_tissue_table("white-slab", rec)
     assert table.count("\n|") == 3 + len(rec["methods"])  # header, rule, CCO, methods
+    # a suite run in parts: a second part's methods lay over the first's, claims judged again
+    part = S.suite_benchmark(["white-slab"], budget_s=30, seed=2, n_end=16, steps=2000,
+                             n_points=3, baselines={"white-slab": csv},
+                             methods=["savo-fast"])  # fmt: skip
+    merged = S.merge_suite(res, part)
+    m = merged["tissues"]["white-slab"]
+    assert m["methods"]["savo-fast"]["steps_done"] == 2000
+    assert m["methods"]["cco-fixed"] == rec["methods"]["cco-fixed"]
+    assert m["claims"]["a"] == (m["methods"]["savo-fast"]["rescored"]["C_s"] < b["C_s"])
+    claims = S.suite_claims_table(merged)
+    assert claims.count("\n") == 2 and "| white-slab | 16 |" in claims
+
+
+def test_the_suite_refuses_an_unknown_method(capsys):
+    code = main(["bench", "--quality", "--suite", "--suite-methods", "savo-fast,nonsense"])
+    assert code == 2
+    err = capsys.readouterr().err
+    assert "unknown suite method(s) nonsense" in err and "cco-fixed-ceiling" in err
