@@ -56,9 +56,10 @@ def main(argv=None) -> int:
         for acc in accepts:
             p = Params.from_dict({**spec, "t_init_accept": acc, "n_end": nb, "steps": steps,
                                   "checkpoint_every_steps": min(steps, 10**7)})  # fmt: skip
-            r = run_method(tissue, root, p, args.seed, 1e9, "cpu", 40, True, None, initial)
+            r = run_method(tissue, root, p, args.seed, 3600.0, "cpu", 40, True, None, initial)
             wv = r["rescored"]["A_wv(C_w+C_v)"]
-            t = _first_time(r["curve"], "cpu_s", lambda q: q["A_wv(C_w+C_v)"] < b["A_wv(C_w+C_v)"])
+            cco = b["A_wv(C_w+C_v)"]
+            t = _first_time(r["curve"], "cpu_s", lambda q, cco=cco: q["A_wv(C_w+C_v)"] < cco)
             rows[str(acc)] = {"A_wv": wv, "ratio": wv / b["A_wv(C_w+C_v)"], "cpu_s": r["cpu_s"],
                               "cpu_s_to_beat": t, "C_o": r["rescored"]["C_o"]}  # fmt: skip
             print(f"{name:20s} accept {acc:<5g} A_wv {wv:8.3f} ({wv / b['A_wv(C_w+C_v)']:.4f} of "

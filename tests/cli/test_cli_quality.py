@@ -67,3 +67,19 @@ def test_an_unknown_method_is_refused(tmp_path, capsys):
     rc = main(["bench", "--quality", "--demo", "--methods", "magic", "--out", str(tmp_path)])
     assert rc == 2
     assert "unknown method" in capsys.readouterr().err
+
+
+def test_a_run_shorter_than_its_budget_still_gets_its_points_and_the_same_tree(small_tissue):
+    # 300,000 steps take well under a second; a 600 s budget must not leave the curve with a
+    # start and an end only (the time to beat is read off it)
+    p = Params(n_end=16, steps=300_000)
+    r = Q.run_method(small_tissue, np.asarray(ROOT), p, 3, 600.0, "cpu", 20, False)
+    assert r["finished_schedule"] and len(r["curve"]) >= 8  # three before the horizon
+    steps = [q["step"] for q in r["curve"]]
+    assert steps == sorted(set(steps))
+    # however the run is cut into chunks, the anneal is the same
+    ann = Annealer(small_tissue, ROOT, p, seed=3)
+    ann.run(300_000)
+    best = ann.best_costs()
+    assert r["best"]["C_s"] == best.c_s
+    assert r["best"]["A_wv(C_w+C_v)"] == pytest.approx(p.a_wv * (best.c_w + best.c_v), rel=1e-12)
