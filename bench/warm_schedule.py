@@ -19,7 +19,14 @@ from pathlib import Path
 import numpy as np
 
 from savo_gui.commands.quality import _compile, baseline_scores, run_method
-from savo_gui.commands.suite import SUITE, _first_time, baseline_path, make_tissue, suite_methods
+from savo_gui.commands.suite import (
+    _BELOW,
+    SUITE,
+    _first_time,
+    baseline_path,
+    make_tissue,
+    suite_methods,
+)
 from savo_gui.core.atomic import atomic_write_text
 from savo_gui.core.params import FAST_STEPS_PER_TERMINAL, Params
 from savo_gui.core.warmstart import engine_tree
@@ -58,7 +65,7 @@ def main(argv=None) -> int:
                                   "checkpoint_every_steps": min(steps, 10**7)})  # fmt: skip
             r = run_method(tissue, root, p, args.seed, 3600.0, "cpu", 40, True, None, initial)
             wv = r["rescored"]["A_wv(C_w+C_v)"]
-            cco = b["A_wv(C_w+C_v)"]
+            cco = b["A_wv(C_w+C_v)"] * _BELOW  # below by more than round-off, as the suite
             t = _first_time(r["curve"], "cpu_s", lambda q, cco=cco: q["A_wv(C_w+C_v)"] < cco)
             rows[str(acc)] = {"A_wv": wv, "ratio": wv / b["A_wv(C_w+C_v)"], "cpu_s": r["cpu_s"],
                               "cpu_s_to_beat": t, "C_o": r["rescored"]["C_o"]}  # fmt: skip

@@ -560,6 +560,7 @@ def cmd_suite(args: argparse.Namespace) -> int:
         return 2
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
+    commit = _commit()  # the code that runs is the code at the start
     log = None if args.json else (lambda s: print(s, flush=True))
     n_end = int(args.n_end) if args.n_end else None
     steps = int(args.steps) if args.steps else None
@@ -569,7 +570,7 @@ def cmd_suite(args: argparse.Namespace) -> int:
                           tree_dir=out if args.save_trees else None)  # fmt: skip
     res["load_average"] = list(_loadavg())
     for rec in res["tissues"].values():  # which code and load gave each tissue's figures
-        rec["commit"] = _commit()
+        rec["commit"] = commit
         rec["load_average"] = res["load_average"]
     with _suite_lock(out):  # parts on several cores merge one after the other
         if args.merge and (out / "suite.json").exists():

@@ -522,7 +522,8 @@ def merge_suite(old: dict, new: dict) -> dict:
             rec = {**tissues[name], **rec, "methods": methods}
         rec["claims"] = _claims(rec, "cpu_s" if out.get("clock", "cpu") == "cpu" else "wall_s")
         tissues[name] = rec
-    out["tissues"] = tissues
+    order = {n: i for i, n in enumerate(SUITE)}  # the suite's order, unknown names last
+    out["tissues"] = dict(sorted(tissues.items(), key=lambda kv: order.get(kv[0], len(order))))
     return out
 
 
