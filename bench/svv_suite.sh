@@ -4,7 +4,7 @@
 #
 #   bash bench/svv_suite.sh [NAME ...]        # default: every suite tissue
 #
-# Writes bench/results/suite/NAME/svv-tree.csv (+ .json: svv's version and timings), the
+# Writes bench/results/suite/NAME/svv-tree.csv (or $SAVO_SUITE_RESULTS/NAME/...) (+ .json: svv's version and timings), the
 # trees `savo bench --quality --suite` compares with. Seed 1 for every tissue.
 set -euo pipefail
 here="$(cd "$(dirname "$0")" && pwd)"
@@ -17,7 +17,7 @@ if [ ! -x "$venv/bin/python" ]; then
     python3 -m venv "$venv"
     "$venv/bin/pip" install -q svv==0.0.57 svv-accelerated==0.0.57
 fi
-out="$here/results/suite"
+out="${SAVO_SUITE_RESULTS:-$here/results/suite}"
 (cd "$repo" && "$py" "$here/suite_inputs.py" "$out")
 names=("$@")
 [ ${#names[@]} -gt 0 ] || names=($(cd "$repo" && "$py" -c "from savo_gui.commands.suite import SUITE; print(' '.join(SUITE))"))

@@ -524,6 +524,12 @@ def add_quality_arguments(p: argparse.ArgumentParser):
         help="comma-separated suite methods (default: all of them; docs/quality.md lists them)",
     )
     g.add_argument(
+        "--grow-missing",
+        action="store_true",
+        help="grow a suite tissue's missing CCO baseline with svVascularize first "
+        "(bench/svv_suite.sh: svv in bench/.svv-venv, installed the first time)",
+    )
+    g.add_argument(
         "--merge",
         action="store_true",
         help="lay this run's tissues and methods over --out's suite.json instead of replacing "
@@ -537,6 +543,7 @@ def add_quality_arguments(p: argparse.ArgumentParser):
 def cmd_suite(args: argparse.Namespace) -> int:
     from .suite import (
         SUITE,
+        BaselineError,
         merge_suite,
         suite_benchmark,
         suite_claims_table,
@@ -564,10 +571,15 @@ def cmd_suite(args: argparse.Namespace) -> int:
     log = None if args.json else (lambda s: print(s, flush=True))
     n_end = int(args.n_end) if args.n_end else None
     steps = int(args.steps) if args.steps else None
-    res = suite_benchmark(names, budget_s=args.budget_s, seed=args.seed, clock=args.clock,
-                          n_end=n_end, steps=steps, n_points=args.points, methods=methods,
-                          results=args.suite_results, progress=log,
-                          tree_dir=out if args.save_trees else None)  # fmt: skip
+    try:
+        res = suite_benchmark(names, budget_s=args.budget_s, seed=args.seed, clock=args.clock,
+                              n_end=n_end, steps=steps, n_points=args.points, methods=methods,
+                              results=args.suite_results, progress=log,
+                              tree_dir=out if args.save_trees else None,
+                              grow_missing=args.grow_missing)  # fmt: skip
+    except BaselineError as e:
+        print(f"savo: error: {e}", file=sys.stderr)
+        return 1
     res["load_average"] = list(_loadavg())
     for rec in res["tissues"].values():  # which code and load gave each tissue's figures
         rec["commit"] = commit

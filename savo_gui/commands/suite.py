@@ -285,6 +285,34 @@ SUITE_RESULTS = REPO / "bench" / "results" / "suite"
 SVV_COMMAND = "bash bench/svv_suite.sh [NAME ...]"
 
 
+#: the script that grows the baselines (svv in a virtual environment of its own)
+SVV_SCRIPT = REPO / "bench" / "svv_suite.sh"
+
+
+class BaselineError(RuntimeError):
+    """A CCO baseline could not be grown (the message has the script's last lines)."""
+
+
+def grow_baseline(name: str, results=None) -> Path:
+    """Grow tissue ``name``'s CCO tree with svVascularize (``bench/svv_suite.sh NAME``: it
+    installs svv 0.0.57 in bench/.svv-venv the first time, then grows the tree, a few
+    minutes); returns its tree.csv. Raises :class:`BaselineError` with the script's last
+    lines when it fails."""
+    import os
+    import subprocess
+    import sys
+
+    env = {**os.environ, "SAVO_PYTHON": sys.executable}
+    if results is not None:
+        env["SAVO_SUITE_RESULTS"] = str(results)
+    r = subprocess.run(["bash", str(SVV_SCRIPT), name], env=env, capture_output=True, text=True)
+    path = Path(results or SUITE_RESULTS) / name / "svv-tree.csv"
+    if r.returncode != 0 or not path.exists():
+        tail = "\n".join((r.stdout + r.stderr).strip().splitlines()[-5:])
+        raise BaselineError(f"growing {name}'s CCO baseline failed ({SVV_SCRIPT}):\n{tail}")
+    return path
+
+
 def baseline_path(name: str, results=None) -> Path:
     """The tissue's cached svv tree (for the MNI hemisphere, the shared one unless regrown)."""
     p = Path(results or SUITE_RESULTS) / name / "svv-tree.csv"
@@ -348,12 +376,14 @@ def suite_benchmark(
     baselines: dict | None = None,
     progress=None,
     tree_dir=None,
+    grow_missing: bool = False,
 ) -> dict:
     """Every suite tissue's CCO baseline, scored by the reference cost code, and each method's
     curve and final figures, with the claims (a), (b), (c) judged per tissue.
 
     ``n_end`` / ``steps`` override every tissue's (a tiny run); ``baselines`` maps a tissue
-    name to a tree.csv to use instead of the cached svv tree."""
+    name to a tree.csv to use instead of the cached svv tree; ``grow_missing`` grows a
+    missing baseline with svVascularize first (:func:`grow_baseline`)."""
     from ..core.params import FAST_STEPS_PER_TERMINAL, Params
     from ..core.warmstart import engine_tree
     from ..io.treecsv import read_tree_csv
@@ -376,6 +406,10 @@ def suite_benchmark(
         rec = {"doc": t.doc, "root": t.root, "voxel_mm": [float(v) for v in tissue.voxel_size_mm],
                "n_tissue_voxels": tissue.n_tissue_voxels, "grey_ml": tissue.grey_ml,
                "white_ml": tissue.white_ml, "methods": {}}  # fmt: skip
+        if not csv.exists() and grow_missing and not baselines:
+            if progress:
+                progress(f"{name}: no CCO baseline at {csv}; growing it: {SVV_SCRIPT} {name}")
+            csv = grow_baseline(name, results)
         base_tree = read_tree_csv(csv) if csv.exists() else None
         if base_tree is None:
             if progress:

@@ -151,3 +151,32 @@ def test_the_suite_refuses_an_unknown_method(capsys):
     assert code == 2
     err = capsys.readouterr().err
     assert "unknown suite method(s) nonsense" in err and "cco-fixed-ceiling" in err
+
+
+def test_the_suite_grows_a_missing_baseline_with_its_script(tmp_path, monkeypatch, capsys):
+    # the script's contract, without svv: it is called with the tissue's name and writes
+    # $SAVO_SUITE_RESULTS/NAME/svv-tree.csv
+    tissue = S.make_tissue("white-slab")
+    base = Annealer(tissue, np.asarray(S.SUITE["white-slab"].root_mm), Params(n_end=16, steps=2000))
+    base.run(2000)
+    made = write_tree_csv(base.best_tree(), tmp_path / "made.csv")
+    fake = tmp_path / "fake_svv.sh"
+    fake.write_text(
+        'mkdir -p "$SAVO_SUITE_RESULTS/$1"\n'
+        f'cp {made} "$SAVO_SUITE_RESULTS/$1/svv-tree.csv"\n'
+        'echo "grew $1 with $SAVO_PYTHON"\n'
+    )
+    monkeypatch.setattr(S, "SVV_SCRIPT", fake)
+    results = tmp_path / "results"
+    res = S.suite_benchmark(["white-slab"], budget_s=30, seed=1, n_end=16, steps=1000,
+                            n_points=2, results=results, methods=["savo-fast"],
+                            grow_missing=True)  # fmt: skip
+    assert (results / "white-slab" / "svv-tree.csv").read_bytes() == made.read_bytes()
+    assert res["tissues"]["white-slab"]["baseline"]["n_end"] == 16
+    # a script that fails: one clear line from the command, its last lines, no traceback
+    fake.write_text('echo "pip: no matching distribution for svv"; exit 1\n')
+    code = main(["bench", "--quality", "--suite", "--suite-tissues", "torus", "--grow-missing",
+                 "--suite-results", str(results), "--out", str(tmp_path / "o")])  # fmt: skip
+    assert code == 1
+    err = capsys.readouterr().err
+    assert "growing torus's CCO baseline failed" in err and "no matching distribution" in err
