@@ -135,6 +135,7 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n
     a_o = ps[P_AO]
     a_s = ps[P_AS]
     relax = ps[P_RELAX] > 0.0
+    co_max = fs[F_COMAX]  # the exclusion ceiling (+inf when off); fixed for the whole run
     done = 0
     while done < n_steps and xs[X_STEP] < xs[X_STEPS_TOTAL]:
         temp = fs[F_T]
@@ -227,7 +228,7 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n
                     )
         if feasible:
             dcost = a_wv * (dcw + dcv) + a_o * dco + a_s * ds
-            if fs[F_CO] + dco > fs[F_COMAX]:
+            if fs[F_CO] + dco > co_max:
                 pass  # above the exclusion ceiling (Params.exclusion_ceiling): rejected
             elif dcost <= 0.0:
                 accepted = True
