@@ -581,9 +581,12 @@ def cmd_suite(args: argparse.Namespace) -> int:
         print(f"savo: error: {e}", file=sys.stderr)
         return 1
     res["load_average"] = list(_loadavg())
-    for rec in res["tissues"].values():  # which code and load gave each tissue's figures
-        rec["commit"] = commit
+    for rec in res["tissues"].values():  # which code and load gave the figures (a merged
+        rec["commit"] = commit  # tissue may hold methods of several parts: each says its own)
         rec["load_average"] = res["load_average"]
+        for m in rec["methods"].values():
+            m["commit"] = commit
+            m["load_average"] = res["load_average"]
     with _suite_lock(out):  # parts on several cores merge one after the other
         if args.merge and (out / "suite.json").exists():
             res = merge_suite(json.loads((out / "suite.json").read_text()), res)
@@ -616,13 +619,13 @@ def _commit() -> str | None:
     import subprocess
 
     repo = Path(__file__).resolve().parents[2]
+
+    def git(*a):
+        return subprocess.run(
+            ["git", "-C", str(repo), *a], capture_output=True, text=True, check=True
+        ).stdout.strip()
+
     try:
-
-        def git(*a):
-            return subprocess.run(
-                ["git", "-C", str(repo), *a], capture_output=True, text=True, check=True
-            ).stdout.strip()
-
         rev = git("rev-parse", "--short", "HEAD")
         dirty = git("status", "--porcelain", "-uno")
     except (OSError, subprocess.CalledProcessError):

@@ -4,6 +4,8 @@ terminals leaves every terminal exactly where it was; the suite benchmark in a t
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
 
@@ -180,3 +182,21 @@ def test_the_suite_grows_a_missing_baseline_with_its_script(tmp_path, monkeypatc
     assert code == 1
     err = capsys.readouterr().err
     assert "growing torus's CCO baseline failed" in err and "no matching distribution" in err
+
+
+def test_savo_bench_suite_in_two_parts_merges_them(tmp_path):
+    out = tmp_path / "suite"
+    args = ["bench", "--quality", "--suite", "--suite-tissues", "white-slab", "--n-end", "16",
+            "--steps", "2000", "--budget-s", "30", "--points", "2", "--out", str(out)]  # fmt: skip
+    assert main([*args, "--suite-methods", "savo-fast"]) == 0
+    assert main([*args, "--suite-methods", "savo-fast-no-exclusion", "--merge"]) == 0
+    res = json.loads((out / "suite.json").read_text())
+    methods = res["tissues"]["white-slab"]["methods"]
+    assert set(methods) == {"savo-fast", "savo-fast-no-exclusion"}
+    assert all("commit" in m and "load_average" in m for m in methods.values())
+    md = (out / "suite.md").read_text()
+    assert "### The claims" in md and "| white-slab | 256 |" in md
+    # without --merge a part replaces the file
+    assert main([*args, "--suite-methods", "savo-fast"]) == 0
+    res = json.loads((out / "suite.json").read_text())
+    assert set(res["tissues"]["white-slab"]["methods"]) == {"savo-fast"}
