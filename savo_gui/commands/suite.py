@@ -158,8 +158,8 @@ SUITE: dict[str, SuiteTissue] = {
         SuiteTissue(
             "mni-left-2mm",
             "the MNI ICBM152 left hemisphere at 2 mm (shared data), root at the left ICA "
-            "terminus below its base; CCO baseline: the shared svv tree (svv 0.0.57, 4000 "
-            "terminals, ../shared/data/peers/svv_mni_left_2mm_4000/README.md)",
+            "terminus below its base; CCO baseline grown by bench/svv_suite.sh (until it is, "
+            "the shared svv tree: ../shared/data/peers/svv_mni_left_2mm_4000/README.md)",
             "mni",
             root_mm=(-14.0, 3.0, -21.0),
             root="outside",

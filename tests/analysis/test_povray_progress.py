@@ -23,7 +23,9 @@ def _children() -> list[psutil.Process]:
 
 
 def test_progress_rises_to_one_as_povray_renders(tmp_path, y_tree, povray_exe):
-    scene = write_povray_scene(tmp_path / "y", y_tree, width=1200, height=900)
+    # large enough that the render outlasts several of render_povray's 0.1 s polls even on an
+    # idle machine (at 1200 x 900 POV-Ray's 2 threads render in under 0.1 s: 0, then 1)
+    scene = write_povray_scene(tmp_path / "y", y_tree, width=3000, height=2250)
     seen: list[float] = []
     png, _ = render_povray(scene, progress=seen.append)
     assert png.is_file()
