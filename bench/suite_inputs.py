@@ -1,5 +1,6 @@
-"""Write each suite tissue's inputs for svv (``svv-input.npz``: labels, affine, root_mm) and
-its ``tissue.nii.gz`` into bench/results/suite/NAME/ (run with the project's Python)."""
+"""Write the named suite tissues' (default: every one's) inputs for svv (``svv-input.npz``:
+labels, affine, root_mm) and its ``tissue.nii.gz`` into OUT/NAME/ (run with the project's
+Python): ``python bench/suite_inputs.py [OUT [NAME ...]]``, OUT default bench/results/suite."""
 
 import sys
 from pathlib import Path
@@ -10,7 +11,8 @@ from savo_gui.commands.suite import SUITE, make_tissue
 from savo_gui.io.volumes import save_labels_nifti
 
 out = Path(sys.argv[1] if len(sys.argv) > 1 else Path(__file__).parent / "results" / "suite")
-for name, t in SUITE.items():
+for name in sys.argv[2:] or SUITE:  # the tissues named, default every one
+    t = SUITE[name]
     d = out / name
     d.mkdir(parents=True, exist_ok=True)
     tis = make_tissue(t)

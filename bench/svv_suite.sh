@@ -18,9 +18,9 @@ if [ ! -x "$venv/bin/python" ]; then
     "$venv/bin/pip" install -q svv==0.0.57 svv-accelerated==0.0.57
 fi
 out="${SAVO_SUITE_RESULTS:-$here/results/suite}"
-(cd "$repo" && "$py" "$here/suite_inputs.py" "$out")
 names=("$@")
 [ ${#names[@]} -gt 0 ] || names=($(cd "$repo" && "$py" -c "from savo_gui.commands.suite import SUITE; print(' '.join(SUITE))"))
+(cd "$repo" && "$py" "$here/suite_inputs.py" "$out" "${names[@]}")
 for name in "${names[@]}"; do
     n_end=$(cd "$repo" && "$py" -c "from savo_gui.commands.suite import SUITE; print(SUITE['$name'].n_end)")
     echo "== $name: $n_end terminals"

@@ -355,6 +355,11 @@ def suite_methods() -> dict[str, dict]:
 _BELOW = 1.0 - 1e-9
 
 
+def _clock_key(clock: str) -> str:
+    """The curve points' time key of a clock ("cpu" or "wall")."""
+    return "cpu_s" if clock == "cpu" else "wall_s"
+
+
 def _first_time(curve, key, ok) -> float | None:
     for p in curve:
         if ok(p):
@@ -381,7 +386,9 @@ def suite_benchmark(
     """Every suite tissue's CCO baseline, scored by the reference cost code, and each method's
     curve and final figures, with the claims (a), (b), (c) judged per tissue.
 
-    ``n_end`` / ``steps`` override every tissue's (a tiny run); ``baselines`` maps a tissue
+    ``methods``: names of :func:`suite_methods` (default all), or a dict of specs of the same
+    form, name -> {"overrides": ..., "start": "own" | "cco"}. ``n_end`` / ``steps`` override
+    every tissue's (a tiny run); ``baselines`` maps a tissue
     name to a tree.csv to use instead of the cached svv tree; ``grow_missing`` grows a
     missing baseline with svVascularize first (:func:`grow_baseline`)."""
     from ..core.params import FAST_STEPS_PER_TERMINAL, Params
@@ -389,9 +396,12 @@ def suite_benchmark(
     from ..io.treecsv import read_tree_csv
     from .quality import _compile, baseline_scores, run_method
 
-    all_methods = suite_methods()
-    methods = list(methods or all_methods)
-    key = "cpu_s" if clock == "cpu" else "wall_s"
+    if isinstance(methods, dict):  # specs of one's own (bench/warm_schedule.py)
+        specs = methods
+    else:
+        every = suite_methods()
+        specs = {m: every[m] for m in (methods or every)}
+    key = _clock_key(clock)
     out = {"benchmark": "savo quality suite", "clock": clock, "budget_s": budget_s,
            "seed": seed, "svv_command": SVV_COMMAND, "tissues": {}}  # fmt: skip
     compiled = False
@@ -427,8 +437,7 @@ def suite_benchmark(
         rec["warm_start"] = report.__dict__
         # the tree as the engine's root must sit where the tissue's root is
         root_cco = initial.pos[0] * 1e3
-        for m in methods:
-            spec = all_methods[m]
+        for m, spec in specs.items():
             warm = spec["start"] == "cco"
             n = nb if warm else ne
             s = int(steps) if steps else int(round(FAST_STEPS_PER_TERMINAL * n))
@@ -554,7 +563,7 @@ def merge_suite(old: dict, new: dict) -> dict:
         if name in tissues:
             methods = {**tissues[name]["methods"], **rec["methods"]}
             rec = {**tissues[name], **rec, "methods": methods}
-        rec["claims"] = _claims(rec, "cpu_s" if out.get("clock", "cpu") == "cpu" else "wall_s")
+        rec["claims"] = _claims(rec, _clock_key(out.get("clock", "cpu")))
         tissues[name] = rec
     order = {n: i for i, n in enumerate(SUITE)}  # the suite's order, unknown names last
     out["tissues"] = dict(sorted(tissues.items(), key=lambda kv: order.get(kv[0], len(order))))

@@ -435,16 +435,22 @@ def inlet_of(parent, v):
 
 
 @njit_helper
+def any_prescribed(phys):
+    """Whether some inlet keeps its terminal count (a prescribed flow)."""
+    fixed = phys.inlet_fixed
+    for k in range(fixed.shape[0]):
+        if fixed[k] != 0:
+            return True
+    return False
+
+
+@njit_helper
 def swap_keeps_prescribed(tree, phys, a, b):
     """Whether swapping the parents of a and b leaves every prescribed inlet's terminal count
-    as it is (always, unless the swap moves terminals between two trees)."""
+    as it is (always, unless the swap moves terminals between two trees). Callers ask only
+    when :func:`any_prescribed` (once per run of the loop, not per swap)."""
     fixed = phys.inlet_fixed
     if fixed.shape[0] == 1 or tree.nterm[a] == tree.nterm[b]:
-        return True
-    some = False
-    for k in range(fixed.shape[0]):
-        some = some or fixed[k] != 0
-    if not some:
         return True
     ia = inlet_of(tree.parent, a)
     ib = inlet_of(tree.parent, b)

@@ -43,6 +43,7 @@ from .kernels import (
     X_NDIRTY,
     X_STEP,
     X_STEPS_TOTAL,
+    any_prescribed,
     commit_node_move,
     commit_swap,
     eval_node_move,
@@ -125,9 +126,7 @@ def anneal(tree, grid, cache, phys, ps, fs, xs, counts, best, dirty, rng, knn, n
     n = tree.parent.shape[0]
     n_in = n_inlets(phys)  # nodes 0..n_in-1 are the inlets (one in the paper's tree)
     n_bif = n_end - n_in
-    prescribed = False  # does any inlet keep its terminal count?
-    for k in range(n_in):
-        prescribed = prescribed or phys.inlet_fixed[k] != 0
+    prescribed = any_prescribed(phys)  # does any inlet keep its terminal count?
     out = np.empty(9)
     sav = np.empty(N_SAVE)
     nodes = np.zeros(4, np.int64)
@@ -306,6 +305,7 @@ def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
     """
     n = tree.parent.shape[0]
     n_in = n_inlets(phys)
+    prescribed = any_prescribed(phys)
     out = np.empty(9)
     sav = np.empty(N_SAVE)
     nodes = np.zeros(4, np.int64)
@@ -322,7 +322,7 @@ def probe_deltas(tree, grid, cache, phys, ps, rng, knn, n_end, n_probe, out_dc):
         out_dc[it, 1] = np.nan
         if KIND_TARGET[kind] == PAIR:
             a, b = propose_pair(KIND_PROPOSAL[kind], tree, phys, knn, rng, n)
-            if a < 0 or (n_in > 1 and not swap_keeps_prescribed(tree, phys, a, b)):
+            if a < 0 or (prescribed and not swap_keeps_prescribed(tree, phys, a, b)):
                 continue
             if relax and tree.parent[a] != tree.parent[b]:
                 dcw, dcv, dco = swap_relax_apply(
